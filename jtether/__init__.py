@@ -1,0 +1,55 @@
+"""jtether: a differentiable JAX simulator of tethered space systems."""
+
+import jax
+
+# float64 everywhere by default: strains of stiff tethers are small differences of large positions.
+jax.config.update("jax_enable_x64", True)
+
+from ._fields import (  # noqa: E402
+    AbstractField as AbstractField,
+    FreeSpace as FreeSpace,
+    HillFrame as HillFrame,
+    UniformGravity as UniformGravity,
+)
+from ._laws import (  # noqa: E402
+    AbstractTensionLaw as AbstractTensionLaw,
+    Dashpot as Dashpot,
+    Hooke as Hooke,
+    KelvinVoigt as KelvinVoigt,
+    Smoothed as Smoothed,
+)
+from ._models import (  # noqa: E402
+    AbstractChain as AbstractChain,
+    AbstractTetherModel as AbstractTetherModel,
+    Bead as Bead,
+    ElasticDumbbell as ElasticDumbbell,
+    Nodes as Nodes,
+    RigidDumbbell as RigidDumbbell,
+)
+from ._scene import (  # noqa: E402
+    AbstractInitialCondition as AbstractInitialCondition,
+    EndBody as EndBody,
+    Equilibrium as Equilibrium,
+    ExplicitNodes as ExplicitNodes,
+    Platform as Platform,
+    Scene as Scene,
+    StraightLine as StraightLine,
+    Tether as Tether,
+)
+from ._scene_file import (  # noqa: E402
+    RunSettings as RunSettings,
+    SceneFile as SceneFile,
+    dump_scene as dump_scene,
+    load_scene as load_scene,
+    parse_scene as parse_scene,
+)
+from ._simulate import (  # noqa: E402
+    SimulationError as SimulationError,
+    default_solver as default_solver,
+    model_from_spec as model_from_spec,
+    simulate as simulate,
+    stiffness_ratio as stiffness_ratio,
+)
+from ._trajectory import Trajectory as Trajectory  # noqa: E402
+
+__version__ = "0.1.0"

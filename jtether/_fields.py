@@ -1,0 +1,112 @@
+"""The force fields a tethered system lives in, written in the project frame.
+
+Frame (seed Eq. 2.1, with the sign of the y-row corrected): origin at the platform's centre of mass on a
+circular reference orbit, x along-track, z toward the Earth's centre (nadir), y = z × x.
+"""
+
+import abc
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ._custom_types import NodeArray, Scalar
+from ._validation import check_positive
+
+EARTH_MU = 3.986004418e14  # m^3/s^2, Earth's gravitational parameter (WGS-84)
+EARTH_RADIUS = 6378137.0  # m, Earth's equatorial radius (WGS-84)
+
+
+class AbstractField(eqx.Module):
+    """A field of specific forces acting on every tether node (no tension included)."""
+
+    @abc.abstractmethod
+    def acceleration(self, r: NodeArray, v: NodeArray) -> NodeArray:
+        """Acceleration [m/s²] of free points at positions `r` [m] with velocities `v` [m/s]."""
+
+    @abc.abstractmethod
+    def potential(self, r: NodeArray) -> Scalar:
+        """Potential per unit mass [J/kg] of the conservative part (the Coriolis force does no work)."""
+
+    @abc.abstractmethod
+    def time_scale(self, length: Scalar) -> Scalar | None:
+        """The slow time scale [s] of a pendulum of `length` in this field (None if it has none)."""
+
+    @property
+    @abc.abstractmethod
+    def has_vertical_gradient(self) -> bool:
+        """Whether a line along the local vertical is held taut by this field (an equilibrium exists)."""
+
+
+class HillFrame(AbstractField):
+    """Relative motion about a circular orbit of mean motion `mean_motion` [rad/s] (Hill/Clohessy–Wiltshire):
+
+    ẍ = 2ω ż + a_x,  ÿ = −ω² y + a_y,  z̈ = −2ω ẋ + 3ω² z + a_z.
+    """
+
+    mean_motion: Scalar = eqx.field(converter=jnp.asarray)
+
+    def __check_init__(self):
+        check_positive("field.mean_motion", self.mean_motion)
+
+    @classmethod
+    def from_altitude(cls, altitude: float, *, mu: float = EARTH_MU, radius: float = EARTH_RADIUS) -> "HillFrame":
+        """Circular orbit at `altitude` [m] above a spherical Earth: ω = √(μ/a³)."""
+        check_positive("field.altitude", altitude)
+        return cls(math.sqrt(mu / (radius + altitude) ** 3))
+
+    def acceleration(self, r, v):
+        w = self.mean_motion
+        return jnp.stack(
+            [2 * w * v[..., 2], -(w**2) * r[..., 1], -2 * w * v[..., 0] + 3 * w**2 * r[..., 2]], axis=-1
+        )
+
+    def potential(self, r):
+        w2 = self.mean_motion**2
+        return -1.5 * w2 * r[..., 2] ** 2 + 0.5 * w2 * r[..., 1] ** 2
+
+    def time_scale(self, length):
+        return 1.0 / self.mean_motion
+
+    @property
+    def has_vertical_gradient(self):
+        return True
+
+
+class UniformGravity(AbstractField):
+    """Uniform gravity of magnitude `g` [m/s²] along +z (z points down, as in the orbit frame)."""
+
+    g: Scalar = eqx.field(converter=jnp.asarray, default=9.80665)
+
+    def __check_init__(self):
+        check_positive("field.g", self.g)
+
+    def acceleration(self, r, v):
+        return jnp.zeros_like(r).at[..., 2].set(self.g)
+
+    def potential(self, r):
+        return -self.g * r[..., 2]
+
+    def time_scale(self, length):
+        return jnp.sqrt(length / self.g)
+
+    @property
+    def has_vertical_gradient(self):
+        return True
+
+
+class FreeSpace(AbstractField):
+    """No external force at all."""
+
+    def acceleration(self, r, v):
+        return jnp.zeros_like(r)
+
+    def potential(self, r):
+        return jnp.zeros(r.shape[:-1])
+
+    def time_scale(self, length):
+        return None
+
+    @property
+    def has_vertical_gradient(self):
+        return False

@@ -1,0 +1,43 @@
+"""The bead (lumped-mass) model of seed §2.1 for a tether of fixed length."""
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ._chain import AbstractChain
+
+
+class Bead(AbstractChain):
+    """n equal segments of natural length ℓ = L/n; bead masses as in seed §2.1: ρℓ/2 + M at the end body,
+    ρℓ at interior beads, ρℓ/2 + M_platform at a free platform (a fixed platform absorbs its half segment).
+
+    **Arguments:**
+
+    - `n_segments`: number of segments, ≥ 1 (static: a new value compiles anew).
+    """
+
+    n_segments: int = eqx.field(static=True)
+
+    def __check_init__(self):
+        n = self.n_segments
+        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+            raise ValueError(f"bead model: n_segments must be an integer ≥ 1; got {n!r}")
+
+    @property
+    def spec(self):
+        return f"bead:{self.n_segments}"
+
+    def node_masses(self, scene):
+        ell = scene.tether.length / self.n_segments
+        half = 0.5 * scene.tether.density * ell
+        interior = jnp.full(self.n_segments - 1, 2.0 * half)
+        platform_mass = scene.platform.mass if not scene.platform.fixed else jnp.inf
+        return jnp.concatenate([(scene.end_body.mass + half)[None], interior, (platform_mass + half)[None]])
+
+    def check_scene(self, scene):
+        super().check_scene(scene)
+        if self.n_segments > 1 and float(scene.tether.density) <= 0:
+            raise ValueError(
+                f"tether.density must be > 0 for the bead model with {self.n_segments} segments (its interior "
+                "beads would "
+                "be massless); use the dumbbell model for a massless tether"
+            )

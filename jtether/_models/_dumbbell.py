@@ -1,0 +1,127 @@
+"""The dumbbell (massless link) models: the seed's model 1, the cheapest, for scenes that only need libration.
+The tether's mass is neglected; only the end body moves."""
+
+import jax.numpy as jnp
+
+from .._scene import Equilibrium, ExplicitNodes, StraightLine
+from ._base import AbstractTetherModel, Nodes, scales
+from ._chain import AbstractChain, direction
+
+
+class ElasticDumbbell(AbstractChain):
+    """A massless elastic link (the scene's tension law) from the platform to the end body."""
+
+    @property
+    def n_segments(self):
+        return 1
+
+    @property
+    def spec(self):
+        return "dumbbell:elastic"
+
+    def node_masses(self, scene):
+        platform_mass = scene.platform.mass if not scene.platform.fixed else jnp.inf
+        return jnp.stack([scene.end_body.mass, platform_mass])
+
+
+class RigidDumbbell(AbstractTetherModel):
+    """A rigid massless link of the scene's length L from a fixed platform to the end body.
+
+    State (scaled): `(θ, φ, θ̇T, φ̇T)` with T the field's slow time. The end body is r = L e(θ, φ), and its
+    equations are the projections of m r̈ = m f(r, ṙ) − T e on ∂e/∂θ and ∂e/∂φ (f the field's acceleration):
+
+        cos φ θ̈ − 2 sin φ θ̇ φ̇ = f·ê_θ / L,     φ̈ + sin φ cos φ θ̇² = f·ê_φ / L,
+        T/m = f·e + L(φ̇² + cos²φ θ̇²).
+
+    In the Hill frame these are REFERENCES §3 with L' = 0 (checked in the tests). Singular at φ = ±90°.
+    """
+
+    @property
+    def spec(self):
+        return "dumbbell"
+
+    @property
+    def capacity(self):
+        return 2
+
+    def check_scene(self, scene):
+        if not scene.platform.fixed:
+            raise ValueError("the rigid dumbbell needs platform.kind = 'fixed'; use 'dumbbell:elastic' or 'bead:N'")
+        ic = scene.initial
+        if isinstance(ic, ExplicitNodes):
+            if ic.positions.shape[0] != 2:
+                raise ValueError(f"initial.positions has {ic.positions.shape[0]} rows; the dumbbell has 2 nodes")
+            r = jnp.asarray(ic.positions[0])
+            radius = float(jnp.linalg.norm(r))
+            if abs(radius - float(scene.tether.length)) > 1e-9 * float(scene.tether.length):
+                raise ValueError(f"the rigid dumbbell's end body must start at distance tether.length = "
+                                 f"{float(scene.tether.length)} m from the platform; got {radius} m")
+        if isinstance(ic, StraightLine) and float(ic.strain) != 0.0:
+            raise ValueError("the rigid dumbbell cannot stretch: initial.strain must be 0")
+
+    def initial_state(self, scene):
+        _, time = scales(scene)
+        ic = scene.initial
+        length = scene.tether.length
+        if isinstance(ic, Equilibrium):
+            return ic.theta, ic.phi, ic.theta_rate * time, ic.phi_rate * time
+        if isinstance(ic, StraightLine):
+            r, v = length * ic.direction, ic.velocity
+        else:
+            r, v = ic.positions[0], ic.velocities[0]
+        e = r / length
+        phi = jnp.arcsin(e[1])
+        theta = jnp.arctan2(e[0], e[2])
+        _, de_dtheta, de_dphi = direction(theta, phi)
+        # v = L(θ̇ ∂e/∂θ + φ̇ ∂e/∂φ) with |∂e/∂θ| = cos φ, |∂e/∂φ| = 1, orthogonal; the radial part is dropped.
+        theta_rate = jnp.dot(v, de_dtheta) / (length * jnp.cos(phi) ** 2)
+        phi_rate = jnp.dot(v, de_dphi) / length
+        return theta, phi, theta_rate * time, phi_rate * time
+
+    def _kinematics(self, y, scene):
+        _, time = scales(scene)
+        theta, phi = y[0], y[1]
+        theta_rate, phi_rate = y[2] / time, y[3] / time
+        e, de_dtheta, de_dphi = direction(theta, phi)
+        length = scene.tether.length
+        r = length * e
+        v = length * (theta_rate * de_dtheta + phi_rate * de_dphi)
+        f = scene.field.acceleration(r[None], v[None])[0]
+        return theta, phi, theta_rate, phi_rate, e, de_dtheta, de_dphi, r, v, f
+
+    def vector_field(self, t, y, scene):
+        _, time = scales(scene)
+        theta, phi, theta_rate, phi_rate, e, de_dtheta, de_dphi, r, v, f = self._kinematics(y, scene)
+        length = scene.tether.length
+        cos_phi, sin_phi = jnp.cos(phi), jnp.sin(phi)
+        # ∂e/∂θ = cos φ ê_θ, so f·ê_θ = f·∂e/∂θ / cos φ.
+        theta_acc = (jnp.dot(f, de_dtheta) / (length * cos_phi) + 2 * sin_phi * theta_rate * phi_rate) / cos_phi
+        phi_acc = jnp.dot(f, de_dphi) / length - sin_phi * cos_phi * theta_rate**2
+        return y[2] / time, y[3] / time, theta_acc * time, phi_acc * time
+
+    def _tension(self, y, scene):
+        theta, phi, theta_rate, phi_rate, e, *_, f = self._kinematics(y, scene)
+        length = scene.tether.length
+        return scene.end_body.mass * (jnp.dot(f, e) + length * (phi_rate**2 + jnp.cos(phi) ** 2 * theta_rate**2))
+
+    def observe(self, t, y, scene):
+        *_, r, v, _ = self._kinematics(y, scene)
+        zero = jnp.zeros((1, 3))
+        return Nodes(
+            jnp.concatenate([r[None], zero]),
+            jnp.concatenate([v[None], zero]),
+            jnp.ones(2, bool),
+            self._tension(y, scene)[None],
+        )
+
+    def energy(self, t, y, scene):
+        *_, r, v, _ = self._kinematics(y, scene)
+        mass = scene.end_body.mass
+        return mass * (0.5 * jnp.sum(v**2) + scene.field.potential(r[None])[0])
+
+    def dissipated(self, t, y, scene):
+        return jnp.asarray(0.0)
+
+    def max_frequency(self, scene):
+        _, time = scales(scene)
+        return float(2.0 / time)

@@ -1,0 +1,136 @@
+"""A scene: what is simulated (field, tether, platform, end body, initial condition), never how."""
+
+import abc
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from ._custom_types import Array, Float, Scalar
+from ._fields import AbstractField, HillFrame
+from ._laws import AbstractTensionLaw
+from ._validation import check_nonnegative, check_positive, check_real, is_concrete
+
+
+class Tether(eqx.Module):
+    """A uniform elastic tether.
+
+    **Arguments:**
+
+    - `length`: unstretched deployed length L [m], > 0.
+    - `density`: linear density ρ [kg/m], ≥ 0 (0: a massless tether).
+    - `EA`: axial stiffness [N], > 0.
+    - `law`: the tension law (`Hooke`, `KelvinVoigt`, `Dashpot`, `Smoothed`).
+    """
+
+    length: Scalar = eqx.field(converter=jnp.asarray)
+    density: Scalar = eqx.field(converter=jnp.asarray)
+    EA: Scalar = eqx.field(converter=jnp.asarray)
+    law: AbstractTensionLaw
+
+    def __check_init__(self):
+        check_positive("tether.length", self.length)
+        check_nonnegative("tether.density", self.density)
+        check_positive("tether.EA", self.EA)
+        if not isinstance(self.law, AbstractTensionLaw):
+            raise ValueError(f"tether.law must be a tension law; got {self.law!r}")
+
+
+class Platform(eqx.Module):
+    """The platform (deployer) satellite: fixed at the origin (the seed's heavy-platform assumption) or a free
+    point mass of `mass` [kg]."""
+
+    fixed: bool = eqx.field(static=True, default=True)
+    mass: Scalar = eqx.field(converter=jnp.asarray, default=jnp.inf)
+
+    def __check_init__(self):
+        if not self.fixed:
+            check_positive("platform.mass", self.mass)
+
+
+class EndBody(eqx.Module):
+    """The end body (capture robot, sub-satellite): a point mass of `mass` [kg], > 0."""
+
+    mass: Scalar = eqx.field(converter=jnp.asarray)
+
+    def __check_init__(self):
+        check_positive("end_body.mass", self.mass)
+
+
+class AbstractInitialCondition(eqx.Module):
+    """How the nodes start."""
+
+
+class Equilibrium(AbstractInitialCondition):
+    """Static equilibrium along the local vertical, solved for the discretised model itself, then rotated rigidly
+    about the origin by the in-plane angle `theta` [rad] (from nadir toward +x) and the out-of-plane angle `phi`
+    [rad] (toward +y), with libration rates `theta_rate`, `phi_rate` [rad/s] in the rotating frame."""
+
+    theta: Scalar = eqx.field(converter=jnp.asarray, default=0.0)
+    phi: Scalar = eqx.field(converter=jnp.asarray, default=0.0)
+    theta_rate: Scalar = eqx.field(converter=jnp.asarray, default=0.0)
+    phi_rate: Scalar = eqx.field(converter=jnp.asarray, default=0.0)
+
+    def __check_init__(self):
+        check_real("initial.theta", self.theta, low=-np.pi, high=np.pi)
+        check_real("initial.phi", self.phi, low=-np.pi / 2, high=np.pi / 2, low_open=True, high_open=True)
+        check_real("initial.theta_rate", self.theta_rate)
+        check_real("initial.phi_rate", self.phi_rate)
+
+
+class StraightLine(AbstractInitialCondition):
+    """A straight line from the platform along unit vector `direction`, uniformly strained by `strain`, every node
+    moving with `velocity` [m/s]."""
+
+    direction: Float[Array, "3"] = eqx.field(converter=jnp.asarray)
+    strain: Scalar = eqx.field(converter=jnp.asarray, default=0.0)
+    velocity: Float[Array, "3"] = eqx.field(converter=jnp.asarray, default=(0.0, 0.0, 0.0))
+
+    def __check_init__(self):
+        if self.direction.shape != (3,) or self.velocity.shape != (3,):
+            raise ValueError("initial.direction and initial.velocity must be 3-vectors")
+        check_real("initial.direction", self.direction)
+        check_real("initial.velocity", self.velocity)
+        check_real("initial.strain", self.strain, low=-1.0, low_open=True)
+        if is_concrete(self.direction) and not np.isclose(np.linalg.norm(np.asarray(self.direction)), 1.0):
+            raise ValueError(f"initial.direction must be a unit vector; got {np.asarray(self.direction)}")
+
+
+class ExplicitNodes(AbstractInitialCondition):
+    """Explicit node positions [m] and velocities [m/s], ordered from the end body (row 0) to the platform (last
+    row). The model must have as many nodes as rows."""
+
+    positions: Float[Array, "nodes 3"] = eqx.field(converter=jnp.asarray)
+    velocities: Float[Array, "nodes 3"] = eqx.field(converter=jnp.asarray)
+
+    def __check_init__(self):
+        if self.positions.ndim != 2 or self.positions.shape[1] != 3 or self.positions.shape[0] < 2:
+            raise ValueError(f"initial.positions must have shape (nodes ≥ 2, 3); got {self.positions.shape}")
+        if self.velocities.shape != self.positions.shape:
+            raise ValueError(
+                f"initial.velocities must have the shape of initial.positions {self.positions.shape}; "
+                f"got {self.velocities.shape}"
+            )
+        check_real("initial.positions", self.positions)
+        check_real("initial.velocities", self.velocities)
+
+
+class Scene(eqx.Module):
+    """Everything that defines the physical problem. All numbers are arrays, so a scene can be differentiated,
+    vmapped over, and passed to compiled functions without recompiling."""
+
+    field: AbstractField
+    tether: Tether
+    end_body: EndBody
+    platform: Platform = Platform()
+    initial: AbstractInitialCondition = Equilibrium()
+
+    def __check_init__(self):
+        if isinstance(self.initial, Equilibrium) and not self.field.has_vertical_gradient:
+            raise ValueError(
+                "initial.kind = 'equilibrium' needs a field that holds the line taut along the vertical "
+                f"(hill or uniform_gravity); the field is {type(self.field).__name__}: use 'straight' or 'nodes'"
+            )
+        if isinstance(self.initial, Equilibrium) and not self.platform.fixed and not isinstance(self.field, HillFrame):
+            raise ValueError("an equilibrium with a free platform exists only in the Hill frame")
+

@@ -1,0 +1,295 @@
+"""The TOML scene format: reading, validating and writing scene files (documented in docs/scenes.md)."""
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._fields import FreeSpace, HillFrame, UniformGravity
+from ._laws import Dashpot, Hooke, KelvinVoigt, Smoothed
+from ._scene import EndBody, Equilibrium, ExplicitNodes, Platform, Scene, StraightLine, Tether
+
+_NUMBER = (int, float)
+
+# section -> kind -> (required keys, optional keys); a section without kinds uses the kind None.
+_SCHEMA: dict[str, dict[str | None, tuple[set[str], set[str]]]] = {
+    "field": {
+        "hill": (set(), {"mean_motion", "altitude"}),
+        "uniform_gravity": (set(), {"g"}),
+        "free_space": (set(), set()),
+    },
+    "tether": {None: ({"length", "density", "EA"}, {"law", "alpha", "eps0", "T0"})},
+    "platform": {"fixed": (set(), set()), "free": ({"mass"}, set())},
+    "end_body": {None: ({"mass"}, set())},
+    "initial": {
+        "equilibrium": (set(), {"theta_deg", "phi_deg", "theta_rate", "phi_rate"}),
+        "straight": ({"direction"}, {"strain", "velocity"}),
+        "nodes": ({"positions", "velocities"}, set()),
+    },
+    "run": {None: (set(), {"t1", "orbits", "n_saves", "model", "solver", "rtol", "atol", "max_steps"})},
+}
+_REQUIRED_SECTIONS = {"field", "tether", "end_body"}
+_TOP_LEVEL = {"name", "description"}
+_LAWS = {"hooke": Hooke, "kelvin_voigt": KelvinVoigt, "dashpot": Dashpot, "smoothed": Smoothed}
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSettings:
+    """How to run a scene, as a scene file's optional `[run]` section gives it (the CLI overrides each)."""
+
+    t1: float | None = None
+    n_saves: int = 401
+    model: str = "bead:10"
+    solver: str = "auto"
+    rtol: float = 1e-8
+    atol: float = 1e-8
+    max_steps: int = 1_000_000
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneFile:
+    """A parsed scene file: the scene, the run settings, and the text it came from."""
+
+    scene: Scene
+    run: RunSettings
+    text: str
+    name: str = ""
+
+
+def _number(key, value, *, low=None, low_open=False, high=None, integer=False):
+    if isinstance(value, bool) or not isinstance(value, _NUMBER) or (integer and not isinstance(value, int)):
+        kind = "an integer" if integer else "a number"
+        raise ValueError(f"{key} must be {kind}; got {value!r}")
+    value = float(value) if not integer else int(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{key} must be finite; got {value!r}")
+    if low is not None and (value <= low if low_open else value < low):
+        raise ValueError(f"{key} must be {'>' if low_open else '≥'} {low:g}; got {value!r}")
+    if high is not None and value > high:
+        raise ValueError(f"{key} must be ≤ {high:g}; got {value!r}")
+    return value
+
+
+def _vector(key, value, shape):
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{key} must be an array of numbers of shape {shape}; got {value!r}") from None
+    if arr.ndim != len(shape) or any(s is not None and a != s for a, s in zip(arr.shape, shape)):
+        raise ValueError(f"{key} must have shape {shape}; got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{key} must be finite")
+    return arr
+
+
+def _check_section(data: dict, section: str) -> tuple[str | None, dict]:
+    table = data.get(section, {})
+    if not isinstance(table, dict):
+        raise ValueError(f"[{section}] must be a table")
+    kinds = _SCHEMA[section]
+    if None in kinds:
+        kind = None
+        if "kind" in table:
+            raise ValueError(f"unknown key '{section}.kind': [{section}] has no kinds")
+    else:
+        default = {"platform": "fixed", "initial": "equilibrium"}.get(section)
+        kind = table.get("kind", default)
+        if kind is None:
+            raise ValueError(f"missing required key '{section}.kind' (one of {sorted(kinds)})")
+        if kind not in kinds:
+            raise ValueError(f"{section}.kind must be one of {sorted(kinds)}; got {kind!r}")
+    required, optional = kinds[kind]
+    allowed = required | optional | ({"kind"} if kind is not None else set())
+    for key in table:
+        if key not in allowed:
+            raise ValueError(
+                f"unknown key '{section}.{key}'" + (f" for kind {kind!r}" if kind else "") + f"; accepted keys: "
+                f"{sorted(allowed)}"
+            )
+    for key in sorted(required):
+        if key not in table:
+            raise ValueError(f"missing required key '{section}.{key}'")
+    return kind, table
+
+
+def _parse_field(table, kind):
+    if kind == "hill":
+        if ("mean_motion" in table) == ("altitude" in table):
+            raise ValueError("[field] of kind 'hill' needs exactly one of 'field.mean_motion' [rad/s] or "
+                             "'field.altitude' [m]")
+        if "mean_motion" in table:
+            return HillFrame(_number("field.mean_motion", table["mean_motion"], low=0.0, low_open=True))
+        return HillFrame.from_altitude(_number("field.altitude", table["altitude"], low=0.0, low_open=True))
+    if kind == "uniform_gravity":
+        return UniformGravity(_number("field.g", table.get("g", 9.80665), low=0.0, low_open=True))
+    return FreeSpace()
+
+
+def _parse_law(table):
+    name = table.get("law", "hooke")
+    if name not in _LAWS:
+        raise ValueError(f"tether.law must be one of {sorted(_LAWS)}; got {name!r}")
+    extra = {"hooke": set(), "kelvin_voigt": {"alpha"}, "dashpot": {"alpha"}, "smoothed": {"alpha", "eps0", "T0"}}
+    for key in ("alpha", "eps0", "T0"):
+        if key in table and key not in extra[name]:
+            raise ValueError(f"tether.{key} does not apply to law {name!r}; it takes {sorted(extra[name]) or 'none'}")
+    if name == "hooke":
+        return Hooke()
+    alpha = _number("tether.alpha", table.get("alpha", 0.0), low=0.0)
+    if name == "kelvin_voigt":
+        return KelvinVoigt(alpha)
+    if name == "dashpot":
+        return Dashpot(alpha)
+    if "T0" not in table:
+        raise ValueError("missing required key 'tether.T0' [N] for law 'smoothed'")
+    return Smoothed(alpha, _number("tether.eps0", table.get("eps0", 0.0), low=-0.5, high=0.5),
+                    _number("tether.T0", table["T0"], low=0.0, low_open=True))
+
+
+def _parse_initial(table, kind):
+    if kind == "equilibrium":
+        theta = _number("initial.theta_deg", table.get("theta_deg", 0.0), low=-180.0, high=180.0)
+        phi = _number("initial.phi_deg", table.get("phi_deg", 0.0), low=-89.999, high=89.999)
+        return Equilibrium(math.radians(theta), math.radians(phi),
+                           _number("initial.theta_rate", table.get("theta_rate", 0.0)),
+                           _number("initial.phi_rate", table.get("phi_rate", 0.0)))
+    if kind == "straight":
+        direction = _vector("initial.direction", table["direction"], (3,))
+        norm = np.linalg.norm(direction)
+        if norm == 0:
+            raise ValueError("initial.direction must be a non-zero 3-vector")
+        return StraightLine(direction / norm, _number("initial.strain", table.get("strain", 0.0), low=-1.0,
+                                                      low_open=True),
+                            _vector("initial.velocity", table.get("velocity", [0.0, 0.0, 0.0]), (3,)))
+    positions = _vector("initial.positions", table["positions"], (None, 3))
+    velocities = _vector("initial.velocities", table["velocities"], (None, 3))
+    return ExplicitNodes(positions, velocities)
+
+
+def _parse_run(table, field) -> RunSettings:
+    if "t1" in table and "orbits" in table:
+        raise ValueError("give at most one of 'run.t1' [s] and 'run.orbits'")
+    t1 = None
+    if "t1" in table:
+        t1 = _number("run.t1", table["t1"], low=0.0, low_open=True)
+    if "orbits" in table:
+        if not isinstance(field, HillFrame):
+            raise ValueError("'run.orbits' needs a field of kind 'hill'; give 'run.t1' [s] instead")
+        t1 = _number("run.orbits", table["orbits"], low=0.0, low_open=True) * 2 * math.pi / float(field.mean_motion)
+    kwargs: dict[str, Any] = {"t1": t1}
+    if "n_saves" in table:
+        kwargs["n_saves"] = _number("run.n_saves", table["n_saves"], low=2, integer=True)
+    for key in ("model", "solver"):
+        if key in table:
+            if not isinstance(table[key], str):
+                raise ValueError(f"run.{key} must be a string; got {table[key]!r}")
+            kwargs[key] = table[key]
+    for key in ("rtol", "atol"):
+        if key in table:
+            kwargs[key] = _number(f"run.{key}", table[key], low=0.0, low_open=True, high=1.0)
+    if "max_steps" in table:
+        kwargs["max_steps"] = _number("run.max_steps", table["max_steps"], low=1, integer=True)
+    return RunSettings(**kwargs)
+
+
+def parse_scene(text: str) -> SceneFile:
+    """Parse and validate the text of a TOML scene file (see docs/scenes.md)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"scene file is not valid TOML: {e}") from None
+    for key in data:
+        if key not in _SCHEMA and key not in _TOP_LEVEL:
+            raise ValueError(f"unknown key '{key}' at the top of the scene file; accepted: "
+                             f"{sorted(set(_SCHEMA) | _TOP_LEVEL)}")
+    for section in sorted(_REQUIRED_SECTIONS):
+        if section not in data:
+            raise ValueError(f"missing required section [{section}]")
+    field_kind, field_table = _check_section(data, "field")
+    field = _parse_field(field_table, field_kind)
+    _, tether_table = _check_section(data, "tether")
+    tether = Tether(
+        _number("tether.length", tether_table["length"], low=0.0, low_open=True),
+        _number("tether.density", tether_table["density"], low=0.0),
+        _number("tether.EA", tether_table["EA"], low=0.0, low_open=True),
+        _parse_law(tether_table),
+    )
+    platform_kind, platform_table = _check_section(data, "platform")
+    platform = (
+        Platform()
+        if platform_kind == "fixed"
+        else Platform(False, _number("platform.mass", platform_table["mass"], low=0.0, low_open=True))
+    )
+    _, end_table = _check_section(data, "end_body")
+    end_body = EndBody(_number("end_body.mass", end_table["mass"], low=0.0, low_open=True))
+    initial_kind, initial_table = _check_section(data, "initial")
+    initial = _parse_initial(initial_table, initial_kind)
+    _, run_table = _check_section(data, "run")
+    scene = Scene(field, tether, end_body, platform, initial)
+    name = data.get("name", "")
+    if not isinstance(name, str):
+        raise ValueError("name must be a string")
+    return SceneFile(scene, _parse_run(run_table, field), text, name)
+
+
+def load_scene(path: str | Path) -> SceneFile:
+    """Read and validate a TOML scene file."""
+    return parse_scene(Path(path).read_text())
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    arr = np.asarray(value)
+    if arr.ndim == 0:
+        return repr(float(arr))
+    return "[" + ", ".join(_toml_value(v) for v in arr) + "]"
+
+
+def dump_scene(scene: Scene, run: RunSettings | None = None, name: str = "") -> str:
+    """Write `scene` (and optional run settings) as TOML text that `parse_scene` reads back to the same scene."""
+    f = lambda x: float(np.asarray(x))  # noqa: E731
+    sections: dict[str, dict[str, Any]] = {}
+    field = scene.field
+    if isinstance(field, HillFrame):
+        sections["field"] = {"kind": "hill", "mean_motion": f(field.mean_motion)}
+    elif isinstance(field, UniformGravity):
+        sections["field"] = {"kind": "uniform_gravity", "g": f(field.g)}
+    else:
+        sections["field"] = {"kind": "free_space"}
+    tether, law = scene.tether, scene.tether.law
+    law_name = {Hooke: "hooke", KelvinVoigt: "kelvin_voigt", Dashpot: "dashpot", Smoothed: "smoothed"}[type(law)]
+    sections["tether"] = {"length": f(tether.length), "density": f(tether.density), "EA": f(tether.EA),
+                          "law": law_name}
+    if law_name != "hooke":
+        sections["tether"]["alpha"] = f(law.alpha)
+    if law_name == "smoothed":
+        sections["tether"].update(eps0=f(law.eps0), T0=f(law.T0))
+    sections["platform"] = {"kind": "fixed"} if scene.platform.fixed else {"kind": "free",
+                                                                          "mass": f(scene.platform.mass)}
+    sections["end_body"] = {"mass": f(scene.end_body.mass)}
+    ic = scene.initial
+    if isinstance(ic, Equilibrium):
+        sections["initial"] = {"kind": "equilibrium", "theta_deg": math.degrees(f(ic.theta)),
+                               "phi_deg": math.degrees(f(ic.phi)), "theta_rate": f(ic.theta_rate),
+                               "phi_rate": f(ic.phi_rate)}
+    elif isinstance(ic, StraightLine):
+        sections["initial"] = {"kind": "straight", "direction": np.asarray(ic.direction),
+                               "strain": f(ic.strain), "velocity": np.asarray(ic.velocity)}
+    else:
+        sections["initial"] = {"kind": "nodes", "positions": np.asarray(ic.positions),
+                               "velocities": np.asarray(ic.velocities)}
+    if run is not None:
+        sections["run"] = {k: v for k, v in dataclasses.asdict(run).items() if v is not None}
+    lines = [f"name = {_toml_value(name)}"] if name else []
+    for section, table in sections.items():
+        lines.append(f"\n[{section}]")
+        lines.extend(f"{key} = {_toml_value(value)}" for key, value in table.items())
+    return "\n".join(lines).lstrip() + "\n"

@@ -1,0 +1,102 @@
+"""The result of a run: node histories and diagnostics, with everything needed to reproduce it."""
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from ._custom_types import Array, Bool, Float
+
+
+class Trajectory(eqx.Module):
+    """A simulated run, saved at times `t`.
+
+    - `positions`, `velocities`: nodes [m], [m/s], shape (times, capacity, 3), row 0 the end body, the last active
+      row the platform.
+    - `active`: (times, capacity) which rows hold nodes.
+    - `tensions`: (times, capacity − 1) segment tensions [N].
+    - `tension_platform`: tension [N] of the segment at the platform (deployer).
+    - `length`: unstretched deployed length [m].
+    - `energy`: Jacobi energy [J] (REFERENCES §2); `dissipated`: energy [J] lost to tether damping since t0, so
+      `energy + dissipated` is conserved.
+    - `stats`: solver statistics (steps, compile and run times); `settings`: the model, solver and tolerances;
+      `scene_toml`: the scene as a TOML scene file.
+    """
+
+    t: Float[Array, " times"]
+    positions: Float[Array, "times cap 3"]
+    velocities: Float[Array, "times cap 3"]
+    active: Bool[Array, "times cap"]
+    tensions: Float[Array, "times cap-1"]
+    tension_platform: Float[Array, " times"]
+    length: Float[Array, " times"]
+    energy: Float[Array, " times"]
+    dissipated: Float[Array, " times"]
+    stats: dict[str, Any] = eqx.field(static=True, default_factory=dict)
+    settings: dict[str, Any] = eqx.field(static=True, default_factory=dict)
+    scene_toml: str = eqx.field(static=True, default="")
+
+    @property
+    def platform_index(self) -> Array:
+        """Row of the platform node at each time (the last active row)."""
+        return jnp.sum(self.active, axis=-1) - 1
+
+    @property
+    def end_position(self) -> Float[Array, "times 3"]:
+        return self.positions[:, 0]
+
+    @property
+    def end_velocity(self) -> Float[Array, "times 3"]:
+        return self.velocities[:, 0]
+
+    @property
+    def relative_end(self) -> Float[Array, "times 3"]:
+        """End body position relative to the platform [m]."""
+        platform = jnp.take_along_axis(self.positions, self.platform_index[:, None, None], axis=1)[:, 0]
+        return self.end_position - platform
+
+    @property
+    def theta(self) -> Float[Array, " times"]:
+        """In-plane libration angle [rad] of the end body about the platform, from nadir toward +x."""
+        d = self.relative_end
+        return jnp.arctan2(d[:, 0], d[:, 2])
+
+    @property
+    def phi(self) -> Float[Array, " times"]:
+        """Out-of-plane libration angle [rad], toward +y."""
+        d = self.relative_end
+        return jnp.arcsin(d[:, 1] / jnp.linalg.norm(d, axis=-1))
+
+    _ARRAYS = ("t", "positions", "velocities", "active", "tensions", "tension_platform", "length", "energy",
+               "dissipated")
+
+    def save(self, path: str | Path) -> None:
+        """Write the run to `path` (.npz) atomically: arrays under their names plus `nodes` (= positions),
+        `end_position`, `theta`, `phi`, and the scene, settings and stats as text."""
+        path = Path(path)
+        arrays = {name: np.asarray(getattr(self, name)) for name in self._ARRAYS}
+        arrays.update(nodes=arrays["positions"], end_position=np.asarray(self.end_position),
+                      theta=np.asarray(self.theta), phi=np.asarray(self.phi),
+                      scene_toml=np.asarray(self.scene_toml), settings_json=np.asarray(json.dumps(self.settings)),
+                      stats_json=np.asarray(json.dumps(self.stats)))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            os.unlink(tmp)
+            raise
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Trajectory":
+        with np.load(path) as data:
+            arrays = {name: jnp.asarray(data[name]) for name in cls._ARRAYS}
+            return cls(**arrays, stats=json.loads(str(data["stats_json"])),
+                       settings=json.loads(str(data["settings_json"])), scene_toml=str(data["scene_toml"]))
