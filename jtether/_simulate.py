@@ -197,9 +197,9 @@ def simulate(
     else:
         out, compile_seconds, run_seconds = _compiled_call(_solve, args + (False,))
         timing = dict(compile_seconds=compile_seconds, run_seconds=run_seconds)
-    stats = dict(out["stats"])
+    stats = {}  # under tracing the counts are tracers: they are reported only for concrete runs
     if concrete:
-        stats = {k: int(v) for k, v in stats.items()}
+        stats = {k: int(v) for k, v in out["stats"].items()}
         stats.update(timing, result=dfx.RESULTS[out["result"]] or "successful")
         failed = out["result"] != dfx.RESULTS.successful
         if throw and (bool(failed) or not bool(out["finite"])):
