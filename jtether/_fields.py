@@ -1,6 +1,6 @@
 """The force fields a tethered system lives in, written in the project frame.
 
-Frame (seed Eq. 2.1, with the sign of the y-row corrected): origin at the platform's centre of mass on a
+Frame (seed Eq. 2.1; Eq. 2.2 prints the sign of its y-row wrong): origin at the platform's centre of mass on a
 circular reference orbit, x along-track, z toward the Earth's centre (nadir), y = z × x.
 """
 

@@ -37,15 +37,6 @@ class AbstractTensionLaw(eqx.Module):
     def damped(self) -> bool:
         """Whether the law dissipates energy (False: a conservative law)."""
 
-    @property
-    @abc.abstractmethod
-    def smooth(self) -> bool:
-        """Whether N is smooth in ε (False: a switch at slack, which stiff solvers dislike)."""
-
-    @property
-    def damping_time(self) -> Scalar:
-        """α [s] in N_damping = EA α ε̇; zero for an undamped law."""
-        return jnp.asarray(0.0)
 
 
 def _taut(strain):
@@ -53,7 +44,7 @@ def _taut(strain):
 
 
 class Hooke(AbstractTensionLaw):
-    """Tension-only Hooke law N = EA·max(ε, 0) (seed §2.1, Eq. 2.3)."""
+    """Tension-only Hooke law N = EA·max(ε, 0) (seed §2.1: its Eq. 2.3 is cited but not printed)."""
 
     def tension(self, strain, strain_rate, EA):
         return EA * _taut(strain)
@@ -68,7 +59,6 @@ class Hooke(AbstractTensionLaw):
         return tension / EA
 
     damped = property(lambda self: False)
-    smooth = property(lambda self: False)
 
 
 class KelvinVoigt(AbstractTensionLaw):
@@ -95,8 +85,6 @@ class KelvinVoigt(AbstractTensionLaw):
         return tension / EA
 
     damped = property(lambda self: True)
-    smooth = property(lambda self: False)
-    damping_time = property(lambda self: self.alpha)
 
 
 class Dashpot(AbstractTensionLaw):
@@ -121,8 +109,6 @@ class Dashpot(AbstractTensionLaw):
         return tension / EA
 
     damped = property(lambda self: True)
-    smooth = property(lambda self: False)
-    damping_time = property(lambda self: self.alpha)
 
 
 class Smoothed(AbstractTensionLaw):
@@ -170,5 +156,3 @@ class Smoothed(AbstractTensionLaw):
         return self.eps0 + n - tau**2 / n
 
     damped = property(lambda self: True)
-    smooth = property(lambda self: True)
-    damping_time = property(lambda self: self.alpha)

@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._custom_types import Array, Float, Scalar
+from ._deployers import AbstractDeployer, AbstractProfile, FixedLength
 from ._fields import AbstractField, HillFrame
 from ._laws import AbstractTensionLaw
 from ._validation import check_nonnegative, check_positive, check_real, is_concrete
@@ -124,8 +125,21 @@ class Scene(eqx.Module):
     end_body: EndBody
     platform: Platform = Platform()
     initial: AbstractInitialCondition = Equilibrium()
+    deployer: AbstractDeployer = FixedLength()
+
+    @property
+    def variable_length(self) -> bool:
+        return not isinstance(self.deployer, FixedLength)
 
     def __check_init__(self):
+        if not isinstance(self.deployer, AbstractDeployer):
+            raise ValueError(f"deployer must be a jtether deployer; got {self.deployer!r}")
+        if isinstance(self.deployer, AbstractProfile) and is_concrete((self.deployer, self.tether.length)):
+            low, _ = self.deployer.length_range(self.tether.length)
+            if low <= 0:
+                raise ValueError(f"the deployment profile reaches a length of {low:g} m; lengths must stay > 0")
+        if self.variable_length and not self.platform.fixed:
+            raise ValueError("variable-length scenes need platform.kind = 'fixed' (the deployer is at the origin)")
         if isinstance(self.initial, Equilibrium) and not self.field.has_vertical_gradient:
             raise ValueError(
                 "initial.kind = 'equilibrium' needs a field that holds the line taut along the vertical "

@@ -97,6 +97,8 @@ def _check_section(data: dict, section: str) -> tuple[str | None, dict]:
     else:
         default = {"platform": "fixed", "initial": "equilibrium"}.get(section)
         kind = table.get("kind", default)
+        if kind is not None and not isinstance(kind, str):
+            raise ValueError(f"{section}.kind must be a string, one of {sorted(k for k in kinds)}; got {kind!r}")
         if kind is None:
             raise ValueError(f"missing required key '{section}.kind' (one of {sorted(kinds)})")
         if kind not in kinds:
@@ -130,7 +132,7 @@ def _parse_field(table, kind):
 
 def _parse_law(table):
     name = table.get("law", "hooke")
-    if name not in _LAWS:
+    if not isinstance(name, str) or name not in _LAWS:
         raise ValueError(f"tether.law must be one of {sorted(_LAWS)}; got {name!r}")
     extra = {"hooke": set(), "kelvin_voigt": {"alpha"}, "dashpot": {"alpha"}, "smoothed": {"alpha", "eps0", "T0"}}
     for key in ("alpha", "eps0", "T0"):
@@ -230,8 +232,9 @@ def parse_scene(text: str) -> SceneFile:
     _, run_table = _check_section(data, "run")
     scene = Scene(field, tether, end_body, platform, initial)
     name = data.get("name", "")
-    if not isinstance(name, str):
-        raise ValueError("name must be a string")
+    for key in _TOP_LEVEL:
+        if not isinstance(data.get(key, ""), str):
+            raise ValueError(f"{key} must be a string")
     return SceneFile(scene, _parse_run(run_table, field), text, name)
 
 

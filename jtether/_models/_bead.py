@@ -7,8 +7,10 @@ from ._chain import AbstractChain
 
 
 class Bead(AbstractChain):
-    """n equal segments of natural length ℓ = L/n; bead masses as in seed §2.1: ρℓ/2 + M at the end body,
-    ρℓ at interior beads, ρℓ/2 + M_platform at a free platform (a fixed platform absorbs its half segment).
+    """n equal segments of natural length ℓ = L/n, each segment's mass split equally between its two nodes:
+    ρℓ/2 + M at the end body, ρℓ at every bead, ρℓ/2 + M_platform at a free platform (a fixed platform absorbs
+    its half segment). The seed (§2.1) instead puts the whole last segment on the bead next to the deployer,
+    ρ(ℓ/2 + η); both lumpings converge at second order, and the equal split keeps the chain symmetric.
 
     **Arguments:**
 

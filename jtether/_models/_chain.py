@@ -140,61 +140,71 @@ class AbstractChain(AbstractTetherModel):
         ell0 = float(scene.tether.length) / self.n_segments
         return float(2.0 * np.sqrt(float(scene.tether.EA) / (ell0 * masses.min())))
 
-    # -- initial conditions -------------------------------------------------------------------------------------
-
     def vertical_equilibrium(self, scene: Scene) -> jax.Array:
-        """Heights z [m] of all nodes in static equilibrium along the local vertical, for this discretisation:
-        segment k carries the field force on nodes 0..k, T_k = Σ_{i≤k} m_i a_z(z_i), and is stretched to
-        ℓ0(1 + ε(T_k)). A fixed platform sits at z = 0; a free one (Hill frame) puts the centre of mass there."""
-        masses = self.node_masses(scene)
-        ell0 = self.segment_lengths(scene)
-        length = scene.tether.length
-        tether, field = scene.tether, scene.field
-        n_seg = self.n_segments
-        fixed = scene.platform.fixed
-
-        def field_z(z):
-            r = jnp.zeros((z.shape[0], 3)).at[:, 2].set(z)
-            return field.acceleration(r, jnp.zeros_like(r))[:, 2]
-
-        def residual(zeta, _):
-            z = zeta * length
-            supported = jnp.cumsum(masses[:n_seg] * field_z(z[:n_seg]))
-            strain = tether.law.static_strain(supported, tether.EA)
-            links = (z[:-1] - z[1:] - ell0 * (1.0 + strain)) / length
-            if fixed:
-                closure = z[-1] / length
-            else:
-                closure = jnp.sum(masses * field_z(z)) / (jnp.sum(masses) * field_z(jnp.ones(1) * length)[0])
-            return jnp.concatenate([links, closure[None]])
-
-        natural = jnp.concatenate([jnp.cumsum(ell0[::-1])[::-1], jnp.zeros(1)]) / length
-        if not fixed:
-            natural = natural - jnp.sum(masses * natural) / jnp.sum(masses)
-        solver = optx.Newton(rtol=1e-13, atol=1e-13)
-        sol = optx.root_find(residual, solver, natural, max_steps=64, throw=True)
-        return sol.value * length
+        """Heights z [m] of all nodes in static equilibrium along the local vertical (see
+        `vertical_equilibrium`)."""
+        return vertical_equilibrium(scene, self.node_masses(scene), self.segment_lengths(scene))
 
     def initial_state(self, scene):
         length, time = scales(scene)
-        ic = scene.initial
-        n_nodes = self.capacity
-        if isinstance(ic, Equilibrium):
-            z = self.vertical_equilibrium(scene)
-            e, de_dtheta, de_dphi = direction(ic.theta, ic.phi)
-            r = z[:, None] * e
-            v = z[:, None] * (ic.theta_rate * de_dtheta + ic.phi_rate * de_dphi)
-        elif isinstance(ic, StraightLine):
-            ell0 = self.segment_lengths(scene)
-            s = jnp.concatenate([jnp.cumsum(ell0[::-1])[::-1], jnp.zeros(1)])
-            r = (s * (1.0 + ic.strain))[:, None] * ic.direction
-            v = jnp.broadcast_to(ic.velocity, (n_nodes, 3))
-            if scene.platform.fixed:
-                v = v.at[-1].set(0.0)
-        else:
-            r, v = ic.positions, ic.velocities
+        r, v = initial_nodes(scene, self.node_masses(scene), self.segment_lengths(scene))
         n_free = self._n_free(scene)
         state = (r[:n_free] / length, v[:n_free] * (time / length))
         if scene.tether.law.damped:
             state = state + (jnp.asarray(0.0),)
         return state
+
+
+def vertical_equilibrium(scene: Scene, masses: jax.Array, ell0: jax.Array) -> jax.Array:
+    """Heights z [m] of the nodes of a chain (node masses `masses`, natural segment lengths `ell0`, row 0 the end
+    body, the last row the platform) in static equilibrium along the local vertical, for this discretisation:
+    segment k carries the field force on nodes 0..k, T_k = Σ_{i≤k} m_i a_z(z_i), and is stretched to
+    ℓ0(1 + ε(T_k)). A fixed platform sits at z = 0; a free one (Hill frame) puts the centre of mass there.
+    Solved by Newton's method (differentiable through the implicit function theorem)."""
+    length = scene.tether.length
+    tether, field = scene.tether, scene.field
+    n_seg = ell0.shape[0]
+    fixed = scene.platform.fixed
+
+    def field_z(z):
+        r = jnp.zeros((z.shape[0], 3)).at[:, 2].set(z)
+        return field.acceleration(r, jnp.zeros_like(r))[:, 2]
+
+    def residual(zeta, _):
+        z = zeta * length
+        supported = jnp.cumsum(masses[:n_seg] * field_z(z[:n_seg]))
+        strain = tether.law.static_strain(supported, tether.EA)
+        links = (z[:-1] - z[1:] - ell0 * (1.0 + strain)) / length
+        if fixed:
+            closure = z[-1] / length
+        else:
+            closure = jnp.sum(masses * field_z(z)) / (jnp.sum(masses) * field_z(jnp.ones(1) * length)[0])
+        return jnp.concatenate([links, closure[None]])
+
+    natural = jnp.concatenate([jnp.cumsum(ell0[::-1])[::-1], jnp.zeros(1)]) / length
+    if not fixed:
+        natural = natural - jnp.sum(masses * natural) / jnp.sum(masses)
+    solver = optx.Newton(rtol=1e-13, atol=1e-13)
+    sol = optx.root_find(residual, solver, natural, max_steps=64, throw=True)
+    return sol.value * length
+
+
+def initial_nodes(scene: Scene, masses: jax.Array, ell0: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Positions [m] and velocities [m/s] of all nodes of a chain (platform last) from the scene's initial
+    condition."""
+    ic = scene.initial
+    n_nodes = ell0.shape[0] + 1
+    if isinstance(ic, Equilibrium):
+        z = vertical_equilibrium(scene, masses, ell0)
+        e, de_dtheta, de_dphi = direction(ic.theta, ic.phi)
+        r = z[:, None] * e
+        v = z[:, None] * (ic.theta_rate * de_dtheta + ic.phi_rate * de_dphi)
+    elif isinstance(ic, StraightLine):
+        s = jnp.concatenate([jnp.cumsum(ell0[::-1])[::-1], jnp.zeros(1)])
+        r = (s * (1.0 + ic.strain))[:, None] * ic.direction
+        v = jnp.broadcast_to(ic.velocity, (n_nodes, 3))
+        if scene.platform.fixed:
+            v = v.at[-1].set(0.0)
+    else:
+        r, v = ic.positions, ic.velocities
+    return r, v

@@ -1,0 +1,154 @@
+"""Deployers: how the deployed (unstretched) length L(t) of the tether changes.
+
+Prescribed profiles give L, L̇, L̈ as functions of time alone; positive rates deploy, negative rates retrieve.
+"""
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._custom_types import Array, Float, Scalar
+from ._validation import check_positive, check_real
+
+
+class AbstractDeployer(eqx.Module):
+    """Sets the deployed length of the tether."""
+
+
+class FixedLength(AbstractDeployer):
+    """Station keeping: the deployed length stays the scene's `tether.length`."""
+
+
+class AbstractProfile(AbstractDeployer):
+    """A prescribed length profile L(t) [m], starting from the scene's `tether.length` L0 at t = 0."""
+
+    @abc.abstractmethod
+    def length(self, t: Scalar, initial_length: Scalar) -> Scalar:
+        """L(t) [m]."""
+
+    @abc.abstractmethod
+    def length_range(self, initial_length: float) -> tuple[float, float]:
+        """The least and greatest length [m] the profile reaches (concrete values, for capacities)."""
+
+    def kink_times(self, initial_length: Scalar) -> Float[Array, " kinks"]:
+        """Times [s] where L̇ jumps (the solve restarts there rather than stepping across the jump)."""
+        return jnp.zeros(0)
+
+    def rates(self, t: Scalar, initial_length: Scalar) -> tuple[Scalar, Scalar, Scalar]:
+        """(L, L̇, L̈) at t, by forward-mode differentiation of `length`."""
+        fn = lambda s: self.length(s, initial_length)  # noqa: E731
+        dfn = lambda s: jax.jvp(fn, (s,), (jnp.ones_like(s),))  # noqa: E731
+        (length, rate), (_, accel) = jax.jvp(dfn, (t,), (jnp.ones_like(t),))
+        return length, rate, accel
+
+
+class UniformRate(AbstractProfile):
+    """L(t) = L0 + rate·t until `final_length` is reached, then constant.
+
+    **Arguments:** `rate` [m/s] (≠ 0; > 0 deploys, < 0 retrieves), `final_length` [m] (> 0, beyond L0 in the
+    direction of `rate`).
+    """
+
+    rate: Scalar = eqx.field(converter=jnp.asarray)
+    final_length: Scalar = eqx.field(converter=jnp.asarray)
+
+    def __check_init__(self):
+        check_real("deployment.rate", self.rate)
+        check_positive("deployment.final_length", self.final_length)
+        if float(self.rate) == 0.0:
+            raise ValueError("deployment.rate must be non-zero (m/s; > 0 deploys, < 0 retrieves)")
+
+    def _end_time(self, initial_length):
+        return (self.final_length - initial_length) / self.rate
+
+    def length(self, t, initial_length):
+        return initial_length + self.rate * jnp.clip(t, 0.0, self._end_time(initial_length))
+
+    def length_range(self, initial_length):
+        ends = (float(initial_length), float(self.final_length))
+        return min(ends), max(ends)
+
+    def kink_times(self, initial_length):
+        return jnp.atleast_1d(self._end_time(initial_length))
+
+
+class Exponential(AbstractProfile):
+    """L(t) = L0·exp(κt) until `final_length` is reached, then constant (L̇/L = κ).
+
+    **Arguments:** `kappa` [1/s] (≠ 0; > 0 deploys, < 0 retrieves), `final_length` [m] (> 0).
+    """
+
+    kappa: Scalar = eqx.field(converter=jnp.asarray)
+    final_length: Scalar = eqx.field(converter=jnp.asarray)
+
+    def __check_init__(self):
+        check_real("deployment.kappa", self.kappa)
+        check_positive("deployment.final_length", self.final_length)
+        if float(self.kappa) == 0.0:
+            raise ValueError("deployment.kappa must be non-zero (1/s; > 0 deploys, < 0 retrieves)")
+
+    def _end_time(self, initial_length):
+        return jnp.log(self.final_length / initial_length) / self.kappa
+
+    def length(self, t, initial_length):
+        return initial_length * jnp.exp(self.kappa * jnp.clip(t, 0.0, self._end_time(initial_length)))
+
+    def length_range(self, initial_length):
+        ends = (float(initial_length), float(self.final_length))
+        return min(ends), max(ends)
+
+    def kink_times(self, initial_length):
+        return jnp.atleast_1d(self._end_time(initial_length))
+
+
+def _bernstein(tau, degree):
+    k = jnp.arange(degree + 1)
+    binom = jnp.exp(jax.scipy.special.gammaln(degree + 1.0) - jax.scipy.special.gammaln(k + 1.0)
+                    - jax.scipy.special.gammaln(degree - k + 1.0))
+    return binom * tau**k * (1 - tau) ** (degree - k)
+
+
+class SmoothProfile(AbstractProfile):
+    """A smooth parametric profile from L0 to `final_length` over `duration` [s], for optimisation:
+
+    L(t) = L0 + (L1 − L0)·s(t/duration),  s(τ) = Σ_k c_k B_k(τ)  (Bernstein polynomials of degree d + 3),
+
+    with c = (0, 0, c_1 … c_d, 1, 1): L̇ = 0 at both ends, and the interior coefficients `coefficients` (in [0, 1]
+    for a monotone-looking profile; any real values are accepted) are the tunable parameters. After `duration` the
+    length stays L1.
+    """
+
+    duration: Scalar = eqx.field(converter=jnp.asarray)
+    final_length: Scalar = eqx.field(converter=jnp.asarray)
+    coefficients: Float[Array, " d"] = eqx.field(converter=jnp.asarray)
+
+    def __check_init__(self):
+        check_positive("deployment.duration", self.duration)
+        check_positive("deployment.final_length", self.final_length)
+        if self.coefficients.ndim != 1:
+            raise ValueError("deployment.coefficients must be a 1-D array")
+        check_real("deployment.coefficients", self.coefficients)
+
+    @classmethod
+    def linear_like(cls, duration, final_length, n_coefficients: int = 4) -> "SmoothProfile":
+        """Coefficients spaced evenly in [0, 1]: close to a uniform rate with smooth start and stop."""
+        d = n_coefficients + 3
+        return cls(duration, final_length, jnp.arange(2, d - 1) / d)
+
+    def shape(self, tau):
+        c = jnp.concatenate([jnp.zeros(2), self.coefficients, jnp.ones(2)])
+        return jnp.sum(c * _bernstein(jnp.clip(tau, 0.0, 1.0), c.shape[0] - 1))
+
+    def length(self, t, initial_length):
+        return initial_length + (self.final_length - initial_length) * self.shape(t / self.duration)
+
+    def length_range(self, initial_length):
+        # Sampled: a polynomial of degree ≤ ~10 has no extrema between samples 1/1000 apart worth a segment.
+        taus = jnp.linspace(0.0, 1.0, 1001)
+        grid = jax.vmap(lambda tau: self.length(tau * self.duration, initial_length))(taus)
+        return float(grid.min()), float(grid.max())
+
+    def kink_times(self, initial_length):
+        return jnp.atleast_1d(self.duration)
