@@ -5,6 +5,14 @@ import jax
 # float64 everywhere by default: strains of stiff tethers are small differences of large positions.
 jax.config.update("jax_enable_x64", True)
 
+from ._deployers import (  # noqa: E402
+    AbstractDeployer as AbstractDeployer,
+    AbstractProfile as AbstractProfile,
+    Exponential as Exponential,
+    FixedLength as FixedLength,
+    SmoothProfile as SmoothProfile,
+    UniformRate as UniformRate,
+)
 from ._fields import (  # noqa: E402
     AbstractField as AbstractField,
     FreeSpace as FreeSpace,
@@ -22,6 +30,7 @@ from ._models import (  # noqa: E402
     AbstractChain as AbstractChain,
     AbstractTetherModel as AbstractTetherModel,
     Bead as Bead,
+    DeployingBead as DeployingBead,
     ElasticDumbbell as ElasticDumbbell,
     Nodes as Nodes,
     RigidDumbbell as RigidDumbbell,

@@ -10,6 +10,7 @@ import numpy as np
 
 from ._fields import FreeSpace, HillFrame, UniformGravity
 from ._laws import Dashpot, Hooke, KelvinVoigt, Smoothed
+from ._deployers import Exponential, FixedLength, SmoothProfile, UniformRate
 from ._scene import EndBody, Equilibrium, ExplicitNodes, Platform, Scene, StraightLine, Tether
 
 _NUMBER = (int, float)
@@ -28,6 +29,12 @@ _SCHEMA: dict[str, dict[str | None, tuple[set[str], set[str]]]] = {
         "equilibrium": (set(), {"theta_deg", "phi_deg", "theta_rate", "phi_rate"}),
         "straight": ({"direction"}, {"strain", "velocity"}),
         "nodes": ({"positions", "velocities"}, set()),
+    },
+    "deployment": {
+        "fixed": (set(), set()),
+        "uniform": ({"rate", "final_length"}, set()),
+        "exponential": ({"kappa", "final_length"}, set()),
+        "profile": ({"duration", "final_length"}, {"coefficients"}),
     },
     "run": {None: (set(), {"t1", "orbits", "n_saves", "model", "solver", "rtol", "atol", "max_steps"})},
 }
@@ -95,7 +102,7 @@ def _check_section(data: dict, section: str) -> tuple[str | None, dict]:
         if "kind" in table:
             raise ValueError(f"unknown key '{section}.kind': [{section}] has no kinds")
     else:
-        default = {"platform": "fixed", "initial": "equilibrium"}.get(section)
+        default = {"platform": "fixed", "initial": "equilibrium", "deployment": "fixed"}.get(section)
         kind = table.get("kind", default)
         if kind is not None and not isinstance(kind, str):
             raise ValueError(f"{section}.kind must be a string, one of {sorted(k for k in kinds)}; got {kind!r}")
@@ -171,6 +178,26 @@ def _parse_initial(table, kind):
     return ExplicitNodes(positions, velocities)
 
 
+def _parse_deployment(table, kind):
+    if kind == "fixed":
+        return FixedLength()
+    final = _number("deployment.final_length", table["final_length"], low=0.0, low_open=True)
+    if kind == "uniform":
+        rate = _number("deployment.rate", table["rate"])
+        if rate == 0:
+            raise ValueError("deployment.rate must be non-zero [m/s] (> 0 deploys, < 0 retrieves)")
+        return UniformRate(rate, final)
+    if kind == "exponential":
+        kappa = _number("deployment.kappa", table["kappa"])
+        if kappa == 0:
+            raise ValueError("deployment.kappa must be non-zero [1/s] (> 0 deploys, < 0 retrieves)")
+        return Exponential(kappa, final)
+    duration = _number("deployment.duration", table["duration"], low=0.0, low_open=True)
+    if "coefficients" not in table:
+        return SmoothProfile.linear_like(duration, final)
+    return SmoothProfile(duration, final, _vector("deployment.coefficients", table["coefficients"], (None,)))
+
+
 def _parse_run(table, field) -> RunSettings:
     if "t1" in table and "orbits" in table:
         raise ValueError("give at most one of 'run.t1' [s] and 'run.orbits'")
@@ -229,8 +256,10 @@ def parse_scene(text: str) -> SceneFile:
     end_body = EndBody(_number("end_body.mass", end_table["mass"], low=0.0, low_open=True))
     initial_kind, initial_table = _check_section(data, "initial")
     initial = _parse_initial(initial_table, initial_kind)
+    deployment_kind, deployment_table = _check_section(data, "deployment")
+    deployer = _parse_deployment(deployment_table, deployment_kind)
     _, run_table = _check_section(data, "run")
-    scene = Scene(field, tether, end_body, platform, initial)
+    scene = Scene(field, tether, end_body, platform, initial, deployer)
     name = data.get("name", "")
     for key in _TOP_LEVEL:
         if not isinstance(data.get(key, ""), str):
@@ -289,6 +318,16 @@ def dump_scene(scene: Scene, run: RunSettings | None = None, name: str = "") -> 
     else:
         sections["initial"] = {"kind": "nodes", "positions": np.asarray(ic.positions),
                                "velocities": np.asarray(ic.velocities)}
+    deployer = scene.deployer
+    if isinstance(deployer, UniformRate):
+        sections["deployment"] = {"kind": "uniform", "rate": f(deployer.rate), "final_length": f(deployer.final_length)}
+    elif isinstance(deployer, Exponential):
+        sections["deployment"] = {"kind": "exponential", "kappa": f(deployer.kappa),
+                                  "final_length": f(deployer.final_length)}
+    elif isinstance(deployer, SmoothProfile):
+        sections["deployment"] = {"kind": "profile", "duration": f(deployer.duration),
+                                  "final_length": f(deployer.final_length),
+                                  "coefficients": np.asarray(deployer.coefficients)}
     if run is not None:
         sections["run"] = {k: v for k, v in dataclasses.asdict(run).items() if v is not None}
     lines = [f"name = {_toml_value(name)}"] if name else []

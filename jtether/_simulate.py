@@ -1,5 +1,6 @@
 """`simulate`: integrate a scene with a model, in the spirit of `diffrax.diffeqsolve`."""
 
+import functools
 import time as _time
 from typing import Any
 
@@ -10,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from ._models import AbstractTetherModel, Bead, ElasticDumbbell, RigidDumbbell
+from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, RigidDumbbell
 from ._models._base import scales
 from ._scene import Scene
 from ._scene_file import SceneFile, dump_scene
@@ -83,6 +84,9 @@ def _resolve_solver(solver, scene, model):
 
 def _solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress_meter, adjoint, throw):
     y0 = model.initial_state(scene)
+    if scene.variable_length:
+        # Step exactly onto the kinks of the length profile rather than across them.
+        controller = dfx.ClipStepSizeController(controller, jump_ts=scene.deployer.kink_times(scene.tether.length))
     saveat = dfx.SaveAt(subs=[dfx.SubSaveAt(ts=ts), dfx.SubSaveAt(t1=True)])
     sol = dfx.diffeqsolve(
         dfx.ODETerm(model.vector_field), solver, t0, t1, dt0, y0, args=scene, saveat=saveat,
@@ -91,15 +95,133 @@ def _solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progres
     )
     ts_saved, ys = sol.ts[0], sol.ys[0]
 
-    def diagnostics(t, y):
-        nodes = model.observe(t, y, scene)
-        return (nodes, model.energy(t, y, scene), model.dissipated(t, y, scene),
-                jnp.asarray(model.deployed_length(t, y, scene), float))
+    out = _diagnostics(model, ts_saved, ys, scene)
+    out.update(t_reached=sol.ts[1][0], result=sol.result, stats=sol.stats, failure=jnp.asarray(0),
+               remesh_energy=jnp.zeros_like(ts_saved), inserted=jnp.asarray(0), removed=jnp.asarray(0))
+    return out
 
-    nodes, energy, dissipated, length = jax.vmap(diagnostics)(ts_saved, ys)
-    finite = jnp.all(jnp.isfinite(nodes.positions[-1]))
-    return dict(t=ts_saved, nodes=nodes, energy=energy, dissipated=dissipated, length=length,
-                t_reached=sol.ts[1][0], result=sol.result, stats=sol.stats, finite=finite)
+
+def _diagnostics(model, ts, ys, args):
+    def one(t, y, a):
+        return dict(nodes=model.observe(t, y, a), energy=model.energy(t, y, a),
+                    dissipated=model.dissipated(t, y, a), deployer_work=model.deployer_work(t, y, a),
+                    length=jnp.asarray(model.deployed_length(t, y, a), float),
+                    tether_mass=jnp.asarray(model.tether_mass(t, y, a), float))
+
+    axes = None if not isinstance(args, tuple) else (None, 0)
+    out = jax.vmap(one, in_axes=(0, 0, axes))(ts, ys, args)
+    out.update(t=ts, finite=jnp.all(jnp.isfinite(out["nodes"].positions[-1])))
+    return out
+
+
+# Failure codes of the remeshing solve besides diffrax's own results.
+_CAPACITY_EXCEEDED = -1
+_OUT_OF_ATTEMPTS = -2
+
+
+def _solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress_meter, adjoint, throw,
+                     n_attempts):
+    """A variable-length solve: a scan of diffrax solves, each ending at the next save time, at an insertion or
+    removal (a `diffrax.Event` on the model's remesh conditions) or at a kink of the length profile. The number
+    of active nodes lives in the scan carry, not in the ODE state, so the whole run compiles once."""
+    y0, n0 = model.initial_state(scene)
+    term = dfx.ODETerm(lambda t, y, args: model.vector_field(t, y, args[:2]))
+    kinks = scene.deployer.kink_times(scene.tether.length)
+    never = t1 + (t1 - t0) + 1.0
+    n_saves = ts.shape[0]
+
+    def next_kink(t):
+        later = jnp.where(kinks > t + 1e-9 * (1.0 + jnp.abs(t)), kinks, never)
+        return jnp.min(jnp.concatenate([later, never[None]]))
+
+    event = dfx.Event(
+        cond_fn=[
+            lambda t, y, args, **_: model.remesh_conditions(t, y, args[:2])[0],
+            lambda t, y, args, **_: model.remesh_conditions(t, y, args[:2])[1],
+            lambda t, y, args, **_: t - args[2],
+        ],
+        # Event times to ~1e-9 relative: the conditions depend on t through L(t) alone.
+        root_finder=optx.Newton(rtol=1e-9, atol=1e-9 * (t1 - t0)),
+    )
+    ok_results = (dfx.RESULTS.successful, dfx.RESULTS.event_occurred)
+
+    def attempt(carry, _):
+        t, y, n, i_save, dt, failure, inserted, removed, remesh_energy, steps = carry
+        done = (i_save >= n_saves) | (failure != 0)
+        target = jnp.where(done, t, ts[jnp.minimum(i_save, n_saves - 1)])
+        args = (scene, n, next_kink(t))
+        sol = dfx.diffeqsolve(term, solver, t, target, dt, y, args=args, saveat=dfx.SaveAt(t1=True),
+                              stepsize_controller=controller, event=event, max_steps=max_steps, adjoint=adjoint,
+                              throw=False)
+        t_new = sol.ts[0]
+        y_new = jax.tree_util.tree_map(lambda a: a[0], sol.ys)
+        ok = (sol.result == ok_results[0]) | (sol.result == ok_results[1])
+        insert_hit, remove_hit, _ = (m & ~done & ok for m in sol.event_mask)
+        event_hit = sol.result == dfx.RESULTS.event_occurred
+        overflow = insert_hit & (n >= model.capacity)
+        y_inserted, _ = model.insert(t_new, y_new, n, scene)
+        y_removed, _ = model.remove(t_new, y_new, n, scene)
+        y_next = jax.tree_util.tree_map(
+            lambda a, b, c: jnp.where(insert_hit, a, jnp.where(remove_hit, b, c)), y_inserted, y_removed, y_new
+        )
+        n_next = n + insert_hit.astype(n.dtype) - remove_hit.astype(n.dtype)
+        jump = model.energy(t_new, y_next, (scene, n_next)) - model.energy(t_new, y_new, (scene, n))
+        remesh_energy = remesh_energy + jnp.where(insert_hit | remove_hit, jump, 0.0)
+        reached = ok & ~event_hit & ~done
+        failure = jnp.where(done, failure, jnp.where(~ok, sol.result._value, jnp.where(overflow, _CAPACITY_EXCEEDED,
+                                                                                        failure)))
+        accepted = sol.stats["num_accepted_steps"]
+        dt = jnp.where(accepted > 0, jnp.maximum((t_new - t) / jnp.maximum(accepted, 1), 1e-12 * (t1 - t0)), dt)
+        steps = steps + jnp.stack([sol.stats["num_steps"], accepted, sol.stats["num_rejected_steps"]])
+        new_carry = (t_new, y_next, n_next, i_save + reached, dt, failure, inserted + insert_hit,
+                     removed + remove_hit, remesh_energy, steps)
+        return new_carry, (t_new, y_new, n, reached, remesh_energy, inserted, removed)
+
+    dt_init = jnp.asarray((t1 - t0) * 1e-4 if dt0 is None else dt0, float)
+    zero = jnp.asarray(0)
+    carry0 = (t0, y0, jnp.asarray(n0), zero, dt_init, zero, zero, zero, jnp.asarray(0.0), jnp.zeros(3, int))
+    carry, (t_all, y_all, n_all, reached, e_all, ins_all, rem_all) = jax.lax.scan(attempt, carry0, None,
+                                                                                   length=n_attempts)
+    t_end, _, _, i_save, _, failure, inserted, removed, _, steps = carry
+    failure = jnp.where((failure == 0) & (i_save < n_saves), _OUT_OF_ATTEMPTS, failure)
+    if throw:
+        failure = eqx.error_if(failure, failure != 0, "variable-length solve failed (see stats['result'])")
+    idx = jnp.nonzero(reached, size=n_saves, fill_value=n_attempts - 1)[0]
+    take = lambda a: a[idx]  # noqa: E731
+    ys = jax.tree_util.tree_map(take, y_all)
+    out = _diagnostics(model, t_all[idx], ys, (scene, n_all[idx]))
+    stats = dict(num_steps=steps[0], num_accepted_steps=steps[1], num_rejected_steps=steps[2], max_steps=max_steps,
+                 num_attempts=n_attempts)
+    out.update(t_reached=t_end, result=dfx.RESULTS.successful, stats=stats, failure=failure,
+               remesh_energy=e_all[idx], inserted=inserted, removed=removed)
+    return out
+
+
+def _failure_reason(out, model, max_remesh) -> str:
+    """Why a concrete solve failed, in words ('' if it did not)."""
+    failure = int(out["failure"])
+    if failure == _CAPACITY_EXCEEDED:
+        return (f"a bead insertion needed more than the capacity of {model.capacity} node rows; pass a larger "
+                "capacity (or fewer segments)")
+    if failure == _OUT_OF_ATTEMPTS:
+        return (f"more than max_remesh = {max_remesh} insertions, removals and kinks; pass a larger max_remesh or "
+                "more save times")
+    if failure > 0:
+        return _diffrax_message(failure)
+    if out["result"] != dfx.RESULTS.successful:
+        return dfx.RESULTS[out["result"]]
+    if not bool(out["finite"]):
+        return "the state became non-finite (NaN or inf)"
+    return ""
+
+
+def _diffrax_message(code: int) -> str:
+    for name in ("max_steps_reached", "dt_min_reached", "singular", "breakdown", "nonlinear_divergence",
+                 "nonlinear_max_steps_reached"):
+        item = getattr(dfx.RESULTS, name, None)
+        if item is not None and int(item._value) == code:
+            return dfx.RESULTS[item]
+    return f"diffrax result code {code}"
 
 
 _COMPILED: dict[Any, Any] = {}
@@ -138,6 +260,8 @@ def simulate(
     throw: bool = True,
     progress: bool = False,
     adjoint: dfx.AbstractAdjoint | None = None,
+    capacity: int | None = None,
+    max_remesh: int | None = None,
 ) -> Trajectory:
     """Integrate `scene` with `model` from `t0` to `t1` [s].
 
@@ -155,6 +279,12 @@ def simulate(
       failure in `stats['result']`).
     - `progress`: show a tqdm progress bar.
     - `adjoint`: a diffrax adjoint (default: `RecursiveCheckpointAdjoint`, exact reverse-mode gradients).
+    - `capacity`: for variable-length scenes, the number of node rows (besides the platform) of the padded
+      arrays; default: what the profile's greatest length needs. `max_remesh`: the most insertions plus removals
+      the run may make (default 4 × capacity + 16); both are static sizes.
+
+    For a scene with a deployment profile, 'bead:N' means beads of length L_max/N (`DeployingBead`), inserted and
+    removed as the length changes.
 
     Works under `jax.jit`/`jax.grad`/`jax.vmap` too; outside them, compiled solves are cached by shape and reused.
     """
@@ -165,6 +295,8 @@ def simulate(
     model = model_from_spec(model) if isinstance(model, str) else model
     if not isinstance(model, AbstractTetherModel):
         raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
+    if scene.variable_length and isinstance(model, Bead):
+        model = DeployingBead.for_scene(scene, model.n_segments, capacity)
     concrete = is_concrete((scene, t0, t1, ts))
     if concrete:
         model.check_scene(scene)
@@ -186,34 +318,46 @@ def simulate(
     meter = dfx.TqdmProgressMeter() if progress else dfx.NoProgressMeter()
     adjoint = dfx.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
     args = (scene, model, solver, controller, t0, t1, ts, dt0, max_steps, meter, adjoint)
+    remeshing = isinstance(model, DeployingBead)
+    if remeshing:
+        max_remesh = 4 * model.capacity + 16 if max_remesh is None else max_remesh
+        if not isinstance(max_remesh, int) or max_remesh < 0:
+            raise ValueError(f"max_remesh must be an integer ≥ 0; got {max_remesh!r}")
+        n_kinks = int(scene.deployer.kink_times(scene.tether.length).shape[0])
+        fn = functools.partial(_solve_remeshing, n_attempts=int(ts.shape[0]) + max_remesh + n_kinks + 2)
+    else:
+        fn = _solve
     settings = dict(model=model.spec, solver=solver_name, rtol=float(rtol) if concrete else None,
                     atol=float(atol) if concrete else None, t0=float(t0) if concrete else None,
                     t1=float(t1) if concrete else None, n_saves=int(ts.shape[0]), max_steps=max_steps,
                     dt0=dt0 if dt0 is None or concrete else None)
 
     if not concrete:
-        out = _solve(*args, throw)
+        out = fn(*args, throw)
         timing = {}
     else:
-        out, compile_seconds, run_seconds = _compiled_call(_solve, args + (False,))
+        out, compile_seconds, run_seconds = _compiled_call(fn, args + (False,))
         timing = dict(compile_seconds=compile_seconds, run_seconds=run_seconds)
     stats = {}  # under tracing the counts are tracers: they are reported only for concrete runs
     if concrete:
         stats = {k: int(v) for k, v in out["stats"].items()}
-        stats.update(timing, result=dfx.RESULTS[out["result"]] or "successful")
-        failed = out["result"] != dfx.RESULTS.successful
-        if throw and (bool(failed) or not bool(out["finite"])):
-            reason = dfx.RESULTS[out["result"]] if bool(failed) else "the state became non-finite (NaN or inf)"
+        stats.update(timing, inserted=int(out["inserted"]), removed=int(out["removed"]))
+        reason = _failure_reason(out, model, max_remesh)
+        stats["result"] = reason or "successful"
+        if throw and reason:
             raise SimulationError(
                 f"{model.spec} with {solver_name} stopped at t = {float(out['t_reached']):.6g} s of "
                 f"[{float(t0):g}, {float(t1):g}] after {stats['num_steps']} steps ({stats['num_accepted_steps']} "
                 f"accepted, {stats['num_rejected_steps']} rejected): {reason}"
             )
     nodes = out["nodes"]
+    if remeshing:
+        settings.update(capacity=model.capacity, max_remesh=max_remesh)
     platform = jnp.take_along_axis(nodes.tensions, (jnp.sum(nodes.active, -1) - 2)[:, None], axis=1)[:, 0]
     return Trajectory(
         t=out["t"], positions=nodes.positions, velocities=nodes.velocities, active=nodes.active,
         tensions=nodes.tensions, tension_platform=platform, length=out["length"], energy=out["energy"],
-        dissipated=out["dissipated"], stats=stats, settings=settings,
+        dissipated=out["dissipated"], deployer_work=out["deployer_work"], remesh_energy=out["remesh_energy"],
+        tether_mass=out["tether_mass"], stats=stats, settings=settings,
         scene_toml=(scene_file.text if scene_file else dump_scene(scene)) if concrete else "",
     )

@@ -22,8 +22,11 @@ class Trajectory(eqx.Module):
     - `tensions`: (times, capacity − 1) segment tensions [N].
     - `tension_platform`: tension [N] of the segment at the platform (deployer).
     - `length`: unstretched deployed length [m].
-    - `energy`: Jacobi energy [J] (REFERENCES §2); `dissipated`: energy [J] lost to tether damping since t0, so
-      `energy + dissipated` is conserved.
+    - `energy`: Jacobi energy [J] (REFERENCES §2); `dissipated`: energy [J] lost to tether damping since t0;
+      `deployer_work`: work [J] done by the deployer since t0; `remesh_energy`: the sum of the energy jumps [J] at
+      bead insertions and removals (a discretisation error, reported rather than hidden). The budget
+      `energy + dissipated − deployer_work − remesh_energy` is conserved.
+    - `tether_mass`: deployed tether mass [kg] as the model carries it.
     - `stats`: solver statistics (steps, compile and run times); `settings`: the model, solver and tolerances;
       `scene_toml`: the scene as a TOML scene file.
     """
@@ -37,6 +40,9 @@ class Trajectory(eqx.Module):
     length: Float[Array, " times"]
     energy: Float[Array, " times"]
     dissipated: Float[Array, " times"]
+    deployer_work: Float[Array, " times"]
+    remesh_energy: Float[Array, " times"]
+    tether_mass: Float[Array, " times"]
     stats: dict[str, Any] = eqx.field(static=True, default_factory=dict)
     settings: dict[str, Any] = eqx.field(static=True, default_factory=dict)
     scene_toml: str = eqx.field(static=True, default="")
@@ -73,7 +79,12 @@ class Trajectory(eqx.Module):
         return jnp.arcsin(d[:, 1] / jnp.linalg.norm(d, axis=-1))
 
     _ARRAYS = ("t", "positions", "velocities", "active", "tensions", "tension_platform", "length", "energy",
-               "dissipated")
+               "dissipated", "deployer_work", "remesh_energy", "tether_mass")
+
+    @property
+    def budget(self) -> Float[Array, " times"]:
+        """energy + dissipated − deployer_work − remesh_energy: constant up to the solver's error."""
+        return self.energy + self.dissipated - self.deployer_work - self.remesh_energy
 
     def save(self, path: str | Path) -> None:
         """Write the run to `path` (.npz) atomically: arrays under their names plus `nodes` (= positions),

@@ -2,3 +2,4 @@ from ._base import AbstractTetherModel as AbstractTetherModel, Nodes as Nodes
 from ._bead import Bead as Bead
 from ._chain import AbstractChain as AbstractChain
 from ._dumbbell import ElasticDumbbell as ElasticDumbbell, RigidDumbbell as RigidDumbbell
+from ._deploying_bead import DeployingBead as DeployingBead

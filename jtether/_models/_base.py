@@ -37,10 +37,9 @@ class AbstractTetherModel(eqx.Module):
     def spec(self) -> str:
         """The model's name as the command line writes it, e.g. 'bead:20'."""
 
-    @property
-    @abc.abstractmethod
-    def capacity(self) -> int:
-        """The number of node rows `observe` returns."""
+    # The number of node rows besides the platform (`observe` returns capacity + 1 rows for variable-length
+    # models; fixed-length models return their nodes, platform included).
+    capacity: eqx.AbstractVar[int]
 
     @abc.abstractmethod
     def check_scene(self, scene: Scene) -> None:
@@ -73,6 +72,14 @@ class AbstractTetherModel(eqx.Module):
     def deployed_length(self, t: Scalar, y: PyTree[Array], scene: Scene) -> Scalar:
         """Unstretched deployed length [m]."""
         return scene.tether.length
+
+    def tether_mass(self, t: Scalar, y: PyTree[Array], scene: Scene) -> Scalar:
+        """Deployed tether mass [kg] as the model carries it (nodes plus what a fixed platform holds)."""
+        return scene.tether.density * self.deployed_length(t, y, scene)
+
+    def deployer_work(self, t: Scalar, y: PyTree[Array], scene: Scene) -> Scalar:
+        """Work [J] done on the system by the deployer since t0 (zero at fixed length)."""
+        return jnp.asarray(0.0)
 
 
 def scales(scene: Scene) -> tuple[Scalar, Scalar]:

@@ -60,6 +60,9 @@ class AbstractChain(AbstractTetherModel):
         return jnp.full(self.n_segments, scene.tether.length / self.n_segments)
 
     def check_scene(self, scene):
+        if scene.variable_length:
+            raise ValueError(f"model {self.spec} is for fixed length; for a deployment scene use 'bead:N' or "
+                             "'dumbbell'")
         ic = scene.initial
         if isinstance(ic, ExplicitNodes):
             rows = ic.positions.shape[0]

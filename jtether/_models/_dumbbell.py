@@ -33,7 +33,9 @@ class RigidDumbbell(AbstractTetherModel):
         cos φ θ̈ − 2 sin φ θ̇ φ̇ = f·ê_θ / L,     φ̈ + sin φ cos φ θ̇² = f·ê_φ / L,
         T/m = f·e + L(φ̇² + cos²φ θ̇²).
 
-    In the Hill frame these are REFERENCES §3 with L' = 0 (checked in the tests). Singular at φ = ±90°.
+    With a prescribed length L(t) the end body is r = L e and the left-hand sides gain 2(L̇/L) cos φ θ̇ and
+    2(L̇/L) φ̇, the tension gains −mL̈, and the link does work −T L̇ (accumulated as a fifth state component). In
+    the Hill frame these are REFERENCES §3 (checked in the tests). Singular at φ = ±90°.
     """
 
     @property
@@ -59,7 +61,16 @@ class RigidDumbbell(AbstractTetherModel):
         if isinstance(ic, StraightLine) and float(ic.strain) != 0.0:
             raise ValueError("the rigid dumbbell cannot stretch: initial.strain must be 0")
 
+    def _length(self, t, scene):
+        if scene.variable_length:
+            return scene.deployer.rates(t, scene.tether.length)
+        return scene.tether.length, jnp.asarray(0.0), jnp.asarray(0.0)
+
     def initial_state(self, scene):
+        angles = self._initial_angles(scene)
+        return angles + ((jnp.asarray(0.0),) if scene.variable_length else ())
+
+    def _initial_angles(self, scene):
         _, time = scales(scene)
         ic = scene.initial
         length = scene.tether.length
@@ -78,49 +89,66 @@ class RigidDumbbell(AbstractTetherModel):
         phi_rate = jnp.dot(v, de_dphi) / length
         return theta, phi, theta_rate * time, phi_rate * time
 
-    def _kinematics(self, y, scene):
+    def _kinematics(self, t, y, scene):
         _, time = scales(scene)
         theta, phi = y[0], y[1]
         theta_rate, phi_rate = y[2] / time, y[3] / time
         e, de_dtheta, de_dphi = direction(theta, phi)
-        length = scene.tether.length
+        length, rate, _ = self._length(t, scene)
         r = length * e
-        v = length * (theta_rate * de_dtheta + phi_rate * de_dphi)
+        v = rate * e + length * (theta_rate * de_dtheta + phi_rate * de_dphi)
         f = scene.field.acceleration(r[None], v[None])[0]
         return theta, phi, theta_rate, phi_rate, e, de_dtheta, de_dphi, r, v, f
 
     def vector_field(self, t, y, scene):
         _, time = scales(scene)
-        theta, phi, theta_rate, phi_rate, e, de_dtheta, de_dphi, r, v, f = self._kinematics(y, scene)
-        length = scene.tether.length
+        theta, phi, theta_rate, phi_rate, e, de_dtheta, de_dphi, r, v, f = self._kinematics(t, y, scene)
+        length, rate, _ = self._length(t, scene)
         cos_phi, sin_phi = jnp.cos(phi), jnp.sin(phi)
         # ∂e/∂θ = cos φ ê_θ, so f·ê_θ = f·∂e/∂θ / cos φ.
         theta_acc = (jnp.dot(f, de_dtheta) / (length * cos_phi) + 2 * sin_phi * theta_rate * phi_rate) / cos_phi
-        phi_acc = jnp.dot(f, de_dphi) / length - sin_phi * cos_phi * theta_rate**2
-        return y[2] / time, y[3] / time, theta_acc * time, phi_acc * time
+        theta_acc = theta_acc - 2 * (rate / length) * theta_rate
+        phi_acc = jnp.dot(f, de_dphi) / length - sin_phi * cos_phi * theta_rate**2 - 2 * (rate / length) * phi_rate
+        derivative = (y[2] / time, y[3] / time, theta_acc * time, phi_acc * time)
+        if not scene.variable_length:
+            return derivative
+        work_rate = -self._tension(t, y, scene) * rate
+        return derivative + (work_rate / self._energy_scale(scene),)
 
-    def _tension(self, y, scene):
-        theta, phi, theta_rate, phi_rate, e, *_, f = self._kinematics(y, scene)
-        length = scene.tether.length
-        return scene.end_body.mass * (jnp.dot(f, e) + length * (phi_rate**2 + jnp.cos(phi) ** 2 * theta_rate**2))
+    def _energy_scale(self, scene):
+        length, time = scales(scene)
+        return scene.end_body.mass * (length / time) ** 2
+
+    def _tension(self, t, y, scene):
+        theta, phi, theta_rate, phi_rate, e, *_, f = self._kinematics(t, y, scene)
+        length, _, accel = self._length(t, scene)
+        return scene.end_body.mass * (
+            jnp.dot(f, e) + length * (phi_rate**2 + jnp.cos(phi) ** 2 * theta_rate**2) - accel
+        )
 
     def observe(self, t, y, scene):
-        *_, r, v, _ = self._kinematics(y, scene)
+        *_, r, v, _ = self._kinematics(t, y, scene)
         zero = jnp.zeros((1, 3))
         return Nodes(
             jnp.concatenate([r[None], zero]),
             jnp.concatenate([v[None], zero]),
             jnp.ones(2, bool),
-            self._tension(y, scene)[None],
+            self._tension(t, y, scene)[None],
         )
 
     def energy(self, t, y, scene):
-        *_, r, v, _ = self._kinematics(y, scene)
+        *_, r, v, _ = self._kinematics(t, y, scene)
         mass = scene.end_body.mass
         return mass * (0.5 * jnp.sum(v**2) + scene.field.potential(r[None])[0])
 
     def dissipated(self, t, y, scene):
         return jnp.asarray(0.0)
+
+    def deployer_work(self, t, y, scene):
+        return y[4] * self._energy_scale(scene) if scene.variable_length else jnp.asarray(0.0)
+
+    def deployed_length(self, t, y, scene):
+        return self._length(t, scene)[0]
 
     def max_frequency(self, scene):
         _, time = scales(scene)

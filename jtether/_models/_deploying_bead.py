@@ -1,0 +1,253 @@
+"""The bead model of seed §2.1 (Fig. 2.4) for a deployed length that changes in time, in fixed-capacity padded
+arrays: beads are inserted next to the deployer when the segment there grows too long, and removed when it
+shrinks too short (the thresholds of seed §2.4, Eq. 2.52)."""
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from .._deployers import AbstractProfile
+from .._scene import Scene
+from ._base import AbstractTetherModel, Nodes
+from ._chain import initial_nodes, segment_state
+
+
+def _ell0(n_active, eta, ell, capacity):
+    k = jnp.arange(capacity)
+    # Inactive segments get length 1 so that nothing divides by zero; their tension is masked to zero.
+    return jnp.where(k < n_active - 1, ell, jnp.where(k == n_active - 1, eta, 1.0))
+
+
+class DeployingBead(AbstractTetherModel):
+    """Beads of nominal segment length ℓ, the segment next to the deployer of natural length η = L(t) − (n − 1)ℓ
+    with n the number of active segments. Row 0 is the end body, rows 1..n−1 the beads, row n the platform at
+    the origin; rows beyond are padding (at rest at the origin).
+
+    Masses split each segment equally between its nodes, so the bead next to the deployer has ρ(ℓ + η)/2 and
+    gains mass at ρL̇/2; the gained mass arrives with that bead's velocity (no thrust), and the energy it brings,
+    with the work of the tension at the exit, is the deployer work accumulated in the state.
+
+    When η > `insert_above`·ℓ a bead is inserted at natural distance ℓ from the last one, at the position and
+    material velocity of a uniformly stretched straight segment streaming out of the deployer; when η <
+    `remove_below`·ℓ the last bead is removed and its two segments merge. The defaults 1.5 and 0.4 bracket the
+    seed's band [0.5ℓ, 1.5ℓ) so that neither threshold is met right after a remesh.
+
+    Build it with `DeployingBead.for_scene(scene, n_segments)`: ℓ = L_max/n_segments over the profile's range.
+
+    State (scaled by L_max and the slow time T): `(q, p, energy)` with q, p of shape (capacity, 3) and `energy`
+    = (dissipated, deployer work) in units of the end body's m(L_max/T)².
+    """
+
+    n_segments: int = eqx.field(static=True)
+    capacity: int = eqx.field(static=True)
+    segment_length: float = eqx.field(static=True)
+    initial_active: int = eqx.field(static=True)
+    insert_above: float = eqx.field(static=True, default=1.5)
+    remove_below: float = eqx.field(static=True, default=0.4)
+
+    def __check_init__(self):
+        if not 0.0 < self.remove_below < 1.0 < self.insert_above or self.insert_above - 1.0 <= self.remove_below:
+            raise ValueError(
+                "bead thresholds must satisfy 0 < remove_below < 1 < insert_above and insert_above − 1 > "
+                f"remove_below (so a remesh lands inside the band); got remove_below = {self.remove_below}, "
+                f"insert_above = {self.insert_above}"
+            )
+
+    @classmethod
+    def for_scene(cls, scene: Scene, n_segments: int, capacity: int | None = None, **thresholds):
+        """ℓ = L_max/`n_segments`; `capacity` (node rows besides the platform) defaults to what L_max needs."""
+        if not isinstance(n_segments, int) or n_segments < 1:
+            raise ValueError(f"bead model: n_segments must be an integer ≥ 1; got {n_segments!r}")
+        if not isinstance(scene.deployer, AbstractProfile):
+            raise ValueError("DeployingBead needs a scene with a deployment profile")
+        initial = float(scene.tether.length)
+        _, longest = scene.deployer.length_range(initial)
+        ell = longest / n_segments
+        remove_below = thresholds.get("remove_below", 0.4)
+        needed = cls.active_segments(longest, ell, remove_below)
+        if capacity is None:
+            capacity = needed
+        elif not isinstance(capacity, int) or capacity < needed:
+            raise ValueError(
+                f"capacity {capacity!r} is too small: the profile reaches {longest:g} m, which needs capacity ≥ "
+                f"{needed} with segments of {ell:g} m"
+            )
+        initial_active = cls.active_segments(initial, ell, remove_below)
+        return cls(n_segments, capacity, ell, initial_active, **thresholds)
+
+    @staticmethod
+    def active_segments(length: float, ell: float, remove_below: float) -> int:
+        """Active segments for a deployed `length`: the most n ≥ 1 with η = length − (n − 1)ℓ ≥ remove_below·ℓ."""
+        return max(1, math.floor(length / ell - remove_below + 1e-12) + 1)
+
+    @property
+    def spec(self):
+        return f"bead:{self.n_segments}"
+
+    def check_scene(self, scene):
+        if not isinstance(scene.deployer, AbstractProfile):
+            raise ValueError("DeployingBead needs a scene with a deployment profile; use Bead for fixed length")
+        if float(scene.tether.density) <= 0:
+            raise ValueError("tether.density must be > 0 for the bead model; use the dumbbell for a massless "
+                             "tether")
+
+    # -- helpers -------------------------------------------------------------------------------------------------
+
+    def scales(self, scene):
+        length = self.segment_length * self.n_segments
+        time = scene.field.time_scale(jnp.asarray(length))
+        if time is None:
+            mass = scene.end_body.mass + scene.tether.density * length
+            time = jnp.sqrt(mass * length / scene.tether.EA)
+        return length, time
+
+    def _energy_scale(self, scene):
+        length, time = self.scales(scene)
+        return scene.end_body.mass * (length / time) ** 2
+
+    def eta(self, t, n_active, scene):
+        length, rate, _ = scene.deployer.rates(t, scene.tether.length)
+        return length - (n_active - 1) * self.segment_length, rate
+
+    def masses(self, n_active, eta, scene):
+        """Masses [kg] of rows 0..capacity−1 (padding rows get 1 kg, never used)."""
+        ell0 = _ell0(n_active, eta, self.segment_length, self.capacity)
+        rows = jnp.arange(self.capacity)
+        before = jnp.where(rows >= 1, jnp.roll(ell0, 1), 0.0)
+        tether_mass = 0.5 * scene.tether.density * (before + ell0)
+        mass = tether_mass + jnp.where(rows == 0, scene.end_body.mass, 0.0)
+        return jnp.where(rows < n_active, mass, 1.0), tether_mass
+
+    def _nodes(self, y, n_active, scene):
+        length, time = self.scales(scene)
+        active = (jnp.arange(self.capacity) < n_active)[:, None]
+        zero = jnp.zeros((1, 3))
+        r = jnp.concatenate([jnp.where(active, y[0] * length, 0.0), zero])
+        v = jnp.concatenate([jnp.where(active, y[1] * (length / time), 0.0), zero])
+        return r, v
+
+    def _segments(self, t, y, n_active, scene):
+        eta, rate = self.eta(t, n_active, scene)
+        ell0 = _ell0(n_active, eta, self.segment_length, self.capacity)
+        r, v = self._nodes(y, n_active, scene)
+        tangent, strain, strain_rate = segment_state(r, v, ell0)
+        last = jnp.arange(self.capacity) == n_active - 1
+        # The deployer segment's natural length grows at L̇: ε = ℓ/η − 1 gives ε̇ = ℓ̇/η − (1 + ε)L̇/η.
+        strain_rate = strain_rate - jnp.where(last, (1.0 + strain) * rate / eta, 0.0)
+        seg_active = jnp.arange(self.capacity) < n_active
+        law, EA = scene.tether.law, scene.tether.EA
+        tension = jnp.where(seg_active, law.tension(strain, strain_rate, EA), 0.0)
+        return eta, rate, ell0, r, v, tangent, strain, strain_rate, tension, seg_active, last
+
+    # -- the model interface --------------------------------------------------------------------------------------
+
+    def initial_state(self, scene):
+        n = self.initial_active
+        length0 = scene.tether.length
+        eta0 = length0 - (n - 1) * self.segment_length
+        ell0 = jnp.concatenate([jnp.full(n - 1, self.segment_length), eta0[None]])
+        masses, _ = self.masses(n, eta0, scene)
+        r, v = initial_nodes(scene, jnp.concatenate([masses[:n], jnp.full(1, jnp.inf)]), ell0)
+        # Tether paying out at L̇(0) slides out of the deployer: every node moves at L̇ ∂r/∂σ (σ the natural
+        # distance from the exit), which for the straight initial line is L̇ r/σ.
+        _, rate0, _ = scene.deployer.rates(jnp.asarray(0.0), length0)
+        sigma = jnp.cumsum(ell0[::-1])[::-1]
+        v = v.at[:n].add(rate0 * r[:n] / sigma[:, None])
+        length, time = self.scales(scene)
+        pad = ((0, self.capacity - n), (0, 0))
+        q = jnp.pad(r[:n] / length, pad)
+        p = jnp.pad(v[:n] * (time / length), pad)
+        return (q, p, jnp.zeros(2)), n
+
+    def vector_field(self, t, y, args):
+        scene, n_active = args
+        length, time = self.scales(scene)
+        eta, rate, ell0, r, v, tangent, strain, strain_rate, tension, _, last = self._segments(t, y, n_active, scene)
+        link_force = tension[:, None] * tangent
+        force = link_force - jnp.pad(link_force, ((1, 0), (0, 0)))[:-1]
+        masses, _ = self.masses(n_active, eta, scene)
+        free_r, free_v = r[:-1], v[:-1]
+        accel = force / masses[:, None] + scene.field.acceleration(free_r, free_v)
+        active = (jnp.arange(self.capacity) < n_active)[:, None]
+        dq = jnp.where(active, y[1] / time, 0.0)
+        dp = jnp.where(active, accel * (time / length), 0.0)
+        law, EA = scene.tether.law, scene.tether.EA
+        damping = tension - jnp.where(jnp.arange(self.capacity) < n_active, law.elastic_tension(strain, EA), 0.0)
+        dissipation = jnp.sum(damping * ell0 * strain_rate)
+        # Deployer power = ∂E/∂t at fixed state (mass gained at the last bead, the deployer segment's strain
+        # energy) minus the damping force's work on the material leaving the exit; see docs/models.md.
+        last_row = n_active - 1
+        v_last, r_last = free_v[last_row], free_r[last_row]
+        mass_rate = 0.5 * scene.tether.density * rate
+        kinetic_potential = 0.5 * jnp.sum(v_last**2) + scene.field.potential(r_last[None])[0]
+        eps, n_last = strain[last_row], tension[last_row]
+        strain_term = law.elastic_energy(eps, EA) - n_last * (1.0 + eps)
+        deployer_power = mass_rate * kinetic_potential + rate * strain_term
+        return dq, dp, jnp.stack([dissipation, deployer_power]) / self._energy_scale(scene)
+
+    def observe(self, t, y, args):
+        scene, n_active = args
+        segments = self._segments(t, y, n_active, scene)
+        r, v, tension = segments[3], segments[4], segments[8]
+        return Nodes(r, v, jnp.arange(self.capacity + 1) <= n_active, tension)
+
+    def energy(self, t, y, args):
+        scene, n_active = args
+        eta, _, ell0, r, v, _, strain, _, _, seg_active, _ = self._segments(t, y, n_active, scene)
+        masses, _ = self.masses(n_active, eta, scene)
+        active = jnp.arange(self.capacity) < n_active
+        node = masses * (0.5 * jnp.sum(v[:-1] ** 2, -1) + scene.field.potential(r[:-1]))
+        strain_energy = ell0 * scene.tether.law.elastic_energy(strain, scene.tether.EA)
+        return jnp.sum(jnp.where(active, node, 0.0)) + jnp.sum(jnp.where(seg_active, strain_energy, 0.0))
+
+    def dissipated(self, t, y, args):
+        return y[2][0] * self._energy_scale(args[0])
+
+    def deployer_work(self, t, y, args):
+        return y[2][1] * self._energy_scale(args[0])
+
+    def deployed_length(self, t, y, args):
+        scene, _ = args
+        return scene.deployer.length(t, scene.tether.length)
+
+    def tether_mass(self, t, y, args):
+        """Deployed tether mass [kg] as the nodes carry it, plus the half segment held at the deployer."""
+        scene, n_active = args
+        eta, _ = self.eta(t, n_active, scene)
+        _, tether_mass = self.masses(n_active, eta, scene)
+        active = jnp.arange(self.capacity) < n_active
+        return jnp.sum(jnp.where(active, tether_mass, 0.0)) + 0.5 * scene.tether.density * eta
+
+    def max_frequency(self, scene):
+        # The shortest deployer segment, remove_below·ℓ, between beads of mass ~ρ·that length.
+        shortest = self.remove_below * self.segment_length
+        return float(2.0 * math.sqrt(float(scene.tether.EA) / (float(scene.tether.density) * shortest**2)))
+
+    # -- remeshing ------------------------------------------------------------------------------------------------
+
+    def remesh_conditions(self, t, y, args):
+        """(insert, remove): floats that cross zero when a bead must be inserted or removed."""
+        scene, n_active = args
+        eta, _ = self.eta(t, n_active, scene)
+        insert = eta - self.insert_above * self.segment_length
+        remove = jnp.where(n_active >= 2, eta - self.remove_below * self.segment_length, 1.0)
+        return insert, remove
+
+    def insert(self, t, y, n_active, scene):
+        """A new bead at natural distance ℓ from the last one along the deployer segment."""
+        length, time = self.scales(scene)
+        eta, rate = self.eta(t, n_active, scene)
+        last = n_active - 1
+        fraction = (eta - self.segment_length) / eta  # of the way from the exit to the last bead
+        q_last, p_last = y[0][last], y[1][last]
+        # Material velocity of a uniformly stretched straight segment paying out at L̇, at the new bead's place.
+        p_new = fraction * p_last + rate * (time / length) * (self.segment_length / eta**2) * (q_last * length)
+        q = y[0].at[n_active].set(fraction * q_last)
+        p = y[1].at[n_active].set(p_new)
+        return (q, p, y[2]), n_active + 1
+
+    def remove(self, t, y, n_active, scene):
+        """The last bead goes; its two segments merge into the deployer segment."""
+        last = n_active - 1
+        return (y[0].at[last].set(0.0), y[1].at[last].set(0.0), y[2]), n_active - 1
