@@ -13,6 +13,11 @@ from ._custom_types import Array, Float, Scalar
 from ._validation import check_positive, check_real
 
 
+def _hold(t, start, end):
+    """t held to [start, end], with unit derivative on the closed interval (jnp.clip halves it at the ends)."""
+    return jnp.where(t < start, start, jnp.where(t > end, end, t))
+
+
 class AbstractDeployer(eqx.Module):
     """Sets the deployed length of the tether."""
 
@@ -64,7 +69,7 @@ class UniformRate(AbstractProfile):
         return (self.final_length - initial_length) / self.rate
 
     def length(self, t, initial_length):
-        return initial_length + self.rate * jnp.clip(t, 0.0, self._end_time(initial_length))
+        return initial_length + self.rate * _hold(t, 0.0, self._end_time(initial_length))
 
     def length_range(self, initial_length):
         ends = (float(initial_length), float(self.final_length))
@@ -93,7 +98,7 @@ class Exponential(AbstractProfile):
         return jnp.log(self.final_length / initial_length) / self.kappa
 
     def length(self, t, initial_length):
-        return initial_length * jnp.exp(self.kappa * jnp.clip(t, 0.0, self._end_time(initial_length)))
+        return initial_length * jnp.exp(self.kappa * _hold(t, 0.0, self._end_time(initial_length)))
 
     def length_range(self, initial_length):
         ends = (float(initial_length), float(self.final_length))
@@ -139,7 +144,7 @@ class SmoothProfile(AbstractProfile):
 
     def shape(self, tau):
         c = jnp.concatenate([jnp.zeros(2), self.coefficients, jnp.ones(2)])
-        return jnp.sum(c * _bernstein(jnp.clip(tau, 0.0, 1.0), c.shape[0] - 1))
+        return jnp.sum(c * _bernstein(_hold(tau, 0.0, 1.0), c.shape[0] - 1))
 
     def length(self, t, initial_length):
         return initial_length + (self.final_length - initial_length) * self.shape(t / self.duration)
