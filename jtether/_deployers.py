@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 
 from ._custom_types import Array, Float, Scalar
-from ._validation import check_positive, check_real
+from ._validation import check_positive, check_real, is_concrete
 
 
 def _hold(t, start, end):
@@ -62,7 +62,7 @@ class UniformRate(AbstractProfile):
     def __check_init__(self):
         check_real("deployment.rate", self.rate)
         check_positive("deployment.final_length", self.final_length)
-        if float(self.rate) == 0.0:
+        if is_concrete(self.rate) and float(self.rate) == 0.0:
             raise ValueError("deployment.rate must be non-zero (m/s; > 0 deploys, < 0 retrieves)")
 
     def _end_time(self, initial_length):
@@ -91,7 +91,7 @@ class Exponential(AbstractProfile):
     def __check_init__(self):
         check_real("deployment.kappa", self.kappa)
         check_positive("deployment.final_length", self.final_length)
-        if float(self.kappa) == 0.0:
+        if is_concrete(self.kappa) and float(self.kappa) == 0.0:
             raise ValueError("deployment.kappa must be non-zero (1/s; > 0 deploys, < 0 retrieves)")
 
     def _end_time(self, initial_length):
@@ -108,11 +108,12 @@ class Exponential(AbstractProfile):
         return jnp.atleast_1d(self._end_time(initial_length))
 
 
-def _bernstein(tau, degree):
-    k = jnp.arange(degree + 1)
-    binom = jnp.exp(jax.scipy.special.gammaln(degree + 1.0) - jax.scipy.special.gammaln(k + 1.0)
-                    - jax.scipy.special.gammaln(degree - k + 1.0))
-    return binom * tau**k * (1 - tau) ** (degree - k)
+def _bezier(coefficients, tau):
+    """Σ_k c_k B_k(τ) by de Casteljau's algorithm: stable, and smooth in τ at 0 and 1 (powers 0**0 are not)."""
+    c = coefficients
+    while c.shape[0] > 1:
+        c = (1.0 - tau) * c[:-1] + tau * c[1:]
+    return c[0]
 
 
 class SmoothProfile(AbstractProfile):
@@ -144,7 +145,7 @@ class SmoothProfile(AbstractProfile):
 
     def shape(self, tau):
         c = jnp.concatenate([jnp.zeros(2), self.coefficients, jnp.ones(2)])
-        return jnp.sum(c * _bernstein(_hold(tau, 0.0, 1.0), c.shape[0] - 1))
+        return _bezier(c, _hold(tau, 0.0, 1.0))
 
     def length(self, t, initial_length):
         return initial_length + (self.final_length - initial_length) * self.shape(t / self.duration)

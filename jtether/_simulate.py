@@ -72,6 +72,10 @@ def default_solver(scene: Scene, model: AbstractTetherModel) -> tuple[str, dfx.A
 
 def _resolve_solver(solver, scene, model):
     if solver is None or solver == "auto":
+        if not is_concrete(scene):
+            raise ValueError("solver='auto' reads the scene's values, which are traced here: under jax.grad/jit/vmap "
+                             "pass the solver (jt.default_solver(scene, model) outside the transformation gives "
+                             "the same choice)")
         return default_solver(scene, model)
     if isinstance(solver, str):
         if solver not in SOLVERS:
@@ -295,9 +299,14 @@ def simulate(
     model = model_from_spec(model) if isinstance(model, str) else model
     if not isinstance(model, AbstractTetherModel):
         raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
-    if scene.variable_length and isinstance(model, Bead):
-        model = DeployingBead.for_scene(scene, model.n_segments, capacity)
     concrete = is_concrete((scene, t0, t1, ts))
+    if scene.variable_length and isinstance(model, Bead):
+        if not concrete:
+            raise ValueError(
+                "under jax.grad/jit/vmap a variable-length bead model needs its padded sizes fixed outside the "
+                "transformation: pass model=jt.DeployingBead.for_scene(scene, n_segments) built from concrete values"
+            )
+        model = DeployingBead.for_scene(scene, model.n_segments, capacity)
     if concrete:
         model.check_scene(scene)
         check_real("t1", t1, low=float(t0), low_open=True)

@@ -1,0 +1,90 @@
+"""Reverse-mode gradients through whole runs, bead insertions and removals included, against central finite
+differences (REFERENCES: none; the check is AD against the model's own forward map).
+
+Tolerance 1e-4 relative, as asked. The forward runs use rtol = atol = 1e-9, so the solver noise in a central
+difference with step h ~ 1e-4 (relative) is about 1e-9/1e-4 = 1e-5, below it; the step is small enough that no
+insertion moves across a save time or changes count.
+
+Measured (retrieval scene, t1 = 1000 s): the central difference is 2.06161138 at rtol 1e-8, 1e-10 and 1e-12; the
+reverse-mode gradient through Kvaerno5 with its Newton solve at the step-size controller's tolerances equals it
+at rtol 1e-8 and 1e-9 but is 2.0889 at 1e-10 and 2.0443 at 1e-12 (and again 2.06161138 with a fixed Newton
+tolerance of 1e-13, which is ~100× slower forward). So reverse mode through the implicit solver is trusted here
+at rtol ≥ 1e-9; see the issue notes.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jtether as jt
+from conftest import OMEGA
+
+TOL = dict(rtol=1e-9, atol=1e-9, max_steps=8192)
+
+
+def central_difference(f, x, rel_step=1e-4):
+    x = np.asarray(x, float)
+    grads = []
+    for i in range(x.size):
+        h = rel_step * max(abs(x.flat[i]), 1e-3)
+        e = np.zeros_like(x)
+        e.flat[i] = h
+        grads.append((float(f(x + e)) - float(f(x - e))) / (2 * h))
+    return np.array(grads).reshape(x.shape)
+
+
+def assert_gradient_matches(f, x):
+    grad = np.asarray(eqx.filter_jit(jax.grad(f))(jnp.asarray(x, float)))
+    fd = central_difference(f, x)
+    assert np.all(np.isfinite(grad))
+    assert np.max(np.abs(grad - fd)) < 1e-4 * np.max(np.abs(fd)), (grad, fd)
+
+
+def test_gradient_station_keeping():
+    # d(final in-plane angle)/d(θ0, EA, end mass) for a soft fixed-length bead chain.
+    def final_theta(p):
+        theta0, EA, mass = p[0], p[1], p[2]
+        scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(1000.0, 1e-3, EA, jt.KelvinVoigt(2.0)), jt.EndBody(mass),
+                         initial=jt.Equilibrium(theta0))
+        return jt.simulate(scene, jt.Bead(3), solver="kvaerno5", t1=1500.0, n_saves=3, **TOL).theta[-1]
+
+    assert_gradient_matches(final_theta, [0.1, 300.0, 20.0])
+
+
+def _deploying(scene_of, p0, n_segments=3):
+    model = jt.DeployingBead.for_scene(scene_of(jnp.asarray(p0, float)), n_segments)
+    return model
+
+
+def test_gradient_deployment_through_insertions():
+    # A smooth profile 100 m → 600 m (bead:3, ℓ = 200 m: two insertions), d(final θ)/d(profile coefficients).
+    def scene_of(c):
+        return jt.Scene(jt.HillFrame(OMEGA), jt.Tether(100.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(100.0),
+                        initial=jt.Equilibrium(0.05), deployer=jt.SmoothProfile(5000.0, 600.0, c))
+
+    c0 = np.asarray(jt.SmoothProfile.linear_like(5000.0, 600.0, 2).coefficients)
+    model = _deploying(scene_of, c0)
+
+    def final_theta(c):
+        traj = jt.simulate(scene_of(c), model, solver="kvaerno5", t1=5500.0, n_saves=3, **TOL)
+        return traj.theta[-1]
+
+    assert jt.simulate(scene_of(c0), model, solver="kvaerno5", t1=5500.0, n_saves=3, **TOL).stats["inserted"] == 2
+    assert_gradient_matches(final_theta, c0)
+
+
+def test_gradient_retrieval_through_removals():
+    # Uniform retrieval 600 m → 260 m (two removals), d(final θ)/d(rate, end mass).
+    def scene_of(p):
+        return jt.Scene(jt.HillFrame(OMEGA), jt.Tether(600.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(p[1]),
+                        initial=jt.Equilibrium(0.05), deployer=jt.UniformRate(p[0], 250.0))
+
+    p0 = np.array([-0.1, 100.0])
+    model = _deploying(scene_of, p0)
+
+    def final_theta(p):
+        return jt.simulate(scene_of(p), model, solver="kvaerno5", t1=3400.0, n_saves=3, **TOL).theta[-1]
+
+    assert jt.simulate(scene_of(p0), model, solver="kvaerno5", t1=3400.0, n_saves=3, **TOL).stats["removed"] == 2
+    assert_gradient_matches(final_theta, p0)
