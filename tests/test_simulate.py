@@ -116,7 +116,7 @@ def test_gradient_through_simulate():
     def final_theta(theta0):
         scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(1000.0, 1e-4, 1e4, jt.KelvinVoigt(4.0)),
                          jt.EndBody(100.0), initial=jt.Equilibrium(theta0))
-        return jt.simulate(scene, "dumbbell", t1=1000.0, n_saves=3, rtol=1e-10, atol=1e-10,
+        return jt.simulate(scene, "dumbbell", solver="tsit5", t1=1000.0, n_saves=3, rtol=1e-10, atol=1e-10,
                            max_steps=4096).theta[-1]
 
     grad = jax.grad(final_theta)(0.1)
