@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._custom_types import Array, Float, Scalar
-from ._deployers import AbstractDeployer, AbstractProfile, FixedLength
+from ._deployers import AbstractDeployer, AbstractProfile, Exponential, FixedLength, UniformRate
 from ._fields import AbstractField, HillFrame
 from ._laws import AbstractTensionLaw
 from ._validation import check_nonnegative, check_positive, check_real, is_concrete
@@ -138,6 +138,17 @@ class Scene(eqx.Module):
             low, _ = self.deployer.length_range(self.tether.length)
             if low <= 0:
                 raise ValueError(f"the deployment profile reaches a length of {low:g} m; lengths must stay > 0")
+        if isinstance(self.deployer, (UniformRate, Exponential)) and is_concrete((self.deployer, self.tether.length)):
+            speed = float(self.deployer.rate if isinstance(self.deployer, UniformRate) else self.deployer.kappa)
+            if (float(self.deployer.final_length) - float(self.tether.length)) * speed <= 0:
+                raise ValueError(
+                    f"deployment.final_length = {float(self.deployer.final_length):g} m must lie beyond the initial "
+                    f"tether.length = {float(self.tether.length):g} m in the direction of the rate (> 0 deploys, "
+                    "< 0 retrieves)"
+                )
+        if self.variable_length and isinstance(self.initial, ExplicitNodes):
+            raise ValueError("initial.kind = 'nodes' is not supported with a deployment (the node count follows the "
+                             "length): use 'equilibrium' or 'straight'")
         if self.variable_length and not self.platform.fixed:
             raise ValueError("variable-length scenes need platform.kind = 'fixed' (the deployer is at the origin)")
         if isinstance(self.initial, Equilibrium) and not self.field.has_vertical_gradient:

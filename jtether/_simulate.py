@@ -1,6 +1,5 @@
 """`simulate`: integrate a scene with a model, in the spirit of `diffrax.diffeqsolve`."""
 
-import functools
 import time as _time
 from typing import Any
 
@@ -189,7 +188,7 @@ def _solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_step
     t_end, _, _, i_save, _, failure, inserted, removed, _, steps = carry
     failure = jnp.where((failure == 0) & (i_save < n_saves), _OUT_OF_ATTEMPTS, failure)
     if throw:
-        failure = eqx.error_if(failure, failure != 0, "variable-length solve failed (see stats['result'])")
+        failure = eqx.error_if(failure, failure != 0, "variable-length solve failed (capacity, max_remesh or solver); rerun outside jax transformations for the reason")
     idx = jnp.nonzero(reached, size=n_saves, fill_value=n_attempts - 1)[0]
     take = lambda a: a[idx]  # noqa: E731
     ys = jax.tree_util.tree_map(take, y_all)
@@ -278,14 +277,15 @@ def simulate(
       the scene's default (`default_solver`).
     - `rtol`, `atol`: tolerances of the PID step-size controller, applied to the scaled state (positions in tether
       lengths, velocities in tether lengths per slow time unit).
-    - `dt0`: first step (None: diffrax's automatic choice); `max_steps`: step cap.
+    - `dt0`: first step (None: diffrax's automatic choice; (t1 − t0)·1e-4 for variable length); `max_steps`: step
+      cap (for variable length, of each solve between saves and remeshes).
     - `throw`: raise `SimulationError` if the solve does not reach `t1` (else return what was saved, with the
       failure in `stats['result']`).
     - `progress`: show a tqdm progress bar.
     - `adjoint`: a diffrax adjoint (default: `RecursiveCheckpointAdjoint`, exact reverse-mode gradients).
     - `capacity`: for variable-length scenes, the number of node rows (besides the platform) of the padded
-      arrays; default: what the profile's greatest length needs. `max_remesh`: the most insertions plus removals
-      the run may make (default 4 × capacity + 16); both are static sizes.
+      arrays; default: what the profile's greatest length needs. `max_remesh`: sizes the scan of solves, which has
+      n_saves + max_remesh + kinks + 2 slots (default max_remesh = 4 × capacity + 16); both are static sizes.
 
     For a scene with a deployment profile, 'bead:N' means beads of length L_max/N (`DeployingBead`), inserted and
     removed as the length changes.
@@ -333,19 +333,20 @@ def simulate(
         if not isinstance(max_remesh, int) or max_remesh < 0:
             raise ValueError(f"max_remesh must be an integer ≥ 0; got {max_remesh!r}")
         n_kinks = int(scene.deployer.kink_times(scene.tether.length).shape[0])
-        fn = functools.partial(_solve_remeshing, n_attempts=int(ts.shape[0]) + max_remesh + n_kinks + 2)
+        # A static int in the argument list (not a functools.partial, which would defeat the compile cache).
+        fn, extra = _solve_remeshing, (int(ts.shape[0]) + max_remesh + n_kinks + 2,)
     else:
-        fn = _solve
+        fn, extra = _solve, ()
     settings = dict(model=model.spec, solver=solver_name, rtol=float(rtol) if concrete else None,
                     atol=float(atol) if concrete else None, t0=float(t0) if concrete else None,
                     t1=float(t1) if concrete else None, n_saves=int(ts.shape[0]), max_steps=max_steps,
                     dt0=dt0 if dt0 is None or concrete else None)
 
     if not concrete:
-        out = fn(*args, throw)
+        out = fn(*args, throw, *extra)
         timing = {}
     else:
-        out, compile_seconds, run_seconds = _compiled_call(fn, args + (False,))
+        out, compile_seconds, run_seconds = _compiled_call(fn, args + (False,) + extra)
         timing = dict(compile_seconds=compile_seconds, run_seconds=run_seconds)
     stats = {}  # under tracing the counts are tracers: they are reported only for concrete runs
     if concrete:

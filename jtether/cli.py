@@ -39,8 +39,8 @@ def _run(args) -> int:
 
         plot_run(traj, args.plot, title=scene_file.name)
     s, st = traj.settings, traj.stats
-    energy = np.asarray(traj.energy)
-    budget = (energy[-1] + float(traj.dissipated[-1]) - energy[0]) / max(abs(energy[0]), 1e-300)
+    energy, budget_series = np.asarray(traj.energy), np.asarray(traj.budget)
+    budget = (budget_series[-1] - budget_series[0]) / max(abs(energy[0]), 1e-300)
     lines = [
         f"scene     {scene_file.name or args.scene}",
         f"model     {s['model']}, solver {s['solver']}, rtol {s['rtol']:g}, atol {s['atol']:g}",
@@ -50,7 +50,7 @@ def _run(args) -> int:
         f" deg; max |θ| = {np.degrees(np.max(np.abs(np.asarray(traj.theta)))):.4f} deg",
         f"tension   peak at platform {float(np.max(np.asarray(traj.tension_platform))):.6g} N, peak in tether "
         f"{float(np.max(np.asarray(traj.tensions))):.6g} N",
-        f"energy    budget closes to {budget:.2e} of |E(0)| (Jacobi change + dissipated)",
+        f"energy    budget closes to {budget:.2e} of |E(0)| (Jacobi change + dissipated − deployer work − remesh)",
         f"wrote     {args.output}" + (f", {args.plot}" if args.plot else ""),
     ]
     print("\n".join(lines))

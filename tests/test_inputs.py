@@ -137,3 +137,18 @@ def test_model_scene_mismatch():
     massless = jt.Scene(scene.field, jt.Tether(1e3, 0.0, 1e4, jt.Hooke()), scene.end_body)
     with pytest.raises(ValueError, match="tether.density must be > 0 for the bead model"):
         jt.simulate(massless, "bead:4", t1=1.0)
+
+
+def test_deployment_inputs():
+    base = _scene()
+    with pytest.raises(ValueError, match="final_length = 50 m must lie beyond the initial tether.length"):
+        jt.Scene(base.field, base.tether, base.end_body, deployer=jt.UniformRate(1.0, 50.0))
+    with pytest.raises(ValueError, match="deployment.rate must be non-zero"):
+        jt.UniformRate(0.0, 50.0)
+    nodes = jt.ExplicitNodes(np.zeros((3, 3)), np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="not supported with a deployment"):
+        jt.Scene(base.field, base.tether, base.end_body, initial=nodes, deployer=jt.UniformRate(1.0, 2000.0))
+    with pytest.raises(ValueError, match="deployment.kind must be one of"):
+        jt.parse_scene(GOOD + '\n[deployment]\nkind = "catapult"\n')
+    with pytest.raises(ValueError, match="missing required key 'deployment.final_length'"):
+        jt.parse_scene(GOOD + '\n[deployment]\nkind = "uniform"\nrate = 1.0\n')
