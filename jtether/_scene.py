@@ -1,6 +1,5 @@
 """A scene: what is simulated (field, tether, platform, end body, initial condition), never how."""
 
-import abc
 
 import equinox as eqx
 import jax.numpy as jnp

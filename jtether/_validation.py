@@ -1,6 +1,5 @@
 """Python-side checks of user input, run before anything is traced or compiled."""
 
-import math
 
 import jax
 import numpy as np
@@ -36,12 +35,3 @@ def check_positive(name: str, value) -> None:
 
 def check_nonnegative(name: str, value) -> None:
     check_real(name, value, low=0.0)
-
-
-def check_angle_deg(name: str, value, limit: float) -> None:
-    check_real(name, value, low=-limit, high=limit)
-
-
-def deg(name: str, value) -> float:
-    check_real(name, value)
-    return math.radians(float(value))

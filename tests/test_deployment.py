@@ -1,6 +1,5 @@
 """Variable length: deployment and retrieval with beads inserted and removed (REFERENCES §3 for the dumbbell)."""
 
-import jax
 import numpy as np
 import pytest
 
