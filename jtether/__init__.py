@@ -5,6 +5,16 @@ import jax
 # float64 everywhere by default: strains of stiff tethers are small differences of large positions.
 jax.config.update("jax_enable_x64", True)
 
+from ._controllers import (  # noqa: E402
+    AbstractLengthDynamics as AbstractLengthDynamics,
+    AbstractRateController as AbstractRateController,
+    AbstractTorqueLaw as AbstractTorqueLaw,
+    BrakeTorque as BrakeTorque,
+    DeployerReading as DeployerReading,
+    LinearRateController as LinearRateController,
+    Reel as Reel,
+    TensionLaw as TensionLaw,
+)
 from ._deployers import (  # noqa: E402
     AbstractDeployer as AbstractDeployer,
     AbstractProfile as AbstractProfile,

@@ -5,6 +5,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from ._controllers import AbstractLengthDynamics
 from ._custom_types import Array, Float, Scalar
 from ._deployers import AbstractDeployer, AbstractProfile, Exponential, FixedLength, UniformRate
 from ._fields import AbstractField, HillFrame
@@ -145,6 +146,8 @@ class Scene(eqx.Module):
                     f"tether.length = {float(self.tether.length):g} m in the direction of the rate (> 0 deploys, "
                     "< 0 retrieves)"
                 )
+        if isinstance(self.deployer, AbstractLengthDynamics) and is_concrete(self):
+            self.deployer.check_scene(self)
         if self.variable_length and isinstance(self.initial, ExplicitNodes):
             raise ValueError("initial.kind = 'nodes' is not supported with a deployment (the node count follows the "
                              "length): use 'equilibrium' or 'straight'")

@@ -10,6 +10,7 @@ import numpy as np
 
 from ._fields import FreeSpace, HillFrame, UniformGravity
 from ._laws import Dashpot, Hooke, KelvinVoigt, Smoothed
+from ._controllers import BrakeTorque, LinearRateController, Reel, TensionLaw
 from ._deployers import Exponential, FixedLength, SmoothProfile, UniformRate
 from ._scene import EndBody, Equilibrium, ExplicitNodes, Platform, Scene, StraightLine, Tether
 
@@ -35,6 +36,10 @@ _SCHEMA: dict[str, dict[str | None, tuple[set[str], set[str]]]] = {
         "uniform": ({"rate", "final_length"}, set()),
         "exponential": ({"kappa", "final_length"}, set()),
         "profile": ({"duration", "final_length"}, {"coefficients"}),
+        "rate_controller": ({"gains", "target_length", "min_length", "max_length"}, {"initial_rate"}),
+        "reel": ({"inertia", "radius", "stored_length", "min_length"}, {"torque", "friction", "initial_rate"}),
+        "tension_law": ({"a", "b", "target_length", "inertia", "radius", "stored_length", "min_length"},
+                        {"initial_rate"}),
     },
     "run": {None: (set(), {"t1", "orbits", "n_saves", "model", "solver", "rtol", "atol", "max_steps"})},
 }
@@ -181,6 +186,23 @@ def _parse_initial(table, kind):
 def _parse_deployment(table, kind):
     if kind == "fixed":
         return FixedLength()
+    positive = {key: _number(f"deployment.{key}", table[key], low=0.0, low_open=True)
+                for key in ("target_length", "min_length", "max_length", "inertia", "radius", "stored_length")
+                if key in table}
+    initial_rate = _number("deployment.initial_rate", table.get("initial_rate", 0.0))
+    if kind == "rate_controller":
+        gains = _vector("deployment.gains", table["gains"], (4,))
+        return LinearRateController(gains, positive["target_length"], positive["min_length"],
+                                    positive["max_length"], initial_rate)
+    if kind in ("reel", "tension_law"):
+        if kind == "reel":
+            torque = BrakeTorque(_number("deployment.torque", table.get("torque", 0.0)),
+                                 _number("deployment.friction", table.get("friction", 0.0), low=0.0))
+        else:
+            torque = TensionLaw(_number("deployment.a", table["a"]), _number("deployment.b", table["b"]),
+                                positive["target_length"])
+        return Reel(positive["inertia"], positive["radius"], positive["stored_length"], torque,
+                    positive["min_length"], initial_rate)
     final = _number("deployment.final_length", table["final_length"], low=0.0, low_open=True)
     if kind == "uniform":
         rate = _number("deployment.rate", table["rate"])
@@ -328,6 +350,22 @@ def dump_scene(scene: Scene, run: RunSettings | None = None, name: str = "") -> 
         sections["deployment"] = {"kind": "profile", "duration": f(deployer.duration),
                                   "final_length": f(deployer.final_length),
                                   "coefficients": np.asarray(deployer.coefficients)}
+    elif isinstance(deployer, LinearRateController):
+        sections["deployment"] = {"kind": "rate_controller", "gains": np.asarray(deployer.gains),
+                                  "target_length": f(deployer.target_length), "min_length": f(deployer.min_length),
+                                  "max_length": f(deployer.max_length), "initial_rate": f(deployer.initial_rate)}
+    elif isinstance(deployer, Reel):
+        table = {"inertia": f(deployer.inertia), "radius": f(deployer.radius),
+                 "stored_length": f(deployer.stored_length), "min_length": f(deployer.min_length),
+                 "initial_rate": f(deployer.initial_rate)}
+        if isinstance(deployer.torque, TensionLaw):
+            law = deployer.torque
+            table = {"kind": "tension_law", "a": f(law.a), "b": f(law.b), "target_length": f(law.target_length),
+                     **table}
+        else:
+            table = {"kind": "reel", "torque": f(deployer.torque.torque), "friction": f(deployer.torque.friction),
+                     **table}
+        sections["deployment"] = table
     if run is not None:
         sections["run"] = {k: v for k, v in dataclasses.asdict(run).items() if v is not None}
     lines = [f"name = {_toml_value(name)}"] if name else []

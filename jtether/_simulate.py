@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from ._controllers import AbstractLengthDynamics
 from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, RigidDumbbell
 from ._models._base import scales
 from ._scene import Scene
@@ -20,6 +21,12 @@ from ._validation import check_real, is_concrete
 # A scene is stiff when its fastest mode is this many times faster than its slow (libration) time scale: above it
 # an explicit solver's stability limit, not accuracy, sets the step, and an implicit solver is chosen.
 STIFFNESS_RATIO_IMPLICIT = 1.0e3
+
+
+# Failure codes besides diffrax's own results.
+_CAPACITY_EXCEEDED = -1
+_OUT_OF_ATTEMPTS = -2
+_LENGTH_LIMIT = -3
 
 
 class SimulationError(RuntimeError):
@@ -87,19 +94,31 @@ def _resolve_solver(solver, scene, model):
 
 def _solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress_meter, adjoint, throw):
     y0 = model.initial_state(scene)
-    if scene.variable_length:
+    kinks = scene.deployer.kink_times(scene.tether.length) if scene.variable_length else jnp.zeros(0)
+    if kinks.shape[0]:
         # Step exactly onto the kinks of the length profile rather than across them.
-        controller = dfx.ClipStepSizeController(controller, jump_ts=scene.deployer.kink_times(scene.tether.length))
+        controller = dfx.ClipStepSizeController(controller, jump_ts=kinks)
     saveat = dfx.SaveAt(subs=[dfx.SubSaveAt(ts=ts), dfx.SubSaveAt(t1=True)])
+    event = None
+    if isinstance(scene.deployer, AbstractLengthDynamics):
+        # The run stops where the length leaves the deployer's range.
+        def margin(t, y, args, **_):
+            low, high = args.deployer.length_limits(args.tether.length)
+            length = model.deployed_length(t, y, args)
+            return jnp.minimum(length - low, high - length)
+
+        event = dfx.Event(margin)
     sol = dfx.diffeqsolve(
         dfx.ODETerm(model.vector_field), solver, t0, t1, dt0, y0, args=scene, saveat=saveat,
         stepsize_controller=controller, max_steps=max_steps, progress_meter=progress_meter, adjoint=adjoint,
-        throw=throw,
+        throw=throw, event=event,
     )
     ts_saved, ys = sol.ts[0], sol.ys[0]
 
     out = _diagnostics(model, ts_saved, ys, scene)
-    out.update(t_reached=sol.ts[1][0], result=sol.result, stats=sol.stats, failure=jnp.asarray(0),
+    limit_hit = sol.result == dfx.RESULTS.event_occurred
+    out.update(t_reached=sol.ts[1][0], result=sol.result, stats=sol.stats,
+               failure=jnp.where(limit_hit, _LENGTH_LIMIT, 0),
                remesh_energy=jnp.zeros_like(ts_saved), inserted=jnp.asarray(0), removed=jnp.asarray(0))
     return out
 
@@ -117,16 +136,14 @@ def _diagnostics(model, ts, ys, args):
     return out
 
 
-# Failure codes of the remeshing solve besides diffrax's own results.
-_CAPACITY_EXCEEDED = -1
-_OUT_OF_ATTEMPTS = -2
 
 
 def _solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress_meter, adjoint, throw,
                      n_attempts):
     """A variable-length solve: a scan of diffrax solves, each ending at the next save time, at an insertion or
     removal (a `diffrax.Event` on the model's remesh conditions) or at a kink of the length profile. The number
-    of active nodes lives in the scan carry, not in the ODE state, so the whole run compiles once."""
+    of active nodes lives in the scan carry, not in the ODE state, so the whole run compiles once. A deployer with
+    length dynamics that reaches the end of its length range stops the run."""
     y0, n0 = model.initial_state(scene)
     term = dfx.ODETerm(lambda t, y, args: model.vector_field(t, y, args[:2]))
     kinks = scene.deployer.kink_times(scene.tether.length)
@@ -141,6 +158,7 @@ def _solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_step
         cond_fn=[
             lambda t, y, args, **_: model.remesh_conditions(t, y, args[:2])[0],
             lambda t, y, args, **_: model.remesh_conditions(t, y, args[:2])[1],
+            lambda t, y, args, **_: model.remesh_conditions(t, y, args[:2])[2],
             lambda t, y, args, **_: t - args[2],
         ],
         # Event times to ~1e-9 relative: the conditions depend on t through L(t) alone.
@@ -159,7 +177,7 @@ def _solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_step
         t_new = sol.ts[0]
         y_new = jax.tree_util.tree_map(lambda a: a[0], sol.ys)
         ok = (sol.result == ok_results[0]) | (sol.result == ok_results[1])
-        insert_hit, remove_hit, _ = (m & ~done & ok for m in sol.event_mask)
+        insert_hit, remove_hit, limit_hit, _ = (m & ~done & ok for m in sol.event_mask)
         event_hit = sol.result == dfx.RESULTS.event_occurred
         overflow = insert_hit & (n >= model.capacity)
         y_inserted, _ = model.insert(t_new, y_new, n, scene)
@@ -171,8 +189,8 @@ def _solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_step
         jump = model.energy(t_new, y_next, (scene, n_next)) - model.energy(t_new, y_new, (scene, n))
         remesh_energy = remesh_energy + jnp.where(insert_hit | remove_hit, jump, 0.0)
         reached = ok & ~event_hit & ~done
-        failure = jnp.where(done, failure, jnp.where(~ok, sol.result._value, jnp.where(overflow, _CAPACITY_EXCEEDED,
-                                                                                        failure)))
+        failure = jnp.where(done, failure, jnp.where(~ok, sol.result._value, jnp.where(
+            overflow, _CAPACITY_EXCEEDED, jnp.where(limit_hit, _LENGTH_LIMIT, failure))))
         accepted = sol.stats["num_accepted_steps"]
         dt = jnp.where(accepted > 0, jnp.maximum((t_new - t) / jnp.maximum(accepted, 1), 1e-12 * (t1 - t0)), dt)
         steps = steps + jnp.stack([sol.stats["num_steps"], accepted, sol.stats["num_rejected_steps"]])
@@ -200,12 +218,16 @@ def _solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_step
     return out
 
 
-def _failure_reason(out, model, max_remesh) -> str:
+def _failure_reason(out, scene, model, max_remesh) -> str:
     """Why a concrete solve failed, in words ('' if it did not)."""
     failure = int(out["failure"])
     if failure == _CAPACITY_EXCEEDED:
         return (f"a bead insertion needed more than the capacity of {model.capacity} node rows; pass a larger "
                 "capacity (or fewer segments)")
+    if failure == _LENGTH_LIMIT:
+        low, high = scene.deployer.length_range(scene.tether.length)
+        return (f"the deployed length reached the end of the deployer's range [{low:g}, {high:g}] m (min_length, "
+                "and max_length or the reel's stored tether)")
     if failure == _OUT_OF_ATTEMPTS:
         return (f"more than max_remesh = {max_remesh} insertions, removals and kinks; pass a larger max_remesh or "
                 "more save times")
@@ -300,13 +322,17 @@ def simulate(
     if not isinstance(model, AbstractTetherModel):
         raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
     concrete = is_concrete((scene, t0, t1, ts))
-    if scene.variable_length and isinstance(model, Bead):
+    if scene.variable_length and isinstance(model, (Bead, ElasticDumbbell)):
         if not concrete:
             raise ValueError(
                 "under jax.grad/jit/vmap a variable-length bead model needs its padded sizes fixed outside the "
-                "transformation: pass model=jt.DeployingBead.for_scene(scene, n_segments) built from concrete values"
+                "transformation: pass model=jt.DeployingBead.for_scene(scene, n_segments) (or "
+                "jt.DeployingBead.elastic_dumbbell(scene)) built from concrete values"
             )
-        model = DeployingBead.for_scene(scene, model.n_segments, capacity)
+        if isinstance(model, Bead):
+            model = DeployingBead.for_scene(scene, model.n_segments, capacity)
+        else:
+            model = DeployingBead.elastic_dumbbell(scene)
     if concrete:
         model.check_scene(scene)
         check_real("t1", t1, low=float(t0), low_open=True)
@@ -352,7 +378,7 @@ def simulate(
     if concrete:
         stats = {k: int(v) for k, v in out["stats"].items()}
         stats.update(timing, inserted=int(out["inserted"]), removed=int(out["removed"]))
-        reason = _failure_reason(out, model, max_remesh)
+        reason = _failure_reason(out, scene, model, max_remesh)
         stats["result"] = reason or "successful"
         if throw and reason:
             raise SimulationError(

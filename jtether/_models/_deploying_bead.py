@@ -7,7 +7,7 @@ import math
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._deployers import AbstractProfile
+from .._controllers import AbstractLengthDynamics, DeployerReading
 from .._scene import Scene
 from ._base import AbstractTetherModel, Nodes
 from ._chain import initial_nodes, segment_state
@@ -35,8 +35,15 @@ class DeployingBead(AbstractTetherModel):
 
     Build it with `DeployingBead.for_scene(scene, n_segments)`: ℓ = L_max/n_segments over the profile's range.
 
-    State (scaled by L_max and the slow time T): `(q, p, energy)` with q, p of shape (capacity, 3) and `energy`
-    = (dissipated, deployer work) in units of the end body's m(L_max/T)².
+    Under a deployer with length dynamics (rate controller, reel) the length and its rate are states too, and L̈
+    comes from the deployer reading the end body and the exit tension.
+
+    With `massless=True` (the elastic dumbbell under a length change: one segment, capacity 1) the tether's mass
+    is neglected and only the end body moves.
+
+    State (scaled by L_max and the slow time T): `(q, p, energy)`, plus `(L, L̇T)/L_max` under length dynamics,
+    with q, p of shape (capacity, 3) and `energy` = (dissipated, deployer work) in units of the end body's
+    m(L_max/T)².
     """
 
     n_segments: int = eqx.field(static=True)
@@ -45,6 +52,7 @@ class DeployingBead(AbstractTetherModel):
     initial_active: int = eqx.field(static=True)
     insert_above: float = eqx.field(static=True, default=1.5)
     remove_below: float = eqx.field(static=True, default=0.4)
+    massless: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         if not 0.0 < self.remove_below < 1.0 < self.insert_above or self.insert_above - 1.0 <= self.remove_below:
@@ -59,8 +67,8 @@ class DeployingBead(AbstractTetherModel):
         """ℓ = L_max/`n_segments`; `capacity` (node rows besides the platform) defaults to what L_max needs."""
         if not isinstance(n_segments, int) or n_segments < 1:
             raise ValueError(f"bead model: n_segments must be an integer ≥ 1; got {n_segments!r}")
-        if not isinstance(scene.deployer, AbstractProfile):
-            raise ValueError("DeployingBead needs a scene with a deployment profile")
+        if not scene.variable_length:
+            raise ValueError("DeployingBead needs a scene with a deployer that changes the length")
         initial = float(scene.tether.length)
         _, longest = scene.deployer.length_range(initial)
         ell = longest / n_segments
@@ -81,14 +89,25 @@ class DeployingBead(AbstractTetherModel):
         """Active segments for a deployed `length`: the most n ≥ 1 with η = length − (n − 1)ℓ ≥ remove_below·ℓ."""
         return max(1, math.floor(length / ell - remove_below + 1e-12) + 1)
 
+    @classmethod
+    def elastic_dumbbell(cls, scene: Scene) -> "DeployingBead":
+        """The massless elastic link of `ElasticDumbbell` under the scene's length change."""
+        initial = float(scene.tether.length)
+        if not scene.variable_length:
+            raise ValueError("DeployingBead.elastic_dumbbell needs a scene with a deployer that changes the length")
+        _, longest = scene.deployer.length_range(initial)
+        # insert_above > L_max/ℓ = 1: the single segment never splits.
+        return cls(1, 1, longest, 1, insert_above=2.0, remove_below=0.4, massless=True)
+
     @property
     def spec(self):
-        return f"bead:{self.n_segments}"
+        return "dumbbell:elastic" if self.massless else f"bead:{self.n_segments}"
 
     def check_scene(self, scene):
-        if not isinstance(scene.deployer, AbstractProfile):
-            raise ValueError("DeployingBead needs a scene with a deployment profile; use Bead for fixed length")
-        if float(scene.tether.density) <= 0:
+        if not scene.variable_length:
+            raise ValueError("DeployingBead needs a scene with a deployer that changes the length; use Bead for "
+                             "fixed length")
+        if not self.massless and float(scene.tether.density) <= 0:
             raise ValueError("tether.density must be > 0 for the bead model; use the dumbbell for a massless "
                              "tether")
 
@@ -106,16 +125,31 @@ class DeployingBead(AbstractTetherModel):
         length, time = self.scales(scene)
         return scene.end_body.mass * (length / time) ** 2
 
-    def eta(self, t, n_active, scene):
+    @staticmethod
+    def _dynamic(scene):
+        return isinstance(scene.deployer, AbstractLengthDynamics)
+
+    def length_rates(self, t, y, scene):
+        """(L [m], L̇ [m/s]): from the profile, or from the state under length dynamics."""
+        if self._dynamic(scene):
+            length, time = self.scales(scene)
+            return y[3][0] * length, y[3][1] * (length / time)
         length, rate, _ = scene.deployer.rates(t, scene.tether.length)
+        return length, rate
+
+    def eta(self, t, y, n_active, scene):
+        length, rate = self.length_rates(t, y, scene)
         return length - (n_active - 1) * self.segment_length, rate
+
+    def _density(self, scene):
+        return 0.0 if self.massless else scene.tether.density
 
     def masses(self, n_active, eta, scene):
         """Masses [kg] of rows 0..capacity−1 (padding rows get 1 kg, never used)."""
         ell0 = _ell0(n_active, eta, self.segment_length, self.capacity)
         rows = jnp.arange(self.capacity)
         before = jnp.where(rows >= 1, jnp.roll(ell0, 1), 0.0)
-        tether_mass = 0.5 * scene.tether.density * (before + ell0)
+        tether_mass = 0.5 * self._density(scene) * (before + ell0)
         mass = tether_mass + jnp.where(rows == 0, scene.end_body.mass, 0.0)
         return jnp.where(rows < n_active, mass, 1.0), tether_mass
 
@@ -128,7 +162,7 @@ class DeployingBead(AbstractTetherModel):
         return r, v
 
     def _segments(self, t, y, n_active, scene):
-        eta, rate = self.eta(t, n_active, scene)
+        eta, rate = self.eta(t, y, n_active, scene)
         ell0 = _ell0(n_active, eta, self.segment_length, self.capacity)
         r, v = self._nodes(y, n_active, scene)
         tangent, strain, strain_rate = segment_state(r, v, ell0)
@@ -151,14 +185,20 @@ class DeployingBead(AbstractTetherModel):
         r, v = initial_nodes(scene, jnp.concatenate([masses[:n], jnp.full(1, jnp.inf)]), ell0)
         # Tether paying out at L̇(0) slides out of the deployer: every node moves at L̇ ∂r/∂σ (σ the natural
         # distance from the exit), which for the straight initial line is L̇ r/σ.
-        _, rate0, _ = scene.deployer.rates(jnp.asarray(0.0), length0)
+        if self._dynamic(scene):
+            rate0 = scene.deployer.initial_rate
+        else:
+            _, rate0, _ = scene.deployer.rates(jnp.asarray(0.0), length0)
         sigma = jnp.cumsum(ell0[::-1])[::-1]
         v = v.at[:n].add(rate0 * r[:n] / sigma[:, None])
         length, time = self.scales(scene)
         pad = ((0, self.capacity - n), (0, 0))
         q = jnp.pad(r[:n] / length, pad)
         p = jnp.pad(v[:n] * (time / length), pad)
-        return (q, p, jnp.zeros(2)), n
+        y0 = (q, p, jnp.zeros(2))
+        if self._dynamic(scene):
+            y0 = y0 + (jnp.stack([length0 / length, rate0 * time / length]),)
+        return y0, n
 
     def vector_field(self, t, y, args):
         scene, n_active = args
@@ -179,12 +219,19 @@ class DeployingBead(AbstractTetherModel):
         # energy) minus the damping force's work on the material leaving the exit; see docs/models.md.
         last_row = n_active - 1
         v_last, r_last = free_v[last_row], free_r[last_row]
-        mass_rate = 0.5 * scene.tether.density * rate
+        mass_rate = 0.5 * self._density(scene) * rate
         kinetic_potential = 0.5 * jnp.sum(v_last**2) + scene.field.potential(r_last[None])[0]
         eps, n_last = strain[last_row], tension[last_row]
         strain_term = law.elastic_energy(eps, EA) - n_last * (1.0 + eps)
         deployer_power = mass_rate * kinetic_potential + rate * strain_term
-        return dq, dp, jnp.stack([dissipation, deployer_power]) / self._energy_scale(scene)
+        dy = (dq, dp, jnp.stack([dissipation, deployer_power]) / self._energy_scale(scene))
+        if not self._dynamic(scene):
+            return dy
+        reading = DeployerReading(t, eta + (n_active - 1) * self.segment_length, rate, r[0], v[0], accel[0], n_last,
+                                  eps)
+        alpha, beta = scene.deployer.length_acceleration(reading, scene)
+        length_accel = alpha + beta * n_last
+        return dy + (jnp.stack([rate, length_accel * time]) / length,)
 
     def observe(self, t, y, args):
         scene, n_active = args
@@ -208,36 +255,46 @@ class DeployingBead(AbstractTetherModel):
         return y[2][1] * self._energy_scale(args[0])
 
     def deployed_length(self, t, y, args):
-        scene, _ = args
-        return scene.deployer.length(t, scene.tether.length)
+        return self.length_rates(t, y, args[0])[0]
 
     def tether_mass(self, t, y, args):
-        """Deployed tether mass [kg] as the nodes carry it, plus the half segment held at the deployer."""
+        """Deployed tether mass [kg] as the nodes carry it, plus the half segment held at the deployer (ρL for
+        the massless link, which carries none)."""
         scene, n_active = args
-        eta, _ = self.eta(t, n_active, scene)
+        eta, _ = self.eta(t, y, n_active, scene)
+        if self.massless:
+            return scene.tether.density * (eta + (n_active - 1) * self.segment_length)
         _, tether_mass = self.masses(n_active, eta, scene)
         active = jnp.arange(self.capacity) < n_active
         return jnp.sum(jnp.where(active, tether_mass, 0.0)) + 0.5 * scene.tether.density * eta
 
     def max_frequency(self, scene):
-        # The shortest deployer segment, remove_below·ℓ, between beads of mass ~ρ·that length.
+        # The shortest deployer segment, remove_below·ℓ, between beads of mass ~ρ·that length (the end body
+        # for the massless link).
         shortest = self.remove_below * self.segment_length
-        return float(2.0 * math.sqrt(float(scene.tether.EA) / (float(scene.tether.density) * shortest**2)))
+        mass = float(scene.end_body.mass) if self.massless else float(scene.tether.density) * shortest
+        return float(2.0 * math.sqrt(float(scene.tether.EA) / (mass * shortest)))
 
     # -- remeshing ------------------------------------------------------------------------------------------------
 
     def remesh_conditions(self, t, y, args):
-        """(insert, remove): floats that cross zero when a bead must be inserted or removed."""
+        """(insert, remove, limit): floats that cross zero when a bead must be inserted or removed, and when a
+        length-dynamics deployer reaches the end of its length range."""
         scene, n_active = args
-        eta, _ = self.eta(t, n_active, scene)
+        eta, _ = self.eta(t, y, n_active, scene)
         insert = eta - self.insert_above * self.segment_length
         remove = jnp.where(n_active >= 2, eta - self.remove_below * self.segment_length, 1.0)
-        return insert, remove
+        limit = jnp.asarray(1.0)
+        if self._dynamic(scene):
+            low, high = scene.deployer.length_limits(scene.tether.length)
+            length = eta + (n_active - 1) * self.segment_length
+            limit = jnp.minimum(length - low, high - length) / self.segment_length
+        return insert, remove, limit
 
     def insert(self, t, y, n_active, scene):
         """A new bead at natural distance ℓ from the last one along the deployer segment."""
         length, time = self.scales(scene)
-        eta, rate = self.eta(t, n_active, scene)
+        eta, rate = self.eta(t, y, n_active, scene)
         last = n_active - 1
         fraction = (eta - self.segment_length) / eta  # of the way from the exit to the last bead
         q_last, p_last = y[0][last], y[1][last]
@@ -245,9 +302,9 @@ class DeployingBead(AbstractTetherModel):
         p_new = fraction * p_last + rate * (time / length) * (self.segment_length / eta**2) * (q_last * length)
         q = y[0].at[n_active].set(fraction * q_last)
         p = y[1].at[n_active].set(p_new)
-        return (q, p, y[2]), n_active + 1
+        return (q, p) + tuple(y[2:]), n_active + 1
 
     def remove(self, t, y, n_active, scene):
         """The last bead goes; its two segments merge into the deployer segment."""
         last = n_active - 1
-        return (y[0].at[last].set(0.0), y[1].at[last].set(0.0), y[2]), n_active - 1
+        return (y[0].at[last].set(0.0), y[1].at[last].set(0.0)) + tuple(y[2:]), n_active - 1

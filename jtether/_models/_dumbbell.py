@@ -3,6 +3,7 @@ The tether's mass is neglected; only the end body moves."""
 
 import jax.numpy as jnp
 
+from .._controllers import AbstractLengthDynamics, DeployerReading
 from .._scene import Equilibrium, ExplicitNodes, StraightLine
 from ._base import AbstractTetherModel, Nodes, scales
 from ._chain import AbstractChain, direction
@@ -36,6 +37,9 @@ class RigidDumbbell(AbstractTetherModel):
     With a prescribed length L(t) the end body is r = L e and the left-hand sides gain 2(L̇/L) cos φ θ̇ and
     2(L̇/L) φ̇, the tension gains −mL̈, and the link does work −T L̇ (accumulated as a fifth state component). In
     the Hill frame these are REFERENCES §3 (checked in the tests). Singular at φ = ±90°.
+
+    Under a deployer with length dynamics, (L, L̇T)/L₀ is a sixth component and L̈ = α + β T from the deployer
+    with T = m(f·e + L(φ̇² + cos²φ θ̇²) − L̈), so L̈ = (α + β m g_r)/(1 + β m), g_r = T/m at L̈ = 0.
     """
 
     @property
@@ -61,14 +65,35 @@ class RigidDumbbell(AbstractTetherModel):
         if isinstance(ic, StraightLine) and float(ic.strain) != 0.0:
             raise ValueError("the rigid dumbbell cannot stretch: initial.strain must be 0")
 
-    def _length(self, t, scene):
+    def _length(self, t, y, scene):
+        """(L, L̇) [m, m/s]."""
+        if isinstance(scene.deployer, AbstractLengthDynamics):
+            length, time = scales(scene)
+            return y[5][0] * length, y[5][1] * (length / time)
         if scene.variable_length:
-            return scene.deployer.rates(t, scene.tether.length)
-        return scene.tether.length, jnp.asarray(0.0), jnp.asarray(0.0)
+            return scene.deployer.rates(t, scene.tether.length)[:2]
+        return scene.tether.length, jnp.asarray(0.0)
+
+    def _length_acceleration(self, t, kinematics, scene):
+        """L̈ [m/s²] (see the class docstring for length dynamics)."""
+        if not isinstance(scene.deployer, AbstractLengthDynamics):
+            return scene.deployer.rates(t, scene.tether.length)[2] if scene.variable_length else jnp.asarray(0.0)
+        theta, phi, theta_rate, phi_rate, e, _, _, r, v, f, length, rate = kinematics
+        radial = jnp.dot(f, e) + length * (phi_rate**2 + jnp.cos(phi) ** 2 * theta_rate**2)
+        mass = scene.end_body.mass
+        reading = DeployerReading(t, length, rate, r, v, f - radial * e, mass * radial, jnp.asarray(0.0))
+        alpha, beta = scene.deployer.length_acceleration(reading, scene)
+        return (alpha + beta * mass * radial) / (1.0 + beta * mass)
 
     def initial_state(self, scene):
         angles = self._initial_angles(scene)
-        return angles + ((jnp.asarray(0.0),) if scene.variable_length else ())
+        if not scene.variable_length:
+            return angles
+        y0 = angles + (jnp.asarray(0.0),)
+        if isinstance(scene.deployer, AbstractLengthDynamics):
+            length, time = scales(scene)
+            y0 = y0 + (jnp.stack([scene.tether.length / length, scene.deployer.initial_rate * time / length]),)
+        return y0
 
     def _initial_angles(self, scene):
         _, time = scales(scene)
@@ -94,16 +119,16 @@ class RigidDumbbell(AbstractTetherModel):
         theta, phi = y[0], y[1]
         theta_rate, phi_rate = y[2] / time, y[3] / time
         e, de_dtheta, de_dphi = direction(theta, phi)
-        length, rate, _ = self._length(t, scene)
+        length, rate = self._length(t, y, scene)
         r = length * e
         v = rate * e + length * (theta_rate * de_dtheta + phi_rate * de_dphi)
         f = scene.field.acceleration(r[None], v[None])[0]
-        return theta, phi, theta_rate, phi_rate, e, de_dtheta, de_dphi, r, v, f
+        return theta, phi, theta_rate, phi_rate, e, de_dtheta, de_dphi, r, v, f, length, rate
 
     def vector_field(self, t, y, scene):
         _, time = scales(scene)
-        theta, phi, theta_rate, phi_rate, e, de_dtheta, de_dphi, r, v, f = self._kinematics(t, y, scene)
-        length, rate, _ = self._length(t, scene)
+        kinematics = self._kinematics(t, y, scene)
+        theta, phi, theta_rate, phi_rate, e, de_dtheta, de_dphi, r, v, f, length, rate = kinematics
         cos_phi, sin_phi = jnp.cos(phi), jnp.sin(phi)
         # ∂e/∂θ = cos φ ê_θ, so f·ê_θ = f·∂e/∂θ / cos φ.
         theta_acc = (jnp.dot(f, de_dtheta) / (length * cos_phi) + 2 * sin_phi * theta_rate * phi_rate) / cos_phi
@@ -112,32 +137,34 @@ class RigidDumbbell(AbstractTetherModel):
         derivative = (y[2] / time, y[3] / time, theta_acc * time, phi_acc * time)
         if not scene.variable_length:
             return derivative
-        work_rate = -self._tension(t, y, scene) * rate
-        return derivative + (work_rate / self._energy_scale(scene),)
+        accel = self._length_acceleration(t, kinematics, scene)
+        work_rate = -self._tension(t, kinematics, accel, scene) * rate
+        derivative = derivative + (work_rate / self._energy_scale(scene),)
+        if isinstance(scene.deployer, AbstractLengthDynamics):
+            scale, _ = scales(scene)
+            derivative = derivative + (jnp.stack([rate, accel * time]) / scale,)
+        return derivative
 
     def _energy_scale(self, scene):
         length, time = scales(scene)
         return scene.end_body.mass * (length / time) ** 2
 
-    def _tension(self, t, y, scene):
-        theta, phi, theta_rate, phi_rate, e, *_, f = self._kinematics(t, y, scene)
-        length, _, accel = self._length(t, scene)
+    def _tension(self, t, kinematics, accel, scene):
+        theta, phi, theta_rate, phi_rate, e, *_, f, length, _ = kinematics
         return scene.end_body.mass * (
             jnp.dot(f, e) + length * (phi_rate**2 + jnp.cos(phi) ** 2 * theta_rate**2) - accel
         )
 
     def observe(self, t, y, scene):
-        *_, r, v, _ = self._kinematics(t, y, scene)
+        kinematics = self._kinematics(t, y, scene)
+        r, v = kinematics[7], kinematics[8]
+        tension = self._tension(t, kinematics, self._length_acceleration(t, kinematics, scene), scene)
         zero = jnp.zeros((1, 3))
-        return Nodes(
-            jnp.concatenate([r[None], zero]),
-            jnp.concatenate([v[None], zero]),
-            jnp.ones(2, bool),
-            self._tension(t, y, scene)[None],
-        )
+        return Nodes(jnp.concatenate([r[None], zero]), jnp.concatenate([v[None], zero]), jnp.ones(2, bool),
+                     tension[None])
 
     def energy(self, t, y, scene):
-        *_, r, v, _ = self._kinematics(t, y, scene)
+        r, v = self._kinematics(t, y, scene)[7:9]
         mass = scene.end_body.mass
         return mass * (0.5 * jnp.sum(v**2) + scene.field.potential(r[None])[0])
 
@@ -148,7 +175,7 @@ class RigidDumbbell(AbstractTetherModel):
         return y[4] * self._energy_scale(scene) if scene.variable_length else jnp.asarray(0.0)
 
     def deployed_length(self, t, y, scene):
-        return self._length(t, scene)[0]
+        return self._length(t, y, scene)[0]
 
     def max_frequency(self, scene):
         _, time = scales(scene)
