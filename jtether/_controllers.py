@@ -104,8 +104,9 @@ class LinearRateController(AbstractRateController):
         L̈ = −ω² L_c · (g₀ (L/L_c − 1) + g₁ L̇/(ω L_c) + g₂ θ + g₃ θ̇/ω),
 
     with θ, θ̇ the end body's in-plane libration angle and rate. g₀, g₁ > 0 alone give a damped approach of L to the
-    target L_c; g₂, g₃ feed libration back into the length (L̇ > 0 while θ̇ > 0 damps libration: the Coriolis force
-    of paying out pushes the end body back, REFERENCES §3).
+    target L_c; g₂, g₃ feed libration back into the length. In the Hill frame the linearised libration is
+    θ̈ = −3ω²θ + 2ωL̇/L (the Coriolis force of paying out), so a length rate opposing θ̇ damps it: g₂ < 0 does
+    (the closed loop's characteristic polynomial is in docs/models.md).
 
     **Arguments:** `gains` (g₀, g₁, g₂, g₃), dimensionless; `target_length` L_c [m] > 0; `min_length`,
     `max_length` [m], 0 < min < max; `initial_rate` L̇(0) [m/s].
