@@ -169,21 +169,27 @@ class BrakeTorque(AbstractTorqueLaw):
 
 
 class TensionLaw(AbstractTorqueLaw):
-    """The tension control law T_c/m = ω²[a(L − L_c) + b L̇/ω + 3 L_c] (m the end body's mass), applied through the
-    reel as M = R·T_c. For the rigid dumbbell in the Hill frame, with a light reel, the linearised closed loop
-    about L = L_c, θ = 0 is stable exactly when a > 3 and b > 0 (docs/models.md), and L_c is its fixed point.
+    """The tension control law T_c/m = ω²[a(L − L_c) + b L̇/ω + 3 L_c], applied through the reel as M = R·T_c.
+    For the rigid dumbbell in the Hill frame the linearised closed loop about L = L_c, θ = 0 is stable exactly
+    when a > 3 and b > 0, for any reel inertia (docs/models.md §12.3), and L_c is its fixed point when m is the
+    true end mass.
 
-    **Arguments:** `a`, `b` (dimensionless gains), `target_length` L_c [m] > 0.
+    **Arguments:** `a`, `b` (dimensionless gains), `target_length` L_c [m] > 0, `mass` m [kg] > 0: the
+    controller's value of the end mass (None: the scene's `end_body.mass`; give it to study a mass that is
+    uncertain to the controller).
     """
 
     a: Scalar = eqx.field(converter=jnp.asarray)
     b: Scalar = eqx.field(converter=jnp.asarray)
     target_length: Scalar = eqx.field(converter=jnp.asarray)
+    mass: Scalar | None = eqx.field(default=None, converter=lambda m: None if m is None else jnp.asarray(m))
 
     def __check_init__(self):
         check_real("deployment.a", self.a)
         check_real("deployment.b", self.b)
         check_positive("deployment.target_length", self.target_length)
+        if self.mass is not None:
+            check_positive("deployment.mass", self.mass)
 
     def check_scene(self, scene):
         _mean_motion(scene, "the tension control law")
@@ -191,7 +197,8 @@ class TensionLaw(AbstractTorqueLaw):
     def commanded_tension(self, reading, scene) -> Scalar:
         """T_c [N]."""
         omega, target = scene.field.mean_motion, self.target_length
-        return scene.end_body.mass * omega**2 * (self.a * (reading.length - target) + self.b * reading.rate / omega
+        mass = scene.end_body.mass if self.mass is None else self.mass
+        return mass * omega**2 * (self.a * (reading.length - target) + self.b * reading.rate / omega
                                                  + 3.0 * target)
 
     def __call__(self, reading, reel, scene):
