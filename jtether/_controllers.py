@@ -169,24 +169,29 @@ class BrakeTorque(AbstractTorqueLaw):
 
 
 class TensionLaw(AbstractTorqueLaw):
-    """The tension control law T_c/m = ω²[a(L − L_c) + b L̇/ω + 3 L_c], applied through the reel as M = R·T_c.
-    For the rigid dumbbell in the Hill frame the linearised closed loop about L = L_c, θ = 0 is stable exactly
-    when a > 3 and b > 0, for any reel inertia (docs/models.md §12.3), and L_c is its fixed point when m is the
-    true end mass.
+    """The tension control law T_c/m = ω²[a(L − L_c) + b L̇/ω + 3 L_c + L(c θ + d θ̇/ω)], applied through the reel
+    as M = R·T_c; θ, θ̇ are the end body's in-plane libration angle and rate. With c = d = 0 (the classical law)
+    the rigid dumbbell's linearised closed loop about L = L_c, θ = 0 is stable exactly when a > 3 and b > 0, for
+    any reel inertia; c, d feed libration back through the tension (docs/models.md §12.3). L_c is the fixed
+    point when m is the true end mass.
 
-    **Arguments:** `a`, `b` (dimensionless gains), `target_length` L_c [m] > 0, `mass` m [kg] > 0: the
-    controller's value of the end mass (None: the scene's `end_body.mass`; give it to study a mass that is
-    uncertain to the controller).
+    **Arguments:** `a`, `b`, `c`, `d` (dimensionless gains; c, d default 0), `target_length` L_c [m] > 0, `mass`
+    m [kg] > 0: the controller's value of the end mass (None: the scene's `end_body.mass`; give it to study a mass
+    that is uncertain to the controller).
     """
 
     a: Scalar = eqx.field(converter=jnp.asarray)
     b: Scalar = eqx.field(converter=jnp.asarray)
     target_length: Scalar = eqx.field(converter=jnp.asarray)
     mass: Scalar | None = eqx.field(default=None, converter=lambda m: None if m is None else jnp.asarray(m))
+    c: Scalar = eqx.field(converter=jnp.asarray, default=0.0)
+    d: Scalar = eqx.field(converter=jnp.asarray, default=0.0)
 
     def __check_init__(self):
         check_real("deployment.a", self.a)
         check_real("deployment.b", self.b)
+        check_real("deployment.c", self.c)
+        check_real("deployment.d", self.d)
         check_positive("deployment.target_length", self.target_length)
         if self.mass is not None:
             check_positive("deployment.mass", self.mass)
@@ -198,8 +203,9 @@ class TensionLaw(AbstractTorqueLaw):
         """T_c [N]."""
         omega, target = scene.field.mean_motion, self.target_length
         mass = scene.end_body.mass if self.mass is None else self.mass
+        libration = self.c * reading.theta + self.d * reading.theta_rate / omega
         return mass * omega**2 * (self.a * (reading.length - target) + self.b * reading.rate / omega
-                                                 + 3.0 * target)
+                                  + 3.0 * target + reading.length * libration)
 
     def __call__(self, reading, reel, scene):
         return reel.radius * self.commanded_tension(reading, scene)

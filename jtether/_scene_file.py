@@ -39,7 +39,7 @@ _SCHEMA: dict[str, dict[str | None, tuple[set[str], set[str]]]] = {
         "rate_controller": ({"gains", "target_length", "min_length", "max_length"}, {"initial_rate"}),
         "reel": ({"inertia", "radius", "stored_length", "min_length"}, {"torque", "friction", "initial_rate"}),
         "tension_law": ({"a", "b", "target_length", "inertia", "radius", "stored_length", "min_length"},
-                        {"initial_rate", "mass"}),
+                        {"initial_rate", "mass", "c", "d"}),
     },
     "run": {None: (set(), {"t1", "orbits", "n_saves", "model", "solver", "rtol", "atol", "max_steps"})},
 }
@@ -202,7 +202,8 @@ def _parse_deployment(table, kind):
             mass = table.get("mass")
             torque = TensionLaw(_number("deployment.a", table["a"]), _number("deployment.b", table["b"]),
                                 positive["target_length"],
-                                None if mass is None else _number("deployment.mass", mass, low=0.0, low_open=True))
+                                None if mass is None else _number("deployment.mass", mass, low=0.0, low_open=True),
+                                _number("deployment.c", table.get("c", 0.0)), _number("deployment.d", table.get("d", 0.0)))
         return Reel(positive["inertia"], positive["radius"], positive["stored_length"], torque,
                     positive["min_length"], initial_rate)
     final = _number("deployment.final_length", table["final_length"], low=0.0, low_open=True)
@@ -362,8 +363,9 @@ def dump_scene(scene: Scene, run: RunSettings | None = None, name: str = "") -> 
                  "initial_rate": f(deployer.initial_rate)}
         if isinstance(deployer.torque, TensionLaw):
             law = deployer.torque
-            table = {"kind": "tension_law", "a": f(law.a), "b": f(law.b), "target_length": f(law.target_length),
-                     **({} if law.mass is None else {"mass": f(law.mass)}), **table}
+            table = {"kind": "tension_law", "a": f(law.a), "b": f(law.b), "c": f(law.c), "d": f(law.d),
+                     "target_length": f(law.target_length), **({} if law.mass is None else {"mass": f(law.mass)}),
+                     **table}
         else:
             table = {"kind": "reel", "torque": f(deployer.torque.torque), "friction": f(deployer.torque.friction),
                      **table}
