@@ -12,6 +12,7 @@ from ._fields import FreeSpace, HillFrame, UniformGravity
 from ._laws import Dashpot, Hooke, KelvinVoigt, Smoothed
 from ._deployers import Exponential, FixedLength, SmoothProfile, UniformRate
 from ._scene import EndBody, Equilibrium, ExplicitNodes, Platform, Scene, StraightLine, Tether
+from ._uncertainty import Uncertainty, parse_uncertainty
 
 _NUMBER = (int, float)
 
@@ -39,6 +40,8 @@ _SCHEMA: dict[str, dict[str | None, tuple[set[str], set[str]]]] = {
     "run": {None: (set(), {"t1", "orbits", "n_saves", "model", "solver", "rtol", "atol", "max_steps"})},
 }
 _REQUIRED_SECTIONS = {"field", "tether", "end_body"}
+# [uncertainty] maps scene paths to distributions, so it has no fixed keys: _uncertainty.parse_uncertainty checks it.
+_FREE_SECTIONS = {"uncertainty"}
 _TOP_LEVEL = {"name", "description"}
 _LAWS = {"hooke": Hooke, "kelvin_voigt": KelvinVoigt, "dashpot": Dashpot, "smoothed": Smoothed}
 
@@ -58,12 +61,14 @@ class RunSettings:
 
 @dataclasses.dataclass(frozen=True)
 class SceneFile:
-    """A parsed scene file: the scene, the run settings, and the text it came from."""
+    """A parsed scene file: the scene, the run settings, the text it came from, and the `[uncertainty]` of a Monte
+    Carlo sweep (None when the file has none)."""
 
     scene: Scene
     run: RunSettings
     text: str
     name: str = ""
+    uncertainty: Uncertainty | None = None
 
 
 def _number(key, value, *, low=None, low_open=False, high=None, integer=False):
@@ -231,9 +236,9 @@ def parse_scene(text: str) -> SceneFile:
     except tomllib.TOMLDecodeError as e:
         raise ValueError(f"scene file is not valid TOML: {e}") from None
     for key in data:
-        if key not in _SCHEMA and key not in _TOP_LEVEL:
+        if key not in _SCHEMA and key not in _TOP_LEVEL and key not in _FREE_SECTIONS:
             raise ValueError(f"unknown key '{key}' at the top of the scene file; accepted: "
-                             f"{sorted(set(_SCHEMA) | _TOP_LEVEL)}")
+                             f"{sorted(set(_SCHEMA) | _TOP_LEVEL | _FREE_SECTIONS)}")
     for section in sorted(_REQUIRED_SECTIONS):
         if section not in data:
             raise ValueError(f"missing required section [{section}]")
@@ -264,7 +269,8 @@ def parse_scene(text: str) -> SceneFile:
     for key in _TOP_LEVEL:
         if not isinstance(data.get(key, ""), str):
             raise ValueError(f"{key} must be a string")
-    return SceneFile(scene, _parse_run(run_table, field), text, name)
+    uncertainty = parse_uncertainty(data["uncertainty"], scene) if "uncertainty" in data else None
+    return SceneFile(scene, _parse_run(run_table, field), text, name, uncertainty)
 
 
 def load_scene(path: str | Path) -> SceneFile:
