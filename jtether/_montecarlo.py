@@ -1,0 +1,430 @@
+"""Monte Carlo sweeps: one scene over sampled parameters, batched (`lax.map`, `vmap` or a loop over one compiled
+run), sharded over the devices present, written in chunks that an interrupted sweep resumes from
+(docs/montecarlo.md).
+
+The default batch mode is `lax.map` with batch size 8: on this 2-core CPU it gave the highest throughput of the
+modes measured by experiments/mc_batching.py (256 runs; results in experiments/results/mc_batching.json). Adaptive
+solves under `vmap` run in lockstep, the batch taking as many steps as its slowest member.
+"""
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec
+
+from ._models import AbstractTetherModel, Bead, DeployingBead
+from ._scene import Scene
+from ._scene_file import SceneFile, dump_scene
+from ._simulate import (_CAPACITY_EXCEEDED, _OUT_OF_ATTEMPTS, _compiled_call, _diffrax_message, _resolve_solver,
+                        _solve, _solve_remeshing, model_from_spec)
+from ._uncertainty import Uncertainty, as_key, resolve, sample, set_parameters
+from ._validation import check_real
+
+BATCH_MODES = ("map", "vmap", "loop")
+DEFAULT_BATCH = "map"
+DEFAULT_BATCH_SIZE = 8
+
+STATUSES = ("ok", "solver_failure", "capacity_exceeded", "out_of_remesh_attempts", "nan")
+SUMMARIES = {
+    "theta_final": "in-plane libration θ at t1 [rad]",
+    "phi_final": "out-of-plane libration φ at t1 [rad]",
+    "theta_max": "max |θ| over the saved times [rad]",
+    "tension_max": "peak segment tension over the saved times [N]",
+    "tension_min": "minimum segment tension over the saved times [N] (≤ 0: the tether went slack)",
+    "deployment_time": "first saved time [s] the deployed length is within 0.1 % (of the change) of the "
+                       "deployer's final_length; NaN for a fixed length or if never reached",
+    "budget_error": "energy budget change (energy + dissipated − deployer work − remesh) over |E(0)|",
+}
+_AXIS = "samples"
+
+
+def _summaries(scene: Scene, out: dict) -> dict[str, jax.Array]:
+    """Per-run summaries (see `SUMMARIES`), the status index into `STATUSES`, the raw failure code, and θ(t)."""
+    nodes = out["nodes"]
+    platform_row = jnp.sum(nodes.active, -1) - 1
+    platform = jnp.take_along_axis(nodes.positions, platform_row[:, None, None], axis=1)[:, 0]
+    d = nodes.positions[:, 0] - platform
+    theta = jnp.arctan2(d[:, 0], d[:, 2])
+    phi = jnp.arcsin(d[:, 1] / jnp.linalg.norm(d, axis=-1))
+    segment = nodes.active[:, :-1] & nodes.active[:, 1:]
+    budget = out["energy"] + out["dissipated"] - out["deployer_work"] - out["remesh_energy"]
+    t = out["t"]
+    deployment_time = jnp.asarray(jnp.nan)
+    final_length = getattr(scene.deployer, "final_length", None)
+    if scene.variable_length and final_length is not None:
+        reached = jnp.abs(out["length"] - final_length) <= 1e-3 * jnp.abs(final_length - scene.tether.length)
+        deployment_time = jnp.where(jnp.any(reached), t[jnp.argmax(reached)], jnp.nan)
+    summaries = dict(
+        theta_final=theta[-1], phi_final=phi[-1], theta_max=jnp.max(jnp.abs(theta)),
+        tension_max=jnp.max(jnp.where(segment, nodes.tensions, -jnp.inf)),
+        tension_min=jnp.min(jnp.where(segment, nodes.tensions, jnp.inf)),
+        deployment_time=deployment_time,
+        budget_error=(budget[-1] - budget[0]) / jnp.maximum(jnp.abs(out["energy"][0]), 1e-300),
+    )
+    code = jnp.where(out["failure"] != 0, out["failure"], out["result"]._value)
+    finite = jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(budget)) & jnp.all(
+        jnp.where(segment, jnp.isfinite(nodes.tensions), True))
+    status = jnp.select([code > 0, code == _CAPACITY_EXCEEDED, code == _OUT_OF_ATTEMPTS, ~finite, code == 0],
+                        [1, 2, 3, 4, 0], 1)
+    ok = status == 0
+    summaries = {k: jnp.where(ok, v, jnp.nan) for k, v in summaries.items()}
+    return dict(summaries=summaries, status=status, code=code, theta=jnp.where(jnp.isfinite(theta), theta, jnp.nan))
+
+
+def _run_one(fn, scene, args, extra, values):
+    """One sample: the scene with `values` set, solved by `fn` (`_solve` or `_solve_remeshing`) with throw=False."""
+    scene = set_parameters(scene, values)
+    return _summaries(scene, fn(scene, *args, False, *extra))
+
+
+def _run_batch(fn, mode, batch_size, mesh, scene, args, extra, values):
+    """All samples of `values` (leading axis), by `vmap` or `lax.map`, and over `mesh` (a shard of the samples a
+    device) when one is given."""
+    dynamic, static = eqx.partition((scene, args, extra), eqx.is_array)
+
+    def run(dyn, vals):
+        s, a, e = eqx.combine(dyn, static)
+        one = lambda v: _run_one(fn, s, a, e, v)  # noqa: E731
+        return jax.vmap(one)(vals) if mode == "vmap" else jax.lax.map(one, vals, batch_size=batch_size)
+
+    if mesh is None:
+        return run(dynamic, values)
+    return jax.shard_map(run, mesh=mesh, in_specs=(PartitionSpec(), PartitionSpec(_AXIS)),
+                         out_specs=PartitionSpec(_AXIS), check_vma=False)(dynamic, values)
+
+
+@dataclasses.dataclass(frozen=True)
+class MonteCarloResult:
+    """The outcome of a sweep, one entry a sample.
+
+    - `values`: the sampled parameters, path -> (n,) in their SI units.
+    - `summaries`: name -> (n,), see `SUMMARIES` (NaN for a failed sample).
+    - `t` (n_saves,) [s] and `theta` (n, n_saves) [rad]: the libration history of every sample.
+    - `status`: (n,) one of `STATUSES`; `code`: the raw failure code (a diffrax result, or −1 capacity exceeded,
+      −2 out of remesh attempts); `reasons`: the failure in words ('' for ok).
+    - `settings`: how the sweep was run (scene and uncertainty text, key, model, solver, tolerances, batching);
+      `stats`: wall times (not part of the result's identity).
+    """
+
+    values: dict[str, np.ndarray]
+    summaries: dict[str, np.ndarray]
+    t: np.ndarray
+    theta: np.ndarray
+    status: np.ndarray
+    code: np.ndarray
+    settings: dict[str, Any]
+    stats: dict[str, float] = dataclasses.field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return int(self.status.shape[0])
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.status == "ok"
+
+    @property
+    def n_failed(self) -> int:
+        return int(np.sum(~self.ok))
+
+    @property
+    def reasons(self) -> list[str]:
+        return [_reason(str(s), int(c), self.settings) for s, c in zip(self.status, self.code)]
+
+    def percentiles(self, q: Sequence[float] = (5, 50, 95)) -> dict[str, dict[str, float]]:
+        """Percentiles `q` of each summary over the successful samples (NaN where none has a value)."""
+        out = {}
+        for name, values in self.summaries.items():
+            finite = values[np.isfinite(values)]
+            out[name] = {f"p{p:g}": float(np.percentile(finite, p)) if finite.size else math.nan for p in q}
+        return out
+
+    def report(self) -> dict[str, Any]:
+        """Percentiles, failure count and the failed samples with their reasons (JSON-ready)."""
+        reasons = self.reasons
+        return dict(n=self.n, n_failed=self.n_failed,
+                    status_counts={s: int(np.sum(self.status == s)) for s in STATUSES},
+                    percentiles=self.percentiles(),
+                    failures=[dict(index=i, status=str(self.status[i]), reason=reasons[i])
+                              for i in np.nonzero(~self.ok)[0].tolist()])
+
+
+def _reason(status: str, code: int, settings: dict) -> str:
+    if status == "ok":
+        return ""
+    if status == "capacity_exceeded":
+        return (f"a bead insertion needed more than the capacity of {settings.get('capacity')} node rows; pass a "
+                "larger capacity")
+    if status == "out_of_remesh_attempts":
+        return f"more than max_remesh = {settings.get('max_remesh')} insertions, removals and kinks"
+    if status == "nan":
+        return "the state became non-finite (NaN or inf)"
+    return _diffrax_message(code)
+
+
+def _atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def _key_data(key) -> list[int]:
+    key = as_key(key)
+    raw = jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
+    return [int(x) for x in np.asarray(raw).ravel()]
+
+
+def _plan(scene, model, *, t1, t0, n_saves, solver, rtol, atol, dt0, max_steps, capacity, max_remesh):
+    """The solve function, its arguments after the scene, the static extras, and the settings, as `simulate`
+    builds them; every check runs here, before anything compiles."""
+    model = model_from_spec(model) if isinstance(model, str) else model
+    if not isinstance(model, AbstractTetherModel):
+        raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
+    if scene.variable_length and isinstance(model, Bead):
+        model = DeployingBead.for_scene(scene, model.n_segments, capacity)
+    model.check_scene(scene)
+    check_real("t1", t1, low=float(t0), low_open=True)
+    check_real("rtol", rtol, low=0.0, low_open=True, high=1.0)
+    check_real("atol", atol, low=0.0, low_open=True, high=1.0)
+    for name, value, low in (("max_steps", max_steps, 1), ("n_saves", n_saves, 2)):
+        if not isinstance(value, int) or isinstance(value, bool) or value < low:
+            raise ValueError(f"{name} must be an integer ≥ {low}; got {value!r}")
+    solver_name, solver = _resolve_solver(solver, scene, model)
+    t0_, t1_ = jnp.asarray(t0, float), jnp.asarray(t1, float)
+    ts = jnp.linspace(t0_, t1_, n_saves)
+    controller = dfx.PIDController(rtol=jnp.asarray(rtol, float), atol=jnp.asarray(atol, float))
+    args = (model, solver, controller, t0_, t1_, ts, dt0, max_steps, dfx.NoProgressMeter(),
+            dfx.RecursiveCheckpointAdjoint())
+    settings = dict(model=model.spec, solver=solver_name, rtol=float(rtol), atol=float(atol), t0=float(t0),
+                    t1=float(t1), n_saves=n_saves, max_steps=max_steps, dt0=dt0)
+    if isinstance(model, DeployingBead):
+        max_remesh = 4 * model.capacity + 16 if max_remesh is None else max_remesh
+        if not isinstance(max_remesh, int) or max_remesh < 0:
+            raise ValueError(f"max_remesh must be an integer ≥ 0; got {max_remesh!r}")
+        n_kinks = int(scene.deployer.kink_times(scene.tether.length).shape[0])
+        settings.update(capacity=model.capacity, max_remesh=max_remesh)
+        return _solve_remeshing, args, (n_saves + max_remesh + n_kinks + 2,), settings
+    return _solve, args, (), settings
+
+
+def _mesh(devices) -> Mesh | None:
+    devices = list(jax.devices() if devices is None else devices)
+    if not devices:
+        raise ValueError("devices must name at least one device")
+    return Mesh(np.array(devices), (_AXIS,)) if len(devices) > 1 else None
+
+
+def run_samples(
+    scene: Scene | SceneFile,
+    model: AbstractTetherModel | str,
+    values: dict[str, Any],
+    *,
+    t1: float,
+    solver: dfx.AbstractSolver | str | None = None,
+    batch: str = DEFAULT_BATCH,
+    batch_size: int = DEFAULT_BATCH_SIZE,
+    devices: Sequence[jax.Device] | None = None,
+    t0: float = 0.0,
+    n_saves: int = 101,
+    rtol: float = 1e-8,
+    atol: float = 1e-8,
+    dt0: float | None = None,
+    max_steps: int = 100_000,
+    capacity: int | None = None,
+    max_remesh: int | None = None,
+) -> MonteCarloResult:
+    """Run `scene` once for each row of `values` (scene path -> (n,) array of parameter values, SI units), in
+    memory; the engine of `monte_carlo`, also useful for a chosen design of experiments. Arguments as
+    `monte_carlo`; `settings` of the result holds no key."""
+    scene_file = scene if isinstance(scene, SceneFile) else None
+    scene = scene_file.scene if scene_file else scene
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be a jtether.Scene or SceneFile; got {type(scene).__name__}")
+    for path in values:
+        resolve(scene, path)
+    values = {p: jnp.asarray(v, float) for p, v in values.items()}
+    sizes = {p: v.shape for p, v in values.items()}
+    if any(len(s) != 1 for s in sizes.values()) or len({s for s in sizes.values()}) != 1:
+        raise ValueError(f"values must be 1-D arrays of one length; got shapes {sizes}")
+    if batch not in BATCH_MODES:
+        raise ValueError(f"batch must be one of {BATCH_MODES}; got {batch!r}")
+    if not isinstance(batch_size, int) or isinstance(batch_size, bool) or batch_size < 1:
+        raise ValueError(f"batch_size must be an integer ≥ 1; got {batch_size!r}")
+    fn, args, extra, settings = _plan(scene, model, t1=t1, t0=t0, n_saves=n_saves, solver=solver, rtol=rtol,
+                                      atol=atol, dt0=dt0, max_steps=max_steps, capacity=capacity,
+                                      max_remesh=max_remesh)
+    settings.update(batch=batch, batch_size=batch_size)
+    n = next(iter(sizes.values()))[0]
+    start = time.perf_counter()
+    compile_seconds = 0.0
+    if batch == "loop":
+        outs = []
+        for i in range(n):
+            out, c, _ = _compiled_call(_run_one, (fn, scene, args, extra, {p: v[i] for p, v in values.items()}))
+            outs.append(out)
+            compile_seconds += c
+        out = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *outs)
+    else:
+        mesh = _mesh(devices)
+        pad = 0 if mesh is None else -n % mesh.size
+        padded = {p: jnp.concatenate([v, jnp.repeat(v[-1:], pad)]) for p, v in values.items()}
+        out, compile_seconds, _ = _compiled_call(_run_batch, (fn, batch, batch_size, mesh, scene, args, extra,
+                                                              padded))
+        out = jax.tree_util.tree_map(lambda a: a[:n], out)
+    run_seconds = time.perf_counter() - start - compile_seconds
+    return MonteCarloResult(
+        values={p: np.asarray(v) for p, v in values.items()},
+        summaries={k: np.asarray(v) for k, v in out["summaries"].items()},
+        t=np.asarray(args[5]), theta=np.asarray(out["theta"]),
+        status=np.asarray(STATUSES)[np.asarray(out["status"])], code=np.asarray(out["code"]),
+        settings=settings, stats=dict(compile_seconds=compile_seconds, run_seconds=run_seconds),
+    )
+
+
+def _chunk_path(out_dir: Path, index: int) -> Path:
+    return out_dir / f"chunk_{index:05d}.npz"
+
+
+def _write_chunk(path: Path, start: int, result: MonteCarloResult) -> None:
+    arrays = {"index": np.arange(start, start + result.n), "t": result.t, "theta": result.theta,
+              "status": result.status.astype(str), "code": result.code}
+    arrays.update({f"value:{p}": v for p, v in result.values.items()})
+    arrays.update({f"summary:{k}": v for k, v in result.summaries.items()})
+    _atomic_write(path, lambda f: np.savez(f, **arrays))
+
+
+def _read_chunk(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path) as data:
+        return {k: data[k] for k in data.files}
+
+
+def monte_carlo(
+    scene: Scene | SceneFile,
+    model: AbstractTetherModel | str,
+    uncertainty: Uncertainty | None,
+    n: int,
+    key: jax.Array | int,
+    *,
+    t1: float,
+    solver: dfx.AbstractSolver | str | None = None,
+    batch: str = DEFAULT_BATCH,
+    batch_size: int = DEFAULT_BATCH_SIZE,
+    chunk_size: int = 64,
+    out_dir: str | Path | None = None,
+    devices: Sequence[jax.Device] | None = None,
+    progress: bool = False,
+    **run_options,
+) -> MonteCarloResult:
+    """Run `scene` with `model` for `n` parameter sets drawn from `uncertainty` with PRNG `key`.
+
+    **Arguments:**
+
+    - `scene`: a `Scene` or a `SceneFile` (whose `[uncertainty]` is used when `uncertainty` is None).
+    - `model`: a model or spec ('bead:N', 'dumbbell', 'dumbbell:elastic'); a fixed-length `Bead` becomes a
+      `DeployingBead` sized for the *nominal* scene when it deploys (pass `capacity` if samples deploy further).
+    - `uncertainty`: the distributions (`Uncertainty`); `n`: the number of samples; `key`: a PRNG key or int seed.
+    - `t1`: end time [s]; `solver`: a diffrax solver or name ('auto' picks it from the nominal scene).
+    - `batch`: 'map' (`lax.map` in groups of `batch_size`), 'vmap' (one lockstep batch a chunk) or 'loop' (a
+      Python loop over one compiled run). The default, 'map' with batch size 8, was the fastest measured here
+      (experiments/mc_batching.py).
+    - `chunk_size`: samples a chunk; each chunk is one compiled call and, with `out_dir`, one file.
+    - `out_dir`: where to write `settings.json` (scene text, uncertainty, key and all settings), one
+      `chunk_NNNNN.npz` a chunk (written atomically: a temporary file, then `os.replace`) and `summary.json`.
+      A sweep whose directory already holds chunks with the same settings skips them: an interrupted sweep
+      resumes where it stopped, and its result equals an uninterrupted one. Other settings raise `ValueError`.
+    - `devices`: the devices to shard the samples over (default: all of `jax.devices()`); with more than one,
+      each chunk is split over a `Mesh` of them along the sample axis (`shard_map`). 'loop' uses one device.
+    - `progress`: a tqdm bar over the chunks.
+    - `run_options`: `t0`, `n_saves` (default 101), `rtol`, `atol` (1e-8), `dt0`, `max_steps` (100 000),
+      `capacity`, `max_remesh`, as in `simulate`.
+
+    A sample whose solve fails (max_steps, step-size collapse, capacity exceeded, non-finite state) gets its
+    status and reason in the result and NaN summaries; it does not stop or spoil the others.
+    """
+    scene_file = scene if isinstance(scene, SceneFile) else None
+    base = scene_file.scene if scene_file else scene
+    if not isinstance(base, Scene):
+        raise ValueError(f"scene must be a jtether.Scene or SceneFile; got {type(base).__name__}")
+    if uncertainty is None:
+        uncertainty = scene_file.uncertainty if scene_file else None
+        if uncertainty is None:
+            raise ValueError("no uncertainty: pass one, or a scene file with an [uncertainty] section")
+    if not isinstance(uncertainty, Uncertainty):
+        raise ValueError(f"uncertainty must be a jtether.Uncertainty; got {uncertainty!r}")
+    uncertainty.check(base)
+    if not isinstance(chunk_size, int) or isinstance(chunk_size, bool) or chunk_size < 1:
+        raise ValueError(f"chunk_size must be an integer ≥ 1; got {chunk_size!r}")
+    values = sample(key, uncertainty, n)
+    scene_text = scene_file.text if scene_file else dump_scene(base)
+    # Validate everything (and fix the settings) before the first compile.
+    *_, plan_settings = _plan(base, model, t1=t1, solver=solver, t0=run_options.get("t0", 0.0),
+                              n_saves=run_options.get("n_saves", 101), rtol=run_options.get("rtol", 1e-8),
+                              atol=run_options.get("atol", 1e-8), dt0=run_options.get("dt0"),
+                              max_steps=run_options.get("max_steps", 100_000),
+                              capacity=run_options.get("capacity"), max_remesh=run_options.get("max_remesh"))
+    settings = dict(plan_settings, batch=batch, batch_size=batch_size, n=n, chunk_size=chunk_size,
+                    key=_key_data(key), scene_toml=scene_text, uncertainty_toml=uncertainty.to_toml())
+    out_dir = Path(out_dir) if out_dir is not None else None
+    if out_dir is not None:
+        settings_path = out_dir / "settings.json"
+        if settings_path.exists():
+            previous = json.loads(settings_path.read_text())
+            differ = sorted(k for k in set(previous) | set(settings) if previous.get(k) != settings.get(k))
+            if differ:
+                raise ValueError(f"{out_dir} holds a sweep with other settings ({', '.join(differ)}): resume it "
+                                 "with the same ones, or use another out_dir")
+        else:
+            _atomic_write(settings_path, lambda f: json.dump(settings, f, indent=1), "w")
+
+    n_chunks = -(-n // chunk_size)
+    chunks, stats = [], dict(compile_seconds=0.0, run_seconds=0.0, chunks_resumed=0)
+    indices = range(n_chunks)
+    if progress:
+        from tqdm import tqdm
+
+        indices = tqdm(indices, desc="monte carlo", unit="chunk")
+    for c in indices:
+        start, stop = c * chunk_size, min(n, (c + 1) * chunk_size)
+        path = _chunk_path(out_dir, c) if out_dir is not None else None
+        if path is not None and path.exists():
+            chunks.append(_read_chunk(path))
+            stats["chunks_resumed"] += 1
+            continue
+        part = run_samples(base, model, {p: v[start:stop] for p, v in values.items()}, t1=t1, solver=solver,
+                           batch=batch, batch_size=batch_size, devices=devices, **run_options)
+        stats["compile_seconds"] += part.stats["compile_seconds"]
+        stats["run_seconds"] += part.stats["run_seconds"]
+        if path is not None:
+            _write_chunk(path, start, part)
+            chunks.append(_read_chunk(path))
+        else:
+            chunks.append(dict({"t": part.t, "theta": part.theta, "status": part.status, "code": part.code},
+                               **{f"value:{p}": v for p, v in part.values.items()},
+                               **{f"summary:{k}": v for k, v in part.summaries.items()}))
+    cat = {k: np.concatenate([ch[k] for ch in chunks]) for k in chunks[0] if k not in ("t", "index")}
+    result = MonteCarloResult(
+        values={k.split(":", 1)[1]: v for k, v in cat.items() if k.startswith("value:")},
+        summaries={k.split(":", 1)[1]: v for k, v in cat.items() if k.startswith("summary:")},
+        t=chunks[0]["t"], theta=cat["theta"], status=cat["status"].astype(str), code=cat["code"],
+        settings=settings, stats=stats,
+    )
+    if out_dir is not None:
+        _atomic_write(out_dir / "summary.json", lambda f: json.dump(result.report(), f, indent=1), "w")
+    return result
