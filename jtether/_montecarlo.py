@@ -21,7 +21,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, PartitionSpec
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._models import AbstractTetherModel, Bead, DeployingBead
 from ._scene import Scene
@@ -100,8 +100,14 @@ def _run_batch(fn, mode, batch_size, mesh, scene, args, extra, values):
 
     if mesh is None:
         return run(dynamic, values)
-    return jax.shard_map(run, mesh=mesh, in_specs=(PartitionSpec(), PartitionSpec(_AXIS)),
-                         out_specs=PartitionSpec(_AXIS), check_vma=False)(dynamic, values)
+    # A leading device axis, sharded over the mesh (GSPMD partitions the vmap over it: each device runs its own
+    # share, in lockstep with the others only in the loop conditions). `shard_map` would be the explicit form, but
+    # lineax's linear solves (in the initial equilibrium and the implicit solvers) reject its typed shapes.
+    sharding = NamedSharding(mesh, PartitionSpec(_AXIS))
+    per_device = jax.tree_util.tree_map(
+        lambda a: jax.lax.with_sharding_constraint(a.reshape((mesh.size, -1) + a.shape[1:]), sharding), values)
+    out = jax.vmap(lambda v: run(dynamic, v))(per_device)
+    return jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), out)
 
 
 @dataclasses.dataclass(frozen=True)
