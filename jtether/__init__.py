@@ -35,6 +35,11 @@ from ._models import (  # noqa: E402
     Nodes as Nodes,
     RigidDumbbell as RigidDumbbell,
 )
+from ._montecarlo import (  # noqa: E402
+    MonteCarloResult as MonteCarloResult,
+    monte_carlo as monte_carlo,
+    run_samples as run_samples,
+)
 from ._scene import (  # noqa: E402
     AbstractInitialCondition as AbstractInitialCondition,
     EndBody as EndBody,
@@ -60,5 +65,14 @@ from ._simulate import (  # noqa: E402
     stiffness_ratio as stiffness_ratio,
 )
 from ._trajectory import Trajectory as Trajectory  # noqa: E402
+from ._uncertainty import (  # noqa: E402
+    AbstractDistribution as AbstractDistribution,
+    LogNormal as LogNormal,
+    Normal as Normal,
+    Uncertainty as Uncertainty,
+    Uniform as Uniform,
+    parse_uncertainty as parse_uncertainty,
+    sample as sample,
+)
 
 __version__ = "0.1.0"

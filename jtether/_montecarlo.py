@@ -185,6 +185,7 @@ def _atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") ->
     try:
         with os.fdopen(fd, mode) as f:
             write(f)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)

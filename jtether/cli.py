@@ -6,6 +6,7 @@ from importlib.resources import files
 
 import numpy as np
 
+from ._montecarlo import BATCH_MODES, DEFAULT_BATCH, DEFAULT_BATCH_SIZE, monte_carlo
 from ._scene_file import SceneFile, load_scene, parse_scene
 from ._simulate import SimulationError, simulate
 
@@ -57,6 +58,50 @@ def _run(args) -> int:
     return 0
 
 
+def _mc(args) -> int:
+    from pathlib import Path
+
+    scene_file = load_scene(args.scene)
+    if scene_file.uncertainty is None:
+        raise ValueError(f"{args.scene} has no [uncertainty] section (see docs/montecarlo.md)")
+    run = scene_file.run
+    t1 = args.t1 if args.t1 is not None else run.t1
+    if t1 is None:
+        raise ValueError("no end time: give --t1 or set run.t1 / run.orbits in the scene file")
+    for name in ("n", "batch_size", "chunk_size"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be ≥ 1; got {getattr(args, name)}")
+    out = Path(args.out)
+    result = monte_carlo(
+        scene_file, args.model or run.model, None, args.n, args.seed, t1=t1, solver=args.solver or run.solver,
+        batch=args.batch, batch_size=args.batch_size, chunk_size=args.chunk_size, out_dir=out,
+        n_saves=run.n_saves, rtol=run.rtol, atol=run.atol, max_steps=run.max_steps,
+        progress=not args.quiet and sys.stderr.isatty(),
+    )
+    from .plotting import plot_fan, plot_histograms
+
+    plot_histograms(result, out / "histograms.png", title=scene_file.name)
+    plot_fan(result, out / "fan.png", title=scene_file.name)
+    s, st = result.settings, result.stats
+    lines = [
+        f"scene     {scene_file.name or args.scene}",
+        f"sweep     {result.n} samples of {', '.join(result.values)} (seed {args.seed})",
+        f"model     {s['model']}, solver {s['solver']}, batch {s['batch']} ({s['batch_size']}), "
+        f"{st['chunks_resumed']} chunk(s) resumed",
+        f"time      run {st['run_seconds']:.2f} s, compile {st['compile_seconds']:.1f} s",
+        f"failed    {result.n_failed} of {result.n}",
+    ]
+    degrees = {"theta_final", "phi_final", "theta_max"}
+    for name, p in result.percentiles().items():
+        unit, f = ("deg", np.degrees) if name in degrees else ("", lambda x: x)
+        lines.append(f"  {name:16s} 5% {f(p['p5']):+.5g}  50% {f(p['p50']):+.5g}  95% {f(p['p95']):+.5g} {unit}")
+    for failure in result.report()["failures"][:10]:
+        lines.append(f"  sample {failure['index']}: {failure['status']}: {failure['reason']}")
+    lines.append(f"wrote     {out}/ (settings.json, chunk_*.npz, summary.json, histograms.png, fan.png)")
+    print("\n".join(lines))
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="jtether", description="Simulate tethered space systems.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -72,9 +117,21 @@ def main(argv=None) -> int:
     run.add_argument("--n-saves", type=int, help="number of saved times")
     run.add_argument("--max-steps", type=int)
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar (it shows only on a terminal anyway)")
+    mc = sub.add_parser("mc", help="Monte Carlo sweep of a scene file with an [uncertainty] section")
+    mc.add_argument("scene", help="TOML scene file with an [uncertainty] section (see docs/montecarlo.md)")
+    mc.add_argument("--n", type=int, default=64, help="number of samples, default 64")
+    mc.add_argument("--seed", type=int, default=0, help="PRNG seed, default 0")
+    mc.add_argument("--out", default="mc", help="output directory (resumed if it holds the same sweep), default mc")
+    mc.add_argument("--batch", choices=BATCH_MODES, default=DEFAULT_BATCH, help=f"default {DEFAULT_BATCH}")
+    mc.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE, help=f"default {DEFAULT_BATCH_SIZE}")
+    mc.add_argument("--chunk-size", type=int, default=64, help="samples a chunk file, default 64")
+    mc.add_argument("--model", help="overrides run.model")
+    mc.add_argument("--solver", help="overrides run.solver")
+    mc.add_argument("--t1", type=float, help="end time [s] (overrides run.t1 / run.orbits)")
+    mc.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     try:
-        return _run(args)
+        return _mc(args) if args.command == "mc" else _run(args)
     except (ValueError, SimulationError, OSError) as e:
         print(f"jtether: error: {e}", file=sys.stderr)
         return 2
