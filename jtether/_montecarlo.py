@@ -2,9 +2,14 @@
 run), sharded over the devices present, written in chunks that an interrupted sweep resumes from
 (docs/montecarlo.md).
 
-The default batch mode is `lax.map` with batch size 8: on this 2-core CPU it gave the highest throughput of the
-modes measured by experiments/mc_batching.py (256 runs; results in experiments/results/mc_batching.json). Adaptive
-solves under `vmap` run in lockstep, the batch taking as many steps as its slowest member.
+The default batch mode is `vmap` (one lockstep batch a chunk of 64), from experiments/mc_batching.py (256 runs on
+this 2-core CPU, shared with other jobs; experiments/results/mc_batching.json): for the elastic dumbbell with
+Tsit5 (a 6-component state, where per-step overhead dominates) `vmap` gave 17× the throughput of a loop over one
+compiled run and `lax.map` 2.4–14× (batch size 1–32); for a 5-bead chain with Kvaerno5 (dense LU a step) every
+mode was within 0.8–1.6× of the loop (`vmap` 1.3×, `lax.map(batch_size=8)` 1.6×, noisy under the shared load).
+`vmap` is the clear winner where batching matters and near the best where it does not. Its cost: adaptive solves
+under `vmap` run in lockstep, so a chunk takes as many steps as its slowest member, and one sample that fails at
+`max_steps` holds its chunk until then; 'map' with a small `batch_size` bounds that.
 """
 
 import dataclasses
@@ -32,8 +37,8 @@ from ._uncertainty import Uncertainty, as_key, resolve, sample, set_parameters
 from ._validation import check_real
 
 BATCH_MODES = ("map", "vmap", "loop")
-DEFAULT_BATCH = "map"
-DEFAULT_BATCH_SIZE = 8
+DEFAULT_BATCH = "vmap"
+DEFAULT_BATCH_SIZE = 8  # for batch='map': the best lax.map batch size on the bead chain
 
 STATUSES = ("ok", "solver_failure", "capacity_exceeded", "out_of_remesh_attempts", "nan")
 SUMMARIES = {
@@ -348,9 +353,8 @@ def monte_carlo(
       `DeployingBead` sized for the *nominal* scene when it deploys (pass `capacity` if samples deploy further).
     - `uncertainty`: the distributions (`Uncertainty`); `n`: the number of samples; `key`: a PRNG key or int seed.
     - `t1`: end time [s]; `solver`: a diffrax solver or name ('auto' picks it from the nominal scene).
-    - `batch`: 'map' (`lax.map` in groups of `batch_size`), 'vmap' (one lockstep batch a chunk) or 'loop' (a
-      Python loop over one compiled run). The default, 'map' with batch size 8, was the fastest measured here
-      (experiments/mc_batching.py).
+    - `batch`: 'vmap' (one lockstep batch a chunk; the default, measured fastest here, see the module
+      docstring), 'map' (`lax.map` in groups of `batch_size`) or 'loop' (a Python loop over one compiled run).
     - `chunk_size`: samples a chunk; each chunk is one compiled call and, with `out_dir`, one file.
     - `out_dir`: where to write `settings.json` (scene text, uncertainty, key and all settings), one
       `chunk_NNNNN.npz` a chunk (written atomically: a temporary file, then `os.replace`) and `summary.json`.
