@@ -268,8 +268,8 @@ sf = jt.parse_scene(open({path!r}).read())
 r = sf.run
 opts = dict(t1=r.t1, solver=r.solver, n_saves=r.n_saves, rtol=r.rtol, atol=r.atol, max_steps=r.max_steps,
             batch="map", batch_size=2, chunk_size=3)
-a = jt.monte_carlo(sf, "dumbbell:elastic", None, 6, 0, **opts)
-b = jt.monte_carlo(sf, "dumbbell:elastic", None, 6, 0, devices=jax.devices()[:1], **opts)
+a = jt.monte_carlo(sf, "dumbbell", None, 6, 0, **opts)
+b = jt.monte_carlo(sf, "dumbbell", None, 6, 0, devices=jax.devices()[:1], **opts)
 assert list(a.status) == list(b.status) == ["ok"] * 6
 np.savez({out!r}, theta_a=a.theta, theta_b=b.theta, **{{"a:" + k: v for k, v in a.summaries.items()}},
          **{{"b:" + k: v for k, v in b.summaries.items()}})
@@ -277,7 +277,8 @@ np.savez({out!r}, theta_a=a.theta, theta_b=b.theta, **{{"a:" + k: v for k, v in 
 
 
 def test_sharded_equals_unsharded(tmp_path):
-    # Chunks of 3 over 2 devices: padded to 4, so the padding is exercised too.
+    # Chunks of 3 over 2 devices: padded to 4, so the padding is exercised too. The rigid dumbbell: it compiles
+    # fastest, and this test pays for two compiles in a fresh process.
     path = tmp_path / "scene.toml"
     path.write_text(SCENE)
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
