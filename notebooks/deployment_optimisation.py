@@ -26,6 +26,7 @@
 # %%
 import time
 
+import diffrax as dfx
 import jax
 import jax.numpy as jnp
 import matplotlib.pyplot as plt
@@ -49,9 +50,9 @@ def scene(coefficients):
                     deployer=jt.SmoothProfile(DURATION, L1, coefficients))
 
 
-def run(coefficients, n_saves=41):
+def run(coefficients, n_saves=41, adjoint=None):
     return jt.simulate(scene(coefficients), jt.RigidDumbbell(), t1=T_END, n_saves=n_saves, solver="tsit5",
-                       rtol=1e-8, atol=1e-8, max_steps=4096)
+                       rtol=1e-8, atol=1e-8, max_steps=4096, adjoint=adjoint)
 
 
 def angle_and_rate(traj):
@@ -63,7 +64,7 @@ def angle_and_rate(traj):
 def objective(coefficients):
     """(θ/θ_tol)² + (θ̇/θ̇_tol)² at the end of the coast, plus a penalty keeping the tension above 30 % of the
     static gravity-gradient tension 3ω²L(M + ρL/2)."""
-    traj = run(coefficients)
+    traj = run(coefficients, adjoint=dfx.ForwardMode())
     theta, rate = angle_and_rate(traj)
     ratio = traj.tension_platform / (3 * omega**2 * traj.length * (MASS + 0.5 * DENSITY * traj.length))
     return ((theta[-1] / THETA_TOL) ** 2 + (rate[-1] / (THETA_TOL * libration)) ** 2
@@ -72,17 +73,27 @@ def objective(coefficients):
 
 # %% [markdown]
 # ## Adam on the profile's interior coefficients
-# One compiled `value_and_grad` (reverse mode through diffrax), then a plain optax loop.
+# One compiled gradient, then a plain optax loop. With four coefficients, forward mode (`jax.jacfwd` through
+# `diffrax.ForwardMode`) is cheaper than reverse mode; `jax.value_and_grad` with the default adjoint gives the same
+# gradient.
 
 # %%
 c0 = jnp.asarray(jt.SmoothProfile.linear_like(DURATION, L1, 4).coefficients)
 start = time.perf_counter()
-step = jax.jit(jax.value_and_grad(objective)).lower(c0).compile()
+
+
+def value_twice(c):
+    value = objective(c)
+    return value, value
+
+
+# jacfwd with the value as aux: (gradient, value) from one forward-mode pass.
+step = jax.jit(jax.jacfwd(value_twice, has_aux=True)).lower(c0).compile()
 print(f"compiled in {time.perf_counter() - start:.0f} s")
 optimiser = optax.adam(0.02)
 state, c, history = optimiser.init(c0), c0, []
 for i in range(4 if SMALL else 150):
-    value, grad = step(c)
+    grad, value = step(c)
     history.append(float(value))
     updates, state = optimiser.update(grad, state, c)
     c = optax.apply_updates(c, updates)
