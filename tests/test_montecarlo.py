@@ -291,3 +291,17 @@ def test_sharded_equals_unsharded(tmp_path):
         a = {k[2:]: d[k] for k in d.files if k.startswith("a:")}
         b = {k[2:]: d[k] for k in d.files if k.startswith("b:")}
         assert_same_to_solver_tolerance(d["theta_a"], a, d["theta_b"], b)
+
+
+@pytest.mark.slow
+def test_capacity_exceeded_is_reported():
+    # A uniform deployment 100 m -> 600 m with bead:3 sized for the nominal scene; a sample deploying to 1200 m
+    # needs more node rows than that. Slow (a remeshing Kvaerno5 compile, ~35 s here).
+    scene = jt.Scene(jt.HillFrame.from_altitude(400e3), jt.Tether(100.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)),
+                     jt.EndBody(100.0), initial=jt.Equilibrium(0.05), deployer=jt.UniformRate(0.1, 600.0))
+    result = jt.run_samples(scene, "bead:3", {"deployer.final_length": [600.0, 1200.0, 590.0]}, t1=6000.0,
+                            solver="kvaerno5", rtol=1e-6, atol=1e-6, batch="map", batch_size=1)
+    assert list(result.status) == ["ok", "capacity_exceeded", "ok"]
+    assert "capacity of 3 node rows" in result.reasons[1]
+    # Deployment ends at (L1 − L0)/rate = 5000 s and 4900 s; the first save after it (spacing 60 s).
+    np.testing.assert_allclose(result.summaries["deployment_time"][[0, 2]], [5040.0, 4920.0])
