@@ -86,14 +86,18 @@ def _mc(args) -> int:
     lines = [
         f"scene     {scene_file.name or args.scene}",
         f"sweep     {result.n} samples of {', '.join(result.values)} (seed {args.seed})",
-        f"model     {s['model']}, solver {s['solver']}, batch {s['batch']} ({s['batch_size']}), "
-        f"{st['chunks_resumed']} chunk(s) resumed",
+        f"model     {s['model']}, solver {s['solver']}, batch {s['batch']}"
+        + (f" (batch size {s['batch_size']})" if s["batch"] == "map" else "")
+        + f", {st['chunks_resumed']} chunk(s) resumed",
         f"time      run {st['run_seconds']:.2f} s, compile {st['compile_seconds']:.1f} s",
         f"failed    {result.n_failed} of {result.n}",
     ]
-    degrees = {"theta_final", "phi_final", "theta_max"}
+    units = dict(theta_final="deg", phi_final="deg", theta_max="deg", tension_max="N", tension_min="N",
+                 deployment_time="s", budget_error="of |E(0)|")
     for name, p in result.percentiles().items():
-        unit, f = ("deg", np.degrees) if name in degrees else ("", lambda x: x)
+        if all(np.isnan(v) for v in p.values()):
+            continue  # e.g. no deployment time for a fixed length
+        unit, f = units[name], np.degrees if units[name] == "deg" else (lambda x: x)
         lines.append(f"  {name:16s} 5% {f(p['p5']):+.5g}  50% {f(p['p50']):+.5g}  95% {f(p['p95']):+.5g} {unit}")
     for failure in result.report()["failures"][:10]:
         lines.append(f"  sample {failure['index']}: {failure['status']}: {failure['reason']}")
