@@ -254,10 +254,10 @@ class Uncertainty(eqx.Module):
                     hi == high and high_open and not hi_open)
                 if bad:
                     interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+                    support = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
                     raise ValueError(
-                        f"uncertainty {path!r}: {dist.to_table()['dist']} draws lie in {'(' if lo_open else '['}{lo:g}, "
-                        f"{hi:g}{')' if hi_open else ']'}, but the "
-                        f"parameter must lie in {interval}; give bounds (low/high) inside it"
+                        f"uncertainty {path!r}: {dist.to_table()['dist']} draws lie in {support}, but the parameter "
+                        f"must lie in {interval}; give bounds (low/high) inside it"
                     )
 
     def to_toml(self) -> str:

@@ -24,7 +24,6 @@ import tempfile
 
 import jax
 import matplotlib.pyplot as plt
-import numpy as np
 
 import jtether as jt
 from _common import SMALL, show
