@@ -236,6 +236,15 @@ def _plan(scene, model, *, t1, t0, n_saves, solver, rtol, atol, dt0, max_steps, 
     return _solve, args, (), settings
 
 
+def _global_value(a: jax.Array):
+    """`a` itself, or, when it is sharded over several processes (multi-host), its global value on every process."""
+    if a.is_fully_addressable:
+        return a
+    from jax.experimental import multihost_utils
+
+    return multihost_utils.process_allgather(a, tiled=True)
+
+
 def _mesh(devices) -> Mesh | None:
     devices = list(jax.devices() if devices is None else devices)
     if not devices:
@@ -299,7 +308,7 @@ def run_samples(
         padded = {p: jnp.concatenate([v, jnp.repeat(v[-1:], pad)]) for p, v in values.items()}
         out, compile_seconds, _ = _compiled_call(_run_batch, (fn, batch, batch_size, mesh, scene, args, extra,
                                                               padded))
-        out = jax.tree_util.tree_map(lambda a: a[:n], out)
+        out = jax.tree_util.tree_map(lambda a: _global_value(a)[:n], out)
     run_seconds = time.perf_counter() - start - compile_seconds
     return MonteCarloResult(
         values={p: np.asarray(v) for p, v in values.items()},
