@@ -28,11 +28,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from ._models import AbstractTetherModel, Bead, DeployingBead
+from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell
 from ._scene import Scene
 from ._scene_file import SceneFile, dump_scene
-from ._simulate import (_CAPACITY_EXCEEDED, _OUT_OF_ATTEMPTS, _compiled_call, _diffrax_message, _resolve_solver,
-                        _solve, _solve_remeshing, model_from_spec)
+from ._simulate import (_CAPACITY_EXCEEDED, _LENGTH_LIMIT, _OUT_OF_ATTEMPTS, _compiled_call, _diffrax_message,
+                        _resolve_solver, _solve, _solve_remeshing, model_from_spec)
 from ._uncertainty import Uncertainty, as_key, resolve, sample, set_parameters
 from ._validation import check_real
 
@@ -40,7 +40,7 @@ BATCH_MODES = ("map", "vmap", "loop")
 DEFAULT_BATCH = "vmap"
 DEFAULT_BATCH_SIZE = 8  # for batch='map': the best lax.map batch size on the bead chain
 
-STATUSES = ("ok", "solver_failure", "capacity_exceeded", "out_of_remesh_attempts", "nan")
+STATUSES = ("ok", "solver_failure", "capacity_exceeded", "out_of_remesh_attempts", "nan", "length_limit")
 SUMMARIES = {
     "theta_final": "in-plane libration θ at t1 [rad]",
     "phi_final": "out-of-plane libration φ at t1 [rad]",
@@ -80,8 +80,8 @@ def _summaries(scene: Scene, out: dict) -> dict[str, jax.Array]:
     code = jnp.where(out["failure"] != 0, out["failure"], out["result"]._value)
     finite = jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(budget)) & jnp.all(
         jnp.where(segment, jnp.isfinite(nodes.tensions), True))
-    status = jnp.select([code > 0, code == _CAPACITY_EXCEEDED, code == _OUT_OF_ATTEMPTS, ~finite, code == 0],
-                        [1, 2, 3, 4, 0], 1)
+    status = jnp.select([code > 0, code == _CAPACITY_EXCEEDED, code == _OUT_OF_ATTEMPTS, code == _LENGTH_LIMIT,
+                         ~finite, code == 0], [1, 2, 3, 5, 4, 0], 1)
     ok = status == 0
     summaries = {k: jnp.where(ok, v, jnp.nan) for k, v in summaries.items()}
     return dict(summaries=summaries, status=status, code=code, theta=jnp.where(jnp.isfinite(theta), theta, jnp.nan))
@@ -123,7 +123,7 @@ class MonteCarloResult:
     - `summaries`: name -> (n,), see `SUMMARIES` (NaN for a failed sample).
     - `t` (n_saves,) [s] and `theta` (n, n_saves) [rad]: the libration history of every sample.
     - `status`: (n,) one of `STATUSES`; `code`: the raw failure code (a diffrax result, or −1 capacity exceeded,
-      −2 out of remesh attempts); `reasons`: the failure in words ('' for ok).
+      −2 out of remesh attempts, −3 length limit); `reasons`: the failure in words ('' for ok).
     - `settings`: how the sweep was run (scene and uncertainty text, key, model, solver, tolerances, batching);
       `stats`: wall times (not part of the result's identity).
     """
@@ -181,6 +181,8 @@ def _reason(status: str, code: int, settings: dict) -> str:
         return f"more than max_remesh = {settings.get('max_remesh')} insertions, removals and kinks"
     if status == "nan":
         return "the state became non-finite (NaN or inf)"
+    if status == "length_limit":
+        return "the deployed length reached the end of the deployer's range (min_length, max_length or stored tether)"
     return _diffrax_message(code)
 
 
@@ -211,6 +213,8 @@ def _plan(scene, model, *, t1, t0, n_saves, solver, rtol, atol, dt0, max_steps, 
         raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
     if scene.variable_length and isinstance(model, Bead):
         model = DeployingBead.for_scene(scene, model.n_segments, capacity)
+    elif scene.variable_length and isinstance(model, ElasticDumbbell):
+        model = DeployingBead.elastic_dumbbell(scene)
     model.check_scene(scene)
     check_real("t1", t1, low=float(t0), low_open=True)
     check_real("rtol", rtol, low=0.0, low_open=True, high=1.0)
