@@ -56,22 +56,25 @@ def assert_roots_among(roots, eigenvalues, tol=1e-7):
         assert np.min(np.abs(eigenvalues - root)) < tol * max(1.0, abs(root)), (root, eigenvalues)
 
 
-@pytest.mark.parametrize("a, b", [(4.0, 2.0), (10.0, 0.5), (2.5, 1.0)])
-def test_tension_law_linearised_closed_loop(a, b):
+@pytest.mark.parametrize("a, b, c, d", [(4.0, 2.0, 0.0, 0.0), (10.0, 0.5, 0.0, 0.0), (2.5, 1.0, 0.0, 0.0),
+                                        (4.4, 4.4, 0.4, 3.4)])
+def test_tension_law_linearised_closed_loop(a, b, c, d):
     # At L = L_c, θ = 0 the commanded tension 3mω²L_c holds the end body still. With κ = m/(m + μ) (μ = I/R²,
     # the reel's rim mass), the in-plane loop's characteristic polynomial in s/ω is
-    #   s⁴ + κb s³ + (κ(a + 1) + 3) s² + 3κb s + 3κ(a − 3),
-    # Hurwitz exactly when a > 3 and b > 0.
-    reel = tension_reel(a, b, target=1000.0, inertia=0.5 * 0.1**2)  # μ = 0.5 kg
+    #   s⁴ + κb s³ + (κ(a − 3) + 3 + 2κ(d + 2)) s² + κ(3b + 2c) s + 3κ(a − 3);
+    # for c = d = 0 it is Hurwitz exactly when a > 3 and b > 0.
+    law = jt.TensionLaw(a, b, 1000.0, c=c, d=d)
+    reel = jt.Reel(0.5 * 0.1**2, 0.1, 5000.0, law, min_length=5.0)  # μ = 0.5 kg
     scene = hill_scene(reel, length=1000.0, density=0.0, theta=0.0)
     kappa = END_MASS / (END_MASS + 0.5)
-    roots = np.roots([1.0, kappa * b, kappa * (a + 1) + 3, 3 * kappa * b, 3 * kappa * (a - 3)])
+    roots = np.roots([1.0, kappa * b, kappa * (a - 3) + 3 + 2 * kappa * (d + 2), kappa * (3 * b + 2 * c),
+                      3 * kappa * (a - 3)])
     eigenvalues = jacobian_eigenvalues(scene)
     assert_roots_among(roots, eigenvalues)
     # The remaining eigenvalues: out-of-plane libration ±2i and the work accumulator's 0.
     assert_roots_among([2j, -2j, 0.0], eigenvalues)
-    stable = a > 3 and b > 0
-    assert (np.max(roots.real) < 0) == stable
+    if c == d == 0:
+        assert (np.max(roots.real) < 0) == (a > 3 and b > 0)
 
 
 def test_rate_controller_linearised_closed_loop():
