@@ -34,6 +34,7 @@ from ._models import (  # noqa: E402
     ElasticDumbbell as ElasticDumbbell,
     Nodes as Nodes,
     RigidDumbbell as RigidDumbbell,
+    Ritz as Ritz,
 )
 from ._scene import (  # noqa: E402
     AbstractInitialCondition as AbstractInitialCondition,

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, RigidDumbbell
+from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, RigidDumbbell, Ritz
 from ._models._base import scales
 from ._scene import Scene
 from ._scene_file import SceneFile, dump_scene
@@ -27,7 +27,7 @@ class SimulationError(RuntimeError):
 
 
 def model_from_spec(spec: str) -> AbstractTetherModel:
-    """'bead:N', 'dumbbell' (rigid) or 'dumbbell:elastic'."""
+    """'bead:N', 'ritz:m', 'dumbbell' (rigid) or 'dumbbell:elastic'."""
     name, _, arg = spec.partition(":")
     if name == "bead":
         try:
@@ -35,11 +35,18 @@ def model_from_spec(spec: str) -> AbstractTetherModel:
         except ValueError:
             raise ValueError(f"model 'bead:N' needs an integer N ≥ 1; got {spec!r}") from None
         return Bead(n)
+    if name == "ritz":
+        try:
+            m = int(arg)
+        except ValueError:
+            raise ValueError(f"model 'ritz:m' needs an integer order m ≥ 1; got {spec!r}") from None
+        return Ritz(m)
     if name == "dumbbell" and arg in ("", "rigid"):
         return RigidDumbbell()
     if name == "dumbbell" and arg == "elastic":
         return ElasticDumbbell()
-    raise ValueError(f"unknown model {spec!r}; accepted: 'bead:N' (N ≥ 1), 'dumbbell', 'dumbbell:elastic'")
+    raise ValueError(f"unknown model {spec!r}; accepted: 'bead:N' (N ≥ 1), 'ritz:m' (m ≥ 1), 'dumbbell', "
+                     "'dumbbell:elastic'")
 
 
 def _newton_kvaerno(cls):
@@ -271,7 +278,7 @@ def simulate(
     **Arguments:**
 
     - `scene`: a `Scene` (or a parsed `SceneFile`).
-    - `model`: a model instance or spec ('bead:N', 'dumbbell', 'dumbbell:elastic').
+    - `model`: a model instance or spec ('bead:N', 'ritz:m', 'dumbbell', 'dumbbell:elastic').
     - `t1`, `t0`: end and start times [s]; `ts`: save times (default `n_saves` equally spaced).
     - `solver`: a diffrax solver, a name ('tsit5', 'dopri5', 'dopri8', 'kvaerno3', 'kvaerno5') or None/'auto' for
       the scene's default (`default_solver`).

@@ -1,0 +1,300 @@
+"""The Ritz (global shape function) model of seed §2.2, Eqs. 2.5–2.12, for fixed and prescribed variable length.
+
+The tether is a continuum r(s, t) on its deployed part, written on the moving natural domain σ ∈ [0, 1]
+(σ = 0 at the deployer, σ = 1 at the end body, σ = natural distance from the deployer / deployed length ℓ(t)):
+
+    r(σ, t) = Σ_{i=1}^m φ_i(σ) q_i(t),   φ_i(0) = 0,
+
+with φ_1 = σ and, for i ≥ 2, the integrated Legendre polynomials φ_i(σ) = √(2i−1) ∫_0^σ P_{i−1}(2τ−1) dτ, which
+vanish at both ends. They span the same space as the seed's monomials (s − ξ)^i = (ℓσ)^i, i = 1..m, so the
+semi-discrete system is the same (seed Eq. 2.12 with its errata corrected, see docs/ritz.md); they are orthonormal
+in the energy inner product ∫φ_i'φ_j' dσ = δ_ij and keep the mass matrix well conditioned at any length
+(experiments/ritz_conditioning.py). The end body is r(1, t) = q_1.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from numpy.polynomial import legendre
+
+from .._custom_types import Array, Float, Scalar
+from .._deployers import AbstractProfile
+from .._scene import Equilibrium, ExplicitNodes, Scene, StraightLine
+from ._base import AbstractTetherModel, Nodes, scales
+from ._chain import _safe_norm, direction
+
+
+def legendre_basis(order: int, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """φ_i(σ), φ_i'(σ), φ_i''(σ) (derivatives in σ) of the integrated Legendre basis, i = 1..`order`, at the
+    points `sigma` ∈ [0, 1]; each array has shape (len(sigma), order)."""
+    x = 2.0 * np.asarray(sigma, float) - 1.0
+    phi, dphi, ddphi = [], [], []
+    for i in range(1, order + 1):
+        scale = np.sqrt(2 * i - 1)
+        p_prev = legendre.Legendre.basis(i - 1)  # φ_i' = √(2i−1) P_{i−1}(x), dx/dσ = 2
+        dphi.append(scale * p_prev(x))
+        ddphi.append(2.0 * scale * p_prev.deriv()(x))
+        if i == 1:
+            phi.append(0.5 * (x + 1.0))
+        else:  # ∫_{−1}^x P_{i−1} = (P_i − P_{i−2})/(2i − 1), and dσ = dx/2
+            phi.append(scale * (legendre.Legendre.basis(i)(x) - legendre.Legendre.basis(i - 2)(x)) / (2 * (2 * i - 1)))
+    return np.stack(phi, -1), np.stack(dphi, -1), np.stack(ddphi, -1)
+
+
+class Ritz(AbstractTetherModel):
+    """The Ritz model of seed §2.2 (Eqs. 2.5–2.12): r(σ, t) = Σ φ_i(σ) q_i(t), i = 1..`order`, on the deployed
+    natural domain, r = 0 at the deployer (seed 2.8, a fixed platform), and the end body's equation (seed 2.10)
+    as the natural boundary condition: its mass M enters the mass matrix through φ_i(1)φ_j(1).
+
+    Weak form (δr = Σ φ_i δq_i, ds = ℓ dσ, ∂/∂s = ℓ⁻¹∂/∂σ):
+
+        Σ_j M_ij q̈_j = ρℓ ∫₀¹ φ_i (f(r, v) − a_transport) dσ + M φ_i(1) f(r(1), v(1)) − ∫₀¹ N τ φ_i' dσ,
+        M_ij = ρℓ ∫₀¹ φ_i φ_j dσ + M φ_i(1) φ_j(1),
+
+    with f the field's acceleration, N(ε, ε̇) the scene's tension law, ε = |r_σ|/ℓ − 1, τ = r_σ/|r_σ|, and the
+    moving-domain terms of a prescribed length ℓ(t) (seed 2.12's ξ̇, ξ̈ terms, ξ̇ = −ℓ̇): a material point moves in
+    σ at c = ∂σ/∂t|_s = ℓ̇(1 − σ)/ℓ, so its velocity and acceleration are
+
+        v = r_t + c r_σ,   a = r_tt + a_transport,   a_transport = 2c r_σt + (ċ + c c_σ) r_σ + c² r_σσ,
+
+    ċ = (1 − σ)(ℓ̈/ℓ − ℓ̇²/ℓ²), c_σ = −ℓ̇/ℓ, and ε̇ = τ·v_σ/ℓ. All integrals are Gauss–Legendre sums of `n_quad`
+    points: the mass, field and transport integrands are polynomials of degree ≤ 2·order, exact from order + 1
+    points; the tension integrand (through 1/|r_σ|) is not, and the default 2·order + 2 points leave its error
+    below 1e-12 of the tension on the test scenes (tests/test_ritz.py). Tension-only laws are applied point by
+    point: a slack quadrature point carries no tension, so the vector field has a kink where a point crosses
+    ε = 0 (use `Smoothed` for slack-prone runs; a global polynomial cannot represent a slack loop anyway).
+
+    State (scaled by the initial length L0 and the field's slow time T, as the bead model): `(q, p, w)` with
+    q = (q_i)/L0 and p = (q̇_i)T/L0 of shape (order, 3), and w = (dissipated energy, deployer work) in units of
+    M(L0/T)².
+
+    `observe` samples the curve at σ_k = 1 − k/`n_samples`, k = 0..n_samples (row 0 the end body, the last row the
+    platform at the origin), with the material velocity there; segment k's tension is N at its midpoint
+    σ = 1 − (k + ½)/n_samples (the platform tension a trajectory reports is N at σ = 1/(2·n_samples)).
+
+    **Arguments:**
+
+    - `order`: m ≥ 1, the number of shape functions (static).
+    - `n_quad`: Gauss–Legendre points, ≥ order + 1 (default 2·order + 2; static).
+    - `n_samples`: segments of the sampled curve that `observe` returns, ≥ 1 (default 20; static).
+    """
+
+    order: int = eqx.field(static=True)
+    n_quad: int = eqx.field(static=True)
+    n_samples: int = eqx.field(static=True)
+
+    def __init__(self, order: int, *, n_quad: int | None = None, n_samples: int = 20):
+        if not isinstance(order, int) or isinstance(order, bool) or order < 1:
+            raise ValueError(f"Ritz model: order must be an integer ≥ 1; got {order!r}")
+        n_quad = 2 * order + 2 if n_quad is None else n_quad
+        if not isinstance(n_quad, int) or isinstance(n_quad, bool) or n_quad < order + 1:
+            raise ValueError(f"Ritz model: n_quad must be an integer ≥ order + 1 = {order + 1}; got {n_quad!r}")
+        if not isinstance(n_samples, int) or isinstance(n_samples, bool) or n_samples < 1:
+            raise ValueError(f"Ritz model: n_samples must be an integer ≥ 1; got {n_samples!r}")
+        self.order, self.n_quad, self.n_samples = order, n_quad, n_samples
+
+    @property
+    def spec(self):
+        return f"ritz:{self.order}"
+
+    @property
+    def capacity(self):
+        return self.n_samples
+
+    # -- constant tables on σ ∈ [0, 1] ---------------------------------------------------------------------------
+
+    def _quadrature(self):
+        """Gauss points σ_q, weights w_q (summing to 1), and the basis tables there."""
+        x, w = legendre.leggauss(self.n_quad)
+        sigma = 0.5 * (x + 1.0)
+        return sigma, 0.5 * w, *legendre_basis(self.order, sigma)
+
+    def gram(self) -> Float[Array, "m m"]:
+        """G_ij = ∫₀¹ φ_i φ_j dσ (exact: the integrand has degree ≤ 2m)."""
+        _, w, phi, _, _ = self._quadrature()
+        return jnp.asarray(phi.T @ (w[:, None] * phi))
+
+    def mass_matrix(self, length: Scalar, scene: Scene) -> Float[Array, "m m"]:
+        """M_ij = ρℓ G_ij + M φ_i(1)φ_j(1) [kg] at deployed length `length` [m] (φ_i(1) = δ_i1)."""
+        end = jnp.zeros((self.order, self.order)).at[0, 0].set(1.0)
+        return scene.tether.density * length * self.gram() + scene.end_body.mass * end
+
+    # -- scene checks and lengths ---------------------------------------------------------------------------------
+
+    def check_scene(self, scene):
+        if not scene.platform.fixed:
+            raise ValueError(f"model {self.spec} fixes r = 0 at the deployer (seed Eq. 2.8): it needs "
+                             "platform.kind = 'fixed'")
+        if scene.variable_length and not isinstance(scene.deployer, AbstractProfile):
+            raise ValueError(f"model {self.spec} runs fixed length or a prescribed length profile; got "
+                             f"{type(scene.deployer).__name__}")
+        if isinstance(scene.initial, ExplicitNodes):
+            raise ValueError(f"model {self.spec} has no nodes to set: use initial.kind = 'equilibrium' or "
+                             "'straight'")
+        if self.order > 1 and float(scene.tether.density) <= 0:
+            raise ValueError(f"tether.density must be > 0 for model {self.spec} (with order > 1 the mass matrix "
+                             "of a massless tether is singular); use 'ritz:1' or the dumbbell")
+
+    def _lengths(self, t, scene):
+        """ℓ, ℓ̇, ℓ̈ [m, m/s, m/s²] at time t."""
+        if scene.variable_length:
+            return scene.deployer.rates(t, scene.tether.length)
+        return scene.tether.length, jnp.asarray(0.0), jnp.asarray(0.0)
+
+    def _energy_scale(self, scene):
+        length, time = scales(scene)
+        return scene.end_body.mass * (length / time) ** 2
+
+    # -- kinematics at a set of σ points --------------------------------------------------------------------------
+
+    def _curve(self, t, y, scene, sigma, phi, dphi, ddphi):
+        """Position, material velocity, strain, strain rate, tangent and tension at points `sigma`."""
+        length_scale, time = scales(scene)
+        q = y[0] * length_scale
+        qd = y[1] * (length_scale / time)
+        ell, rate, accel = self._lengths(t, scene)
+        c = rate * (1.0 - sigma) / ell
+        c_sigma = -rate / ell
+        r, r_s, r_ss = phi @ q, dphi @ q, ddphi @ q
+        r_t, r_st = phi @ qd, dphi @ qd
+        v = r_t + c[:, None] * r_s
+        v_s = r_st + c_sigma * r_s + c[:, None] * r_ss
+        norm = _safe_norm(r_s)
+        tangent = r_s / jnp.where(norm > 0, norm, 1.0)[:, None]
+        strain = norm / ell - 1.0
+        strain_rate = jnp.sum(tangent * v_s, -1) / ell
+        tension = scene.tether.law.tension(strain, strain_rate, scene.tether.EA)
+        c_dot = (1.0 - sigma) * (accel / ell - (rate / ell) ** 2)
+        transport = (2.0 * c[:, None] * r_st + (c_dot + c * c_sigma)[:, None] * r_s + (c**2)[:, None] * r_ss)
+        return dict(r=r, v=v, strain=strain, strain_rate=strain_rate, tangent=tangent, tension=tension,
+                    transport=transport, ell=ell, rate=rate, q=q, qd=qd)
+
+    def _at_quadrature(self, t, y, scene):
+        sigma, w, phi, dphi, ddphi = self._quadrature()
+        return w, phi, dphi, self._curve(t, y, scene, sigma, phi, dphi, ddphi)
+
+    def _at(self, t, y, scene, sigma):
+        return self._curve(t, y, scene, np.asarray(sigma, float), *legendre_basis(self.order, sigma))
+
+    def generalised_force(self, t: Scalar, y, scene: Scene, *, static: bool = False) -> Float[Array, "m 3"]:
+        """Right-hand side of M q̈ = F [N] (see the class docstring); `static` drops the velocity and transport
+        terms (for the equilibrium)."""
+        w, phi, dphi, k = self._at_quadrature(t, y, scene)
+        rho, mass = scene.tether.density, scene.end_body.mass
+        v = jnp.zeros_like(k["v"]) if static else k["v"]
+        load = scene.field.acceleration(k["r"], v)
+        if not static:
+            load = load - k["transport"]
+        end_r, end_v = k["q"][0], (jnp.zeros(3) if static else k["qd"][0])
+        end_load = scene.field.acceleration(end_r[None], end_v[None])[0]
+        tension = k["tension"]
+        if static:
+            tension = scene.tether.law.elastic_tension(k["strain"], scene.tether.EA)
+        distributed = rho * k["ell"] * (phi.T @ (w[:, None] * load))
+        elastic = dphi.T @ ((w * tension)[:, None] * k["tangent"])
+        return distributed.at[0].add(mass * end_load) - elastic
+
+    # -- the model interface --------------------------------------------------------------------------------------
+
+    def vector_field(self, t, y, scene):
+        length_scale, time = scales(scene)
+        ell, rate, _ = self._lengths(t, scene)
+        force = self.generalised_force(t, y, scene)
+        qdd = jnp.linalg.solve(self.mass_matrix(ell, scene), force)
+        dq = y[1] / time
+        dp = qdd * (time / length_scale)
+        power = jnp.stack([self._dissipation(t, y, scene), self._deployer_power(t, y, scene)])
+        return dq, dp, power / self._energy_scale(scene)
+
+    def _dissipation(self, t, y, scene):
+        """Damping power [W]: ∫ (N − N_el) ε̇ ds."""
+        w, _, _, k = self._at_quadrature(t, y, scene)
+        damping = k["tension"] - scene.tether.law.elastic_tension(k["strain"], scene.tether.EA)
+        return k["ell"] * jnp.sum(w * damping * k["strain_rate"])
+
+    def _deployer_power(self, t, y, scene):
+        """Power [W] the deployer puts into the deployed tether: the energy the material crossing the exit brings
+        in at ℓ̇ [(½ρ|v₀|² + W(ε₀)] (the field potential is zero at the origin) plus the work of the exit force
+        −N₀τ₀ on the material velocity v₀ = ℓ̇(1 + ε₀)τ₀ there."""
+        if not scene.variable_length:
+            return jnp.asarray(0.0)
+        k = self._at(t, y, scene, np.zeros(1))
+        law, EA = scene.tether.law, scene.tether.EA
+        eps, n0 = k["strain"][0], k["tension"][0]
+        kinetic = 0.5 * scene.tether.density * jnp.sum(k["v"][0] ** 2)
+        return k["rate"] * (kinetic + law.elastic_energy(eps, EA) - n0 * (1.0 + eps))
+
+    def _sample_sigma(self):
+        return 1.0 - np.arange(self.n_samples + 1) / self.n_samples
+
+    def observe(self, t, y, scene):
+        nodes = self._at(t, y, scene, self._sample_sigma())
+        r = nodes["r"].at[-1].set(0.0)  # σ = 0 is the origin exactly (φ_i(0) = 0)
+        mid = self._at(t, y, scene, 1.0 - (np.arange(self.n_samples) + 0.5) / self.n_samples)
+        return Nodes(r, nodes["v"], jnp.ones(self.n_samples + 1, bool), mid["tension"])
+
+    def energy(self, t, y, scene):
+        w, _, _, k = self._at_quadrature(t, y, scene)
+        rho, mass, law = scene.tether.density, scene.end_body.mass, scene.tether.law
+        field = scene.field
+        tether = rho * k["ell"] * jnp.sum(w * (0.5 * jnp.sum(k["v"] ** 2, -1) + field.potential(k["r"])))
+        strain = k["ell"] * jnp.sum(w * law.elastic_energy(k["strain"], scene.tether.EA))
+        end = mass * (0.5 * jnp.sum(k["qd"][0] ** 2) + field.potential(k["q"][0][None])[0])
+        return tether + strain + end
+
+    def dissipated(self, t, y, scene):
+        return y[2][0] * self._energy_scale(scene)
+
+    def deployer_work(self, t, y, scene):
+        return y[2][1] * self._energy_scale(scene)
+
+    def deployed_length(self, t, y, scene):
+        return self._lengths(t, scene)[0]
+
+    def max_frequency(self, scene):
+        """√λ_max of the taut, unstressed stiffness (EA/ℓ)∫φ_i'φ_j' = (EA/ℓ)·I against the mass matrix, at the
+        shortest length the run reaches."""
+        length = float(scene.tether.length)
+        if scene.variable_length:
+            length = scene.deployer.length_range(length)[0]
+        mass = np.asarray(self.mass_matrix(jnp.asarray(length), scene))
+        return float(np.sqrt(float(scene.tether.EA) / length / np.linalg.eigvalsh(mass).min()))
+
+    # -- the initial state ----------------------------------------------------------------------------------------
+
+    def vertical_equilibrium(self, scene: Scene) -> Float[Array, " m"]:
+        """Coefficients [m] of the static equilibrium along the local vertical, z(σ) = Σ φ_i(σ) ζ_i, of this
+        discretisation itself (the Galerkin equations with no motion), by Newton's method from the unstretched
+        line ζ = (L0, 0, …)."""
+        length, time = scales(scene)
+        zero = jnp.zeros((self.order, 3))
+
+        def residual(zeta, _):
+            q = zero.at[:, 2].set(zeta)
+            force = self.generalised_force(jnp.asarray(0.0), (q, zero, jnp.zeros(2)), scene, static=True)
+            return force[:, 2] / scene.tether.EA
+
+        start = jnp.zeros(self.order).at[0].set(1.0)
+        sol = optx.root_find(residual, optx.Newton(rtol=1e-13, atol=1e-13), start, max_steps=64, throw=True)
+        return sol.value * length
+
+    def initial_state(self, scene):
+        length, time = scales(scene)
+        ic = scene.initial
+        ell, rate, _ = self._lengths(jnp.asarray(0.0), scene)
+        if isinstance(ic, Equilibrium):
+            zeta = self.vertical_equilibrium(scene)
+            e, de_dtheta, de_dphi = direction(ic.theta, ic.phi)
+            q = zeta[:, None] * e
+            qd = zeta[:, None] * (ic.theta_rate * de_dtheta + ic.phi_rate * de_dphi)
+        else:  # StraightLine: r = ℓ(1 + ε)σ e; the velocity field is the mass-weighted projection of the uniform one
+            q = jnp.zeros((self.order, 3)).at[0].set(ell * (1.0 + ic.strain) * ic.direction)
+            _, w, phi, _, _ = self._quadrature()
+            moment = scene.tether.density * ell * jnp.sum(w[:, None] * phi, 0)
+            moment = moment.at[0].add(scene.end_body.mass)
+            qd = jnp.linalg.solve(self.mass_matrix(ell, scene), moment)[:, None] * ic.velocity
+        # A tether paying out at ℓ̇(0) slides out of the deployer: v = ℓ̇ r_s along the line, i.e. q̇ = (ℓ̇/ℓ) q.
+        qd = qd + (rate / ell) * q
+        return q / length, qd * (time / length), jnp.zeros(2)
