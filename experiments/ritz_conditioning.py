@@ -14,7 +14,7 @@ Also listed: the tether part alone (the seed's M1 = [∫u_i u_j ds], no end mass
 Result (see the JSON): the seed's (s − ξ)^i grow like ℓ^(2(m−1)) times the Hilbert-matrix growth, 1.8e45 (tether
 only 7e42) at 20 km and m = 6, beyond anything float64 can solve; the integrated Legendre tether part stays at
 ≤ 406 for m ≤ 6 at every length (it does not depend on ℓ). With the end mass the Legendre κ₂ is set by the
-physical mass ratio M/(ρℓ) (2e4 at 10 m, about 1 at 20 km) times ≤ 350: it is the same for any basis that keeps
+physical mass ratio M/(ρℓ) (2e4 at 10 m, 10 at 20 km) times ≤ 350: it is the same for any basis that keeps
 the end body as one coefficient, and harmless (a 6 × 6 solve loses log10 κ ≤ 7 of 16 digits).
 
 Run: PYTHONPATH=. python experiments/ritz_conditioning.py   (writes experiments/results/ritz_conditioning.json)
