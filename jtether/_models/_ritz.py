@@ -147,14 +147,12 @@ class Ritz(AbstractTetherModel):
         length, time = scales(scene)
         return scene.end_body.mass * (length / time) ** 2
 
-    # -- kinematics at a set of σ points --------------------------------------------------------------------------
+    # -- one Ritz segment, in physical units (q, q̇ [m, m/s]; lengths = (ℓ, ℓ̇, ℓ̈) of the segment) --------------------
 
-    def _curve(self, t, y, scene, sigma, phi, dphi, ddphi):
-        """Position, material velocity, strain, strain rate, tangent and tension at points `sigma`."""
-        length_scale, time = scales(scene)
-        q = y[0] * length_scale
-        qd = y[1] * (length_scale / time)
-        ell, rate, accel = self._lengths(t, scene)
+    def curve(self, q, qd, lengths, scene, sigma, phi, dphi, ddphi) -> dict:
+        """Position, material velocity, strain, strain rate, tangent, tension and transport acceleration at the
+        points `sigma` (with the basis tables there) of a segment r = Σ φ_i q_i of natural length ℓ."""
+        ell, rate, accel = lengths
         c = rate * (1.0 - sigma) / ell
         c_sigma = -rate / ell
         r, r_s, r_ss = phi @ q, dphi @ q, ddphi @ q
@@ -169,80 +167,86 @@ class Ritz(AbstractTetherModel):
         c_dot = (1.0 - sigma) * (accel / ell - (rate / ell) ** 2)
         transport = (2.0 * c[:, None] * r_st + (c_dot + c * c_sigma)[:, None] * r_s + (c**2)[:, None] * r_ss)
         return dict(r=r, v=v, strain=strain, strain_rate=strain_rate, tangent=tangent, tension=tension,
-                    transport=transport, ell=ell, rate=rate, q=q, qd=qd)
+                    transport=transport)
 
-    def _at_quadrature(self, t, y, scene):
+    def at_quadrature(self, q, qd, lengths, scene):
         sigma, w, phi, dphi, ddphi = self._quadrature()
-        return w, phi, dphi, self._curve(t, y, scene, sigma, phi, dphi, ddphi)
+        return w, phi, dphi, self.curve(q, qd, lengths, scene, sigma, phi, dphi, ddphi)
 
-    def _at(self, t, y, scene, sigma):
-        return self._curve(t, y, scene, np.asarray(sigma, float), *legendre_basis(self.order, sigma))
+    def at(self, q, qd, lengths, scene, sigma):
+        sigma = np.asarray(sigma, float)
+        return self.curve(q, qd, lengths, scene, sigma, *legendre_basis(self.order, sigma))
 
-    def generalised_force(self, t: Scalar, y, scene: Scene, *, static: bool = False) -> Float[Array, "m 3"]:
-        """Right-hand side of M q̈ = F [N] (see the class docstring); `static` drops the velocity and transport
-        terms (for the equilibrium)."""
-        w, phi, dphi, k = self._at_quadrature(t, y, scene)
-        rho, mass = scene.tether.density, scene.end_body.mass
+    def segment_force(self, q, qd, lengths, scene, end_mass, *, static: bool = False) -> Float[Array, "m 3"]:
+        """Right-hand side F [N] of M q̈ = F for a segment whose end σ = 1 carries the lumped mass `end_mass`
+        [kg] (see the class docstring); `static` drops the velocity and transport terms and the damping (for the
+        equilibrium)."""
+        w, phi, dphi, k = self.at_quadrature(q, qd, lengths, scene)
         v = jnp.zeros_like(k["v"]) if static else k["v"]
         load = scene.field.acceleration(k["r"], v)
         if not static:
             load = load - k["transport"]
-        end_r, end_v = k["q"][0], (jnp.zeros(3) if static else k["qd"][0])
-        end_load = scene.field.acceleration(end_r[None], end_v[None])[0]
-        tension = k["tension"]
-        if static:
-            tension = scene.tether.law.elastic_tension(k["strain"], scene.tether.EA)
-        distributed = rho * k["ell"] * (phi.T @ (w[:, None] * load))
+        end_v = jnp.zeros(3) if static else qd[0]
+        end_load = scene.field.acceleration(q[0][None], end_v[None])[0]
+        tension = scene.tether.law.elastic_tension(k["strain"], scene.tether.EA) if static else k["tension"]
+        distributed = scene.tether.density * lengths[0] * (phi.T @ (w[:, None] * load))
         elastic = dphi.T @ ((w * tension)[:, None] * k["tangent"])
-        return distributed.at[0].add(mass * end_load) - elastic
+        return distributed.at[0].add(end_mass * end_load) - elastic
+
+    def segment_energy(self, q, qd, lengths, scene, end_mass) -> Scalar:
+        """Jacobi energy [J] of the segment and its end mass (kinetic + field potential + strain)."""
+        w, _, _, k = self.at_quadrature(q, qd, lengths, scene)
+        ell, field = lengths[0], scene.field
+        tether = scene.tether.density * ell * jnp.sum(w * (0.5 * jnp.sum(k["v"] ** 2, -1) + field.potential(k["r"])))
+        strain = ell * jnp.sum(w * scene.tether.law.elastic_energy(k["strain"], scene.tether.EA))
+        end = end_mass * (0.5 * jnp.sum(qd[0] ** 2) + field.potential(q[0][None])[0])
+        return tether + strain + end
+
+    def segment_dissipation(self, q, qd, lengths, scene) -> Scalar:
+        """Damping power [W]: ∫ (N − N_el) ε̇ ds."""
+        w, _, _, k = self.at_quadrature(q, qd, lengths, scene)
+        damping = k["tension"] - scene.tether.law.elastic_tension(k["strain"], scene.tether.EA)
+        return lengths[0] * jnp.sum(w * damping * k["strain_rate"])
+
+    def exit_power(self, q, qd, lengths, scene) -> Scalar:
+        """Power [W] the deployer puts into the deployed tether: the energy the material crossing the exit brings
+        in at ℓ̇ [½ρ|v₀|² + W(ε₀)] (the field potential is zero at the origin) plus the work of the exit force
+        −N₀τ₀ on the material velocity v₀ = ℓ̇(1 + ε₀)τ₀ there."""
+        k = self.at(q, qd, lengths, scene, np.zeros(1))
+        eps, n0 = k["strain"][0], k["tension"][0]
+        kinetic = 0.5 * scene.tether.density * jnp.sum(k["v"][0] ** 2)
+        return lengths[1] * (kinetic + scene.tether.law.elastic_energy(eps, scene.tether.EA) - n0 * (1.0 + eps))
 
     # -- the model interface --------------------------------------------------------------------------------------
 
+    def _unscale(self, y, scene):
+        length, time = scales(scene)
+        return y[0] * length, y[1] * (length / time)
+
     def vector_field(self, t, y, scene):
         length_scale, time = scales(scene)
-        ell, rate, _ = self._lengths(t, scene)
-        force = self.generalised_force(t, y, scene)
-        qdd = jnp.linalg.solve(self.mass_matrix(ell, scene), force)
-        dq = y[1] / time
-        dp = qdd * (time / length_scale)
-        power = jnp.stack([self._dissipation(t, y, scene), self._deployer_power(t, y, scene)])
-        return dq, dp, power / self._energy_scale(scene)
-
-    def _dissipation(self, t, y, scene):
-        """Damping power [W]: ∫ (N − N_el) ε̇ ds."""
-        w, _, _, k = self._at_quadrature(t, y, scene)
-        damping = k["tension"] - scene.tether.law.elastic_tension(k["strain"], scene.tether.EA)
-        return k["ell"] * jnp.sum(w * damping * k["strain_rate"])
-
-    def _deployer_power(self, t, y, scene):
-        """Power [W] the deployer puts into the deployed tether: the energy the material crossing the exit brings
-        in at ℓ̇ [(½ρ|v₀|² + W(ε₀)] (the field potential is zero at the origin) plus the work of the exit force
-        −N₀τ₀ on the material velocity v₀ = ℓ̇(1 + ε₀)τ₀ there."""
-        if not scene.variable_length:
-            return jnp.asarray(0.0)
-        k = self._at(t, y, scene, np.zeros(1))
-        law, EA = scene.tether.law, scene.tether.EA
-        eps, n0 = k["strain"][0], k["tension"][0]
-        kinetic = 0.5 * scene.tether.density * jnp.sum(k["v"][0] ** 2)
-        return k["rate"] * (kinetic + law.elastic_energy(eps, EA) - n0 * (1.0 + eps))
+        q, qd = self._unscale(y, scene)
+        lengths = self._lengths(t, scene)
+        force = self.segment_force(q, qd, lengths, scene, scene.end_body.mass)
+        qdd = jnp.linalg.solve(self.mass_matrix(lengths[0], scene), force)
+        dissipation = self.segment_dissipation(q, qd, lengths, scene)
+        deployer = self.exit_power(q, qd, lengths, scene) if scene.variable_length else jnp.asarray(0.0)
+        return y[1] / time, qdd * (time / length_scale), jnp.stack([dissipation, deployer]) / self._energy_scale(scene)
 
     def _sample_sigma(self):
         return 1.0 - np.arange(self.n_samples + 1) / self.n_samples
 
     def observe(self, t, y, scene):
-        nodes = self._at(t, y, scene, self._sample_sigma())
+        q, qd = self._unscale(y, scene)
+        lengths = self._lengths(t, scene)
+        nodes = self.at(q, qd, lengths, scene, self._sample_sigma())
         r = nodes["r"].at[-1].set(0.0)  # σ = 0 is the origin exactly (φ_i(0) = 0)
-        mid = self._at(t, y, scene, 1.0 - (np.arange(self.n_samples) + 0.5) / self.n_samples)
+        mid = self.at(q, qd, lengths, scene, 1.0 - (np.arange(self.n_samples) + 0.5) / self.n_samples)
         return Nodes(r, nodes["v"], jnp.ones(self.n_samples + 1, bool), mid["tension"])
 
     def energy(self, t, y, scene):
-        w, _, _, k = self._at_quadrature(t, y, scene)
-        rho, mass, law = scene.tether.density, scene.end_body.mass, scene.tether.law
-        field = scene.field
-        tether = rho * k["ell"] * jnp.sum(w * (0.5 * jnp.sum(k["v"] ** 2, -1) + field.potential(k["r"])))
-        strain = k["ell"] * jnp.sum(w * law.elastic_energy(k["strain"], scene.tether.EA))
-        end = mass * (0.5 * jnp.sum(k["qd"][0] ** 2) + field.potential(k["q"][0][None])[0])
-        return tether + strain + end
+        q, qd = self._unscale(y, scene)
+        return self.segment_energy(q, qd, self._lengths(t, scene), scene, scene.end_body.mass)
 
     def dissipated(self, t, y, scene):
         return y[2][0] * self._energy_scale(scene)
@@ -268,12 +272,13 @@ class Ritz(AbstractTetherModel):
         """Coefficients [m] of the static equilibrium along the local vertical, z(σ) = Σ φ_i(σ) ζ_i, of this
         discretisation itself (the Galerkin equations with no motion), by Newton's method from the unstretched
         line ζ = (L0, 0, …)."""
-        length, time = scales(scene)
+        length, _ = scales(scene)
         zero = jnp.zeros((self.order, 3))
+        lengths = (length, jnp.asarray(0.0), jnp.asarray(0.0))
 
         def residual(zeta, _):
-            q = zero.at[:, 2].set(zeta)
-            force = self.generalised_force(jnp.asarray(0.0), (q, zero, jnp.zeros(2)), scene, static=True)
+            q = zero.at[:, 2].set(zeta * length)
+            force = self.segment_force(q, zero, lengths, scene, scene.end_body.mass, static=True)
             return force[:, 2] / scene.tether.EA
 
         start = jnp.zeros(self.order).at[0].set(1.0)
