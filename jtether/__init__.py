@@ -32,6 +32,7 @@ from ._models import (  # noqa: E402
     Bead as Bead,
     DeployingBead as DeployingBead,
     ElasticDumbbell as ElasticDumbbell,
+    Hybrid as Hybrid,
     Nodes as Nodes,
     RigidDumbbell as RigidDumbbell,
     Ritz as Ritz,

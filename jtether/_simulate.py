@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, RigidDumbbell, Ritz
+from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, Hybrid, RigidDumbbell, Ritz
 from ._models._base import scales
 from ._scene import Scene
 from ._scene_file import SceneFile, dump_scene
@@ -334,7 +334,7 @@ def simulate(
     meter = dfx.TqdmProgressMeter() if progress else dfx.NoProgressMeter()
     adjoint = dfx.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
     args = (scene, model, solver, controller, t0, t1, ts, dt0, max_steps, meter, adjoint)
-    remeshing = isinstance(model, DeployingBead)
+    remeshing = isinstance(model, DeployingBead) or (isinstance(model, Hybrid) and scene.variable_length)
     if remeshing:
         max_remesh = 4 * model.capacity + 16 if max_remesh is None else max_remesh
         if not isinstance(max_remesh, int) or max_remesh < 0:

@@ -1,0 +1,328 @@
+"""The hybrid Ritz + bead model of seed §2.3 (Eqs. 2.13–2.16, Fig. 2.7): a Ritz segment next to the deployer and
+beads beyond the hybrid point, with beads cut from the Ritz segment as it grows."""
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from numpy.polynomial import legendre
+
+from .._deployers import AbstractProfile
+from .._scene import Equilibrium, Scene
+from ._base import AbstractTetherModel, Nodes
+from ._chain import direction, segment_state
+from ._ritz import Ritz
+
+
+def basis_at(order: int, sigma):
+    """φ_i(σ) and φ_i'(σ) of the integrated Legendre basis (see `legendre_basis`) at traced points `sigma`, by
+    the three-term recurrence; shapes (len(sigma), order)."""
+    x = 2.0 * sigma - 1.0
+    p = [jnp.ones_like(x), x]
+    for k in range(1, order):
+        p.append(((2 * k + 1) * x * p[k] - k * p[k - 1]) / (k + 1))
+    phi = [0.5 * (x + 1.0)] + [math.sqrt(2 * i - 1) * (p[i] - p[i - 2]) / (2 * (2 * i - 1))
+                               for i in range(2, order + 1)]
+    dphi = [math.sqrt(2 * i - 1) * p[i - 1] for i in range(1, order + 1)]
+    return jnp.stack(phi, -1), jnp.stack(dphi, -1)
+
+
+class Hybrid(AbstractTetherModel):
+    """Seed §2.3: a Ritz segment of natural length η from the deployer (σ = 0) to the hybrid point c (σ = 1), then
+    beads of natural spacing ℓ: bead row n − 1 is joined to c by a massless elastic link of length ℓ (seed 2.15),
+    rows n − 1 … 0 by links of length ℓ, row 0 is the end body. The deployed length is L(t) = η + nℓ, so η grows
+    at L̇ (seed 2.13 is the Ritz model of docs/ritz.md on [ξ, ξ + η]).
+
+    Masses: each link's ρℓ is split between its ends: the end body M + ρℓ/2, beads ρℓ, and c carries ρℓ/2 as a
+    lumped mass at σ = 1 of the Ritz segment (its mass matrix gains (ρℓ/2)φ_i(1)φ_j(1)); the link tension acts
+    on c as the end force F₀ of seed 2.12.
+
+    When η > `insert_above`·ℓ (the seed's η_max) a bead is cut from the Ritz segment (Fig. 2.7): the hybrid point
+    c becomes bead n (mass ρℓ: its half link plus half the cut piece), the new hybrid point is the material point at
+    natural distance ℓ from c (σ* = (η − ℓ)/η), and the Ritz segment is re-expanded on [0, σ*]. A polynomial of
+    degree m restricted to [0, σ*] is again one, so positions and material velocities are carried over exactly
+    (collocation at m points); the cut piece's distributed mass becomes the lumped masses at its ends, which
+    changes the energy by the remesh term the trajectory reports. Retrieval (bead removal) is not implemented.
+
+    Build it with `Hybrid.for_scene(scene, order, n_segments)`: ℓ = L_max/n_segments.
+
+    State (scaled by L_max and the field's slow time T): `(q, p, rb, pb, w)`: the Ritz coefficients (order, 3), the
+    bead rows (capacity_beads, 3), w = (dissipated, deployer work) in units of M(L_max/T)².
+
+    `observe` rows: the n beads (end body first), then the Ritz curve sampled at σ = 1 − k/`n_samples`
+    (k = 0..n_samples, c first, the platform last), then padding.
+    """
+
+    order: int = eqx.field(static=True)
+    n_segments: int = eqx.field(static=True)
+    capacity_beads: int = eqx.field(static=True)
+    segment_length: float = eqx.field(static=True)
+    initial_active: int = eqx.field(static=True)
+    max_length: float = eqx.field(static=True)
+    n_samples: int = eqx.field(static=True, default=8)
+    insert_above: float = eqx.field(static=True, default=2.0)
+
+    def __check_init__(self):
+        if not isinstance(self.order, int) or self.order < 1:
+            raise ValueError(f"hybrid model: order must be an integer ≥ 1; got {self.order!r}")
+        if not self.insert_above > 1.0:
+            raise ValueError(f"hybrid model: insert_above must be > 1 (η after a cut is η − ℓ > 0); got "
+                             f"{self.insert_above}")
+
+    @classmethod
+    def for_scene(cls, scene: Scene, order: int, n_segments: int, **kwargs) -> "Hybrid":
+        """ℓ = L_max/`n_segments`; the bead capacity is what L_max needs."""
+        if not isinstance(order, int) or isinstance(order, bool) or order < 1:
+            raise ValueError(f"hybrid model: order must be an integer ≥ 1; got {order!r}")
+        if not isinstance(n_segments, int) or isinstance(n_segments, bool) or n_segments < 1:
+            raise ValueError(f"hybrid model: n_segments must be an integer ≥ 1; got {n_segments!r}")
+        initial = float(scene.tether.length)
+        longest = initial
+        if isinstance(scene.deployer, AbstractProfile):
+            low, longest = scene.deployer.length_range(initial)
+            if low < initial:
+                raise ValueError("the hybrid model cuts beads as the tether deploys; retrieval (bead removal) is "
+                                 "not implemented: use 'ritz:m' or 'bead:N'")
+        ell = longest / n_segments
+        insert_above = kwargs.get("insert_above", 2.0)
+        n0 = max(1, math.ceil(initial / ell - insert_above - 1e-12))
+        if initial - n0 * ell <= 0:
+            raise ValueError(f"tether.length = {initial:g} m must exceed the bead spacing L_max/n_segments = "
+                             f"{ell:g} m (the Ritz segment needs a positive length)")
+        capacity = max(n0, math.ceil(longest / ell - insert_above - 1e-12)) + 1
+        return cls(order, n_segments, capacity, ell, n0, longest, **kwargs)
+
+    @property
+    def ritz(self) -> Ritz:
+        return Ritz(self.order, n_samples=self.n_samples)
+
+    @property
+    def spec(self):
+        return f"hybrid:{self.order},{self.n_segments}"
+
+    @property
+    def capacity(self):
+        return self.capacity_beads + self.n_samples
+
+    def check_scene(self, scene):
+        self.ritz.check_scene(scene)
+        if float(scene.tether.density) <= 0:
+            raise ValueError("tether.density must be > 0 for the hybrid model")
+        if not isinstance(scene.initial, Equilibrium):
+            raise ValueError("the hybrid model starts from initial.kind = 'equilibrium' only")
+
+    # -- helpers -------------------------------------------------------------------------------------------------
+
+    def scales(self, scene):
+        time = scene.field.time_scale(jnp.asarray(self.max_length))
+        if time is None:
+            mass = scene.end_body.mass + scene.tether.density * self.max_length
+            time = jnp.sqrt(mass * self.max_length / scene.tether.EA)
+        return self.max_length, time
+
+    def _energy_scale(self, scene):
+        length, time = self.scales(scene)
+        return scene.end_body.mass * (length / time) ** 2
+
+    def _split(self, args):
+        return args if isinstance(args, tuple) else (args, self.initial_active)
+
+    def _ritz_lengths(self, t, n, scene):
+        if scene.variable_length:
+            length, rate, accel = scene.deployer.rates(t, scene.tether.length)
+        else:
+            length, rate, accel = scene.tether.length, jnp.asarray(0.0), jnp.asarray(0.0)
+        return length - n * self.segment_length, rate, accel
+
+    def _unscale(self, y, scene):
+        length, time = self.scales(scene)
+        return y[0] * length, y[1] * (length / time), y[2] * length, y[3] * (length / time)
+
+    def _bead_masses(self, n, scene):
+        rows = jnp.arange(self.capacity_beads)
+        link = scene.tether.density * self.segment_length
+        mass = jnp.where(rows == 0, scene.end_body.mass + 0.5 * link, link)
+        return jnp.where(rows < n, mass, 1.0)
+
+    def _links(self, q, qd, rb, vb, n, scene):
+        """The chain end body … bead n − 1, c: tangents (toward c), strains, strain rates and tensions of the
+        capacity_beads links (link k joins row k to row k + 1, row n being c); inactive links carry nothing."""
+        r = jnp.concatenate([rb, jnp.zeros((1, 3))]).at[n].set(q[0])
+        v = jnp.concatenate([vb, jnp.zeros((1, 3))]).at[n].set(qd[0])
+        ell0 = jnp.full(self.capacity_beads, self.segment_length)
+        tangent, strain, strain_rate = segment_state(r, v, ell0)
+        active = jnp.arange(self.capacity_beads) < n
+        law, EA = scene.tether.law, scene.tether.EA
+        tension = jnp.where(active, law.tension(strain, strain_rate, EA), 0.0)
+        return tangent, strain, strain_rate, tension, active
+
+    def _forces(self, t, q, qd, rb, vb, n, scene, static=False):
+        """Ritz generalised force (m, 3) [N] and bead accelerations (capacity_beads, 3) [m/s²]."""
+        lengths = self._ritz_lengths(t, n, scene)
+        half_link = 0.5 * scene.tether.density * self.segment_length
+        tangent, strain, _, tension, active = self._links(q, qd, rb, vb, n, scene)
+        if static:
+            tension = jnp.where(active, scene.tether.law.elastic_tension(strain, scene.tether.EA), 0.0)
+        link_force = tension[:, None] * tangent  # on row k toward row k + 1; minus it on row k + 1
+        on_beads = link_force - jnp.pad(link_force, ((1, 0), (0, 0)))[:-1]
+        ritz_force = self.ritz.segment_force(q, qd, lengths, scene, half_link, static=static)
+        ritz_force = ritz_force.at[0].add(-link_force[n - 1])
+        masses = self._bead_masses(n, scene)
+        velocity = jnp.zeros_like(vb) if static else vb
+        accel = on_beads / masses[:, None] + scene.field.acceleration(rb, velocity)
+        accel = jnp.where((jnp.arange(self.capacity_beads) < n)[:, None], accel, 0.0)
+        return ritz_force, accel, lengths
+
+    # -- the model interface --------------------------------------------------------------------------------------
+
+    def vector_field(self, t, y, args):
+        scene, n = self._split(args)
+        length, time = self.scales(scene)
+        q, qd, rb, vb = self._unscale(y, scene)
+        ritz_force, accel, lengths = self._forces(t, q, qd, rb, vb, n, scene)
+        half_link = 0.5 * scene.tether.density * self.segment_length
+        qdd = jnp.linalg.solve(self.ritz.mass_matrix(lengths[0], scene).at[0, 0].add(half_link
+                                                                                    - scene.end_body.mass),
+                               ritz_force)
+        active = (jnp.arange(self.capacity_beads) < n)[:, None]
+        _, strain, strain_rate, tension, link_active = self._links(q, qd, rb, vb, n, scene)
+        law, EA = scene.tether.law, scene.tether.EA
+        damping = tension - jnp.where(link_active, law.elastic_tension(strain, EA), 0.0)
+        dissipation = (jnp.sum(damping * self.segment_length * strain_rate)
+                       + self.ritz.segment_dissipation(q, qd, lengths, scene))
+        deployer = self.ritz.exit_power(q, qd, lengths, scene) if scene.variable_length else jnp.asarray(0.0)
+        return (y[1] / time, qdd * (time / length), jnp.where(active, y[3] / time, 0.0), accel * (time / length),
+                jnp.stack([dissipation, deployer]) / self._energy_scale(scene))
+
+    def observe(self, t, y, args):
+        scene, n = self._split(args)
+        q, qd, rb, vb = self._unscale(y, scene)
+        lengths = self._ritz_lengths(t, n, scene)
+        k = self.n_samples
+        samples = self.ritz.at(q, qd, lengths, scene, 1.0 - np.arange(k + 1) / k)
+        mids = self.ritz.at(q, qd, lengths, scene, 1.0 - (np.arange(k) + 0.5) / k)
+        rows = jnp.arange(self.capacity + 1)
+        in_ritz = (rows >= n) & (rows <= n + k)
+        idx = jnp.clip(rows - n, 0, k)
+        bead_idx = jnp.clip(rows, 0, self.capacity_beads - 1)
+        r = jnp.where(in_ritz[:, None], samples["r"][idx], jnp.where((rows < n)[:, None], rb[bead_idx], 0.0))
+        r = jnp.where((rows == n + k)[:, None], 0.0, r)
+        v = jnp.where(in_ritz[:, None], samples["v"][idx], jnp.where((rows < n)[:, None], vb[bead_idx], 0.0))
+        *_, link_tension, _ = self._links(q, qd, rb, vb, n, scene)
+        seg = jnp.arange(self.capacity)
+        link_idx = jnp.clip(seg, 0, self.capacity_beads - 1)
+        ritz_idx = jnp.clip(seg - n, 0, k - 1)
+        tension = jnp.where(seg < n, link_tension[link_idx],
+                            jnp.where(seg < n + k, mids["tension"][ritz_idx], 0.0))
+        return Nodes(r, v, rows <= n + k, tension)
+
+    def energy(self, t, y, args):
+        scene, n = self._split(args)
+        q, qd, rb, vb = self._unscale(y, scene)
+        lengths = self._ritz_lengths(t, n, scene)
+        half_link = 0.5 * scene.tether.density * self.segment_length
+        masses = self._bead_masses(n, scene)
+        active = jnp.arange(self.capacity_beads) < n
+        beads = jnp.sum(jnp.where(active, masses * (0.5 * jnp.sum(vb**2, -1) + scene.field.potential(rb)), 0.0))
+        _, strain, _, _, link_active = self._links(q, qd, rb, vb, n, scene)
+        links = jnp.sum(jnp.where(link_active, self.segment_length
+                                  * scene.tether.law.elastic_energy(strain, scene.tether.EA), 0.0))
+        return beads + links + self.ritz.segment_energy(q, qd, lengths, scene, half_link)
+
+    def dissipated(self, t, y, args):
+        return y[4][0] * self._energy_scale(self._split(args)[0])
+
+    def deployer_work(self, t, y, args):
+        return y[4][1] * self._energy_scale(self._split(args)[0])
+
+    def deployed_length(self, t, y, args):
+        scene, _ = self._split(args)
+        if scene.variable_length:
+            return scene.deployer.length(t, scene.tether.length)
+        return scene.tether.length
+
+    def tether_mass(self, t, y, args):
+        """ρL [kg]: the Ritz segment ρη, the hybrid point ρℓ/2 and the beads' shares ρ(n − ½)ℓ."""
+        return self._split(args)[0].tether.density * self.deployed_length(t, y, args)
+
+    def max_frequency(self, scene):
+        # The stiffer of the bead links (2√(EA/(ℓ·ρℓ))) and the Ritz segment at its shortest, ℓ(insert_above − 1).
+        EA, rho, ell = float(scene.tether.EA), float(scene.tether.density), self.segment_length
+        beads = 2.0 * math.sqrt(EA / (rho * ell**2))
+        shortest = (self.insert_above - 1.0) * ell
+        mass = np.array(self.ritz.mass_matrix(jnp.asarray(shortest), scene))
+        mass[0, 0] += 0.5 * rho * ell - float(scene.end_body.mass)
+        return float(max(beads, math.sqrt(EA / shortest / np.linalg.eigvalsh(mass).min())))
+
+    # -- the initial state ----------------------------------------------------------------------------------------
+
+    def _vertical_equilibrium(self, scene):
+        """Ritz ζ (m,) and bead heights (n0,) [m] of the static equilibrium along the local vertical."""
+        n0, m, ell = self.initial_active, self.order, self.segment_length
+        length, _ = self.scales(scene)
+        eta0 = scene.tether.length - n0 * ell
+        zero_r, zero_b = jnp.zeros((m, 3)), jnp.zeros((self.capacity_beads, 3))
+
+        def residual(x, _):
+            q = zero_r.at[:, 2].set(x[:m] * length)
+            rb = zero_b.at[:n0, 2].set(x[m:] * length)
+            ritz_force, accel, _ = self._forces(jnp.asarray(0.0), q, zero_r, rb, zero_b, n0, scene, static=True)
+            return jnp.concatenate([ritz_force[:, 2] / scene.tether.EA, accel[:n0, 2] * scene.tether.density * ell
+                                    / scene.tether.EA])
+
+        start = jnp.concatenate([jnp.zeros(m).at[0].set(eta0), eta0 + (n0 - jnp.arange(n0)) * ell]) / length
+        sol = optx.root_find(residual, optx.Newton(rtol=1e-13, atol=1e-13), start, max_steps=64, throw=True)
+        return sol.value[:m] * length, sol.value[m:] * length
+
+    def initial_state(self, scene):
+        ic = scene.initial
+        n0, ell = self.initial_active, self.segment_length
+        length, time = self.scales(scene)
+        zeta, heights = self._vertical_equilibrium(scene)
+        e, de_dtheta, de_dphi = direction(ic.theta, ic.phi)
+        spin = ic.theta_rate * de_dtheta + ic.phi_rate * de_dphi
+        q, qd = zeta[:, None] * e, zeta[:, None] * spin
+        rb = jnp.zeros((self.capacity_beads, 3)).at[:n0].set(heights[:, None] * e)
+        vb = jnp.zeros((self.capacity_beads, 3)).at[:n0].set(heights[:, None] * spin)
+        # Tether paying out at L̇(0) slides out along the line: v = L̇ r/(natural distance from the exit).
+        eta0, rate, _ = self._ritz_lengths(jnp.asarray(0.0), n0, scene)
+        qd = qd + (rate / eta0) * q
+        distance = eta0 + (n0 - jnp.arange(self.capacity_beads)) * ell
+        vb = vb + jnp.where((jnp.arange(self.capacity_beads) < n0)[:, None], rate * rb / distance[:, None], 0.0)
+        y0 = (q / length, qd * (time / length), rb / length, vb * (time / length), jnp.zeros(2))
+        return (y0, n0) if scene.variable_length else y0
+
+    # -- remeshing ------------------------------------------------------------------------------------------------
+
+    def remesh_conditions(self, t, y, args):
+        """(insert, remove): insert crosses zero when η reaches insert_above·ℓ; removal never happens."""
+        scene, n = args
+        eta, _, _ = self._ritz_lengths(t, n, scene)
+        return eta - self.insert_above * self.segment_length, jnp.asarray(1.0)
+
+    def insert(self, t, y, n, scene):
+        """Cut a bead from the Ritz segment (see the class docstring)."""
+        length, time = self.scales(scene)
+        q, qd, rb, vb = self._unscale(y, scene)
+        eta, rate, _ = self._ritz_lengths(t, n, scene)
+        ell = self.segment_length
+        cut = (eta - ell) / eta
+        nodes = jnp.asarray(0.5 * (legendre.leggauss(self.order)[0] + 1.0))
+        phi_new, _ = basis_at(self.order, nodes)
+        phi_old, dphi_old = basis_at(self.order, cut * nodes)
+        r_s = dphi_old @ q
+        v_old = phi_old @ qd + (rate * (1.0 - cut * nodes) / eta)[:, None] * r_s
+        r_t_new = v_old - (rate * (1.0 - nodes) / (eta - ell))[:, None] * cut * r_s
+        q_new = jnp.linalg.solve(phi_new, phi_old @ q)
+        qd_new = jnp.linalg.solve(phi_new, r_t_new)
+        rb = rb.at[n].set(q[0])
+        vb = vb.at[n].set(qd[0])
+        return (q_new / length, qd_new * (time / length), rb / length, vb * (time / length), y[4]), n + 1
+
+    def remove(self, t, y, n, scene):
+        """Retrieval is not implemented: the removal condition never crosses zero, so the remeshing solve never
+        selects this identity."""
+        return y, n
+

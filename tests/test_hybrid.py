@@ -1,0 +1,75 @@
+"""The hybrid Ritz + bead model (seed §2.3): statics against REFERENCES §4, the exactness of a bead cut, and a
+deployment against the Ritz model and the dumbbell's steady angle."""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jtether as jt
+from test_ritz import DEPLOY_T1, DEPLOY_TOL, RITZ, THETA_STAR, deployment_scene, exact_hooke
+
+
+def check_case():
+    return jt.Scene(jt.HillFrame(1.0), jt.Tether(1.0, 1.0, 30.0, jt.Hooke()), jt.EndBody(1.0))
+
+
+def static_end_error(n_segments):
+    scene = check_case()
+    model = jt.Hybrid.for_scene(scene, 3, n_segments)
+    nodes = eqx.filter_jit(lambda sc: model.observe(0.0, model.initial_state(sc), sc))(scene)
+    z_exact, _ = exact_hooke(1.0)
+    return abs(float(nodes.positions[0, 2]) / z_exact - 1)
+
+
+def test_static_end_height_converges_with_bead_spacing():
+    # The beads lump the tether mass (second order in ℓ, as tests/test_static.py shows for the bead model); the
+    # Ritz segment is spectral. Measured: 2.2e-4 at ℓ = L/8 (6 beads), 6.4e-5 at L/16 (14 beads), order 1.8
+    # (the Ritz segment, 1–2ℓ long, takes a share of the line that changes with ℓ, so the order is not exactly 2).
+    e8, e16 = static_end_error(8), static_end_error(16)
+    assert e16 < 1e-4 and 1.5 < np.log2(e8 / e16) < 2.5, (e8, e16)
+
+
+def test_bead_cut_carries_the_curve_over_exactly():
+    # Cutting a bead re-expands the Ritz polynomial on [0, σ*]: the new segment must be the old curve there, in
+    # position and material velocity, and the new bead the old hybrid point (to round-off).
+    scene = deployment_scene()
+    model = jt.Hybrid.for_scene(scene, 3, 8)
+    (y, n) = model.initial_state(scene)
+    y = (y[0] + 0.01 * jnp.arange(9.0).reshape(3, 3) ** 2 / 9, y[1] + 0.02, *y[2:])  # a curved, moving segment
+    t = jnp.asarray(1000.0)
+    eta, _, _ = model._ritz_lengths(t, n, scene)
+    y_new, n_new = model.insert(t, y, n, scene)
+    ell = model.segment_length
+    before = model.observe(t, y, (scene, n))
+    after = model.observe(t, y_new, (scene, n_new))
+    sigma = np.linspace(0.0, 1.0, 7)
+    old = model.ritz.at(*model._unscale(y, scene)[:2], model._ritz_lengths(t, n, scene), scene,
+                        (eta - ell) / eta * sigma)
+    new = model.ritz.at(*model._unscale(y_new, scene)[:2], model._ritz_lengths(t, n_new, scene), scene, sigma)
+    assert n_new == n + 1
+    assert np.allclose(new["r"], old["r"], rtol=0, atol=1e-9) and np.allclose(new["v"], old["v"], rtol=0, atol=1e-10)
+    assert np.allclose(after.positions[n], before.positions[n], rtol=0, atol=1e-9)  # old c is bead n now
+
+
+@pytest.mark.slow
+def test_deployment_agrees_with_ritz_and_holds_the_steady_angle():
+    # 500 m → 2 km with hybrid:3,8 (ℓ = 250 m, five cuts) against ritz:3 on the same scene. Both represent the
+    # tether-mass effect (relative size ρL/M ≤ 2e-3) with small discretisation errors, so they agree far better
+    # than with the dumbbell: measured 2.3e-6 rad, 2.1 mm end body, 2.6e-5 platform tension (read at different
+    # points: the tension varies by < 2e-3 along the line, the tolerance is 1e-3). |θ − θ*| as for the Ritz model.
+    # The energy budget (with the remesh term) is exact only for the continuum (docs/ritz.md §4); measured 1.0e-6
+    # of |E| (the short Ritz segment leaves less to the transport error than ritz:3's 2.5e-5): tolerance 1e-5.
+    scene = deployment_scene()
+    model = jt.Hybrid.for_scene(scene, 3, 8)
+    hybrid = jt.simulate(scene, model, t1=DEPLOY_T1, n_saves=101, **DEPLOY_TOL)
+    ritz = jt.simulate(scene, RITZ, t1=DEPLOY_T1, n_saves=101, **DEPLOY_TOL)
+    assert hybrid.stats["inserted"] == 5
+    assert np.max(np.abs(np.asarray(hybrid.theta) - THETA_STAR)) < 2e-3 * THETA_STAR
+    assert np.max(np.abs(np.asarray(hybrid.theta - ritz.theta))) < 2e-5
+    assert np.max(np.linalg.norm(np.asarray(hybrid.end_position - ritz.end_position), axis=-1)) < 0.04
+    assert np.max(np.abs(np.asarray(hybrid.tension_platform / ritz.tension_platform) - 1)) < 1e-3
+    energy, work, lost, remesh = (np.asarray(a) for a in (hybrid.energy, hybrid.deployer_work, hybrid.dissipated,
+                                                          hybrid.remesh_energy))
+    scale = np.max(np.abs(energy))
+    assert np.max(np.abs(energy - energy[0] + lost - work - remesh)) < 1e-5 * scale
