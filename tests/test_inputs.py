@@ -100,7 +100,7 @@ def test_free_space_equilibrium_is_refused():
         (lambda: jt.StraightLine(np.array([1.0, 1.0, 0.0])), "unit vector"),
         (lambda: jt.Bead(0), "n_segments"),
         (lambda: jt.model_from_spec("bead:x"), "bead:N"),
-        (lambda: jt.model_from_spec("ritz"), "unknown model"),
+        (lambda: jt.model_from_spec("fem:4"), "unknown model"),
     ],
 )
 def test_bad_python_objects(build, message):
