@@ -33,7 +33,7 @@ def main():
     kw = dict(t1=2 * np.pi / OMEGA, n_saves=201)
     ref = jt.simulate(scene, jt.Ritz(8, n_samples=SAMPLES), rtol=1e-11, atol=1e-11, **kw)
     rows = []
-    models = [jt.Ritz(m, n_samples=SAMPLES) for m in (2, 3, 4, 6)] + [jt.Bead(n) for n in (10, 20, 40)]
+    models = [jt.Ritz(m, n_samples=SAMPLES) for m in (2, 3, 4)] + [jt.Bead(n) for n in (10, 20, 40)]
     for model in models:
         traj = jt.simulate(scene, model, rtol=1e-9, atol=1e-9, **kw)
         position = float(np.max(np.linalg.norm(np.asarray(traj.end_position - ref.end_position), axis=-1)))

@@ -13,7 +13,6 @@ in the energy inner product ∫φ_i'φ_j' dσ = δ_ij and keep the mass matrix w
 """
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
@@ -21,7 +20,7 @@ from numpy.polynomial import legendre
 
 from .._custom_types import Array, Float, Scalar
 from .._deployers import AbstractProfile
-from .._scene import Equilibrium, ExplicitNodes, Scene, StraightLine
+from .._scene import Equilibrium, ExplicitNodes, Scene
 from ._base import AbstractTetherModel, Nodes, scales
 from ._chain import _safe_norm, direction
 
