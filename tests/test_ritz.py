@@ -205,25 +205,26 @@ def heavy_tether_scene():
 
 
 @pytest.mark.slow
-def test_station_keeping_agrees_with_fine_bead_model():
+def test_station_keeping_agrees_with_bead_model():
     # One orbit, 10° libration, ρL/M = 1. The bead model converges at second order in 1/N; if it converges to the
-    # Ritz solution, |bead:40 − ritz| ≈ |bead:20 − ritz|/4, and since the Ritz error is spectral (ritz:3 vs
-    # ritz:6: 3.8e-6 m and 8e-7 in tension) the remaining difference is the bead's own. Checked: the ratio of
-    # the bead:20 and bead:40 differences from ritz:3 lies in [3, 5] for both end-body position and platform
-    # tension, and bead:40 is within 1e-3 of the Ritz platform tension and 1e-6 L of its end-body position.
-    # Ritz n_samples = N puts its segment midpoints where the bead's segments are.
+    # Ritz solution, |bead:20 − ritz| ≈ |bead:10 − ritz|/4, and since the Ritz error is spectral (ritz:3 vs
+    # ritz:6: 3.8e-6 m and 8e-7 in tension, against 2.4e-5 m and 2.1e-4 for bead:20) the remaining difference is
+    # the bead's own. Checked: the ratio of the bead:10 and bead:20 differences from ritz:3 lies in [3, 5] for both
+    # end-body position and platform tension, and bead:20 is within 5e-4 of the Ritz platform tension and 1e-7 L
+    # of its end-body position (measured 2.1e-4 and 2.4e-5 m). Ritz n_samples = N puts its segment midpoints where
+    # the bead's segments are. (bead:40 costs ~8× bead:20 per implicit step: see experiments/ritz_vs_bead.py.)
     scene = heavy_tether_scene()
-    kw = dict(t1=ORBIT, n_saves=201, rtol=1e-10, atol=1e-10)
+    kw = dict(t1=ORBIT, n_saves=201, rtol=1e-9, atol=1e-9)
     diffs = {}
-    for n in (20, 40):
+    for n in (10, 20):
         ritz = jt.simulate(scene, jt.Ritz(3, n_samples=n), **kw)
         bead = jt.simulate(scene, jt.Bead(n), **kw)
         position = np.max(np.linalg.norm(np.asarray(bead.end_position - ritz.end_position), axis=-1))
         tension = np.max(np.abs(np.asarray(bead.tension_platform / ritz.tension_platform) - 1))
         diffs[n] = (position, tension)
-    ratios = np.array(diffs[20]) / np.array(diffs[40])
+    ratios = np.array(diffs[10]) / np.array(diffs[20])
     assert np.all((ratios > 3.0) & (ratios < 5.0)), (diffs, ratios)
-    assert diffs[40][0] < 1e-6 * float(scene.tether.length) and diffs[40][1] < 1e-3, diffs
+    assert diffs[20][0] < 1e-7 * float(scene.tether.length) and diffs[20][1] < 5e-4, diffs
 
 
 # -- deployment -------------------------------------------------------------------------------------------------
