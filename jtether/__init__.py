@@ -42,8 +42,10 @@ from ._models import (  # noqa: E402
     Bead as Bead,
     DeployingBead as DeployingBead,
     ElasticDumbbell as ElasticDumbbell,
+    Hybrid as Hybrid,
     Nodes as Nodes,
     RigidDumbbell as RigidDumbbell,
+    Ritz as Ritz,
 )
 from ._montecarlo import (  # noqa: E402
     MonteCarloResult as MonteCarloResult,

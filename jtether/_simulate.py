@@ -11,7 +11,7 @@ import numpy as np
 import optimistix as optx
 
 from ._controllers import AbstractLengthDynamics
-from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, RigidDumbbell
+from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, Hybrid, RigidDumbbell, Ritz
 from ._models._base import scales
 from ._scene import Scene
 from ._scene_file import SceneFile, dump_scene
@@ -34,7 +34,7 @@ class SimulationError(RuntimeError):
 
 
 def model_from_spec(spec: str) -> AbstractTetherModel:
-    """'bead:N', 'dumbbell' (rigid) or 'dumbbell:elastic'."""
+    """'bead:N', 'ritz:m', 'dumbbell' (rigid) or 'dumbbell:elastic'."""
     name, _, arg = spec.partition(":")
     if name == "bead":
         try:
@@ -42,11 +42,18 @@ def model_from_spec(spec: str) -> AbstractTetherModel:
         except ValueError:
             raise ValueError(f"model 'bead:N' needs an integer N ≥ 1; got {spec!r}") from None
         return Bead(n)
+    if name == "ritz":
+        try:
+            m = int(arg)
+        except ValueError:
+            raise ValueError(f"model 'ritz:m' needs an integer order m ≥ 1; got {spec!r}") from None
+        return Ritz(m)
     if name == "dumbbell" and arg in ("", "rigid"):
         return RigidDumbbell()
     if name == "dumbbell" and arg == "elastic":
         return ElasticDumbbell()
-    raise ValueError(f"unknown model {spec!r}; accepted: 'bead:N' (N ≥ 1), 'dumbbell', 'dumbbell:elastic'")
+    raise ValueError(f"unknown model {spec!r}; accepted: 'bead:N' (N ≥ 1), 'ritz:m' (m ≥ 1), 'dumbbell', "
+                     "'dumbbell:elastic'")
 
 
 def _newton_kvaerno(cls):
@@ -293,7 +300,7 @@ def simulate(
     **Arguments:**
 
     - `scene`: a `Scene` (or a parsed `SceneFile`).
-    - `model`: a model instance or spec ('bead:N', 'dumbbell', 'dumbbell:elastic').
+    - `model`: a model instance or spec ('bead:N', 'ritz:m', 'dumbbell', 'dumbbell:elastic').
     - `t1`, `t0`: end and start times [s]; `ts`: save times (default `n_saves` equally spaced).
     - `solver`: a diffrax solver, a name ('tsit5', 'dopri5', 'dopri8', 'kvaerno3', 'kvaerno5') or None/'auto' for
       the scene's default (`default_solver`).
@@ -353,7 +360,7 @@ def simulate(
     meter = dfx.TqdmProgressMeter() if progress else dfx.NoProgressMeter()
     adjoint = dfx.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
     args = (scene, model, solver, controller, t0, t1, ts, dt0, max_steps, meter, adjoint)
-    remeshing = isinstance(model, DeployingBead)
+    remeshing = isinstance(model, DeployingBead) or (isinstance(model, Hybrid) and scene.variable_length)
     if remeshing:
         max_remesh = 4 * model.capacity + 16 if max_remesh is None else max_remesh
         if not isinstance(max_remesh, int) or max_remesh < 0:
