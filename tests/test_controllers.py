@@ -135,7 +135,8 @@ RETRIEVAL = dict(t1=2 * ORBIT, solver="kvaerno5", rtol=1e-8, atol=1e-8, n_saves=
 @pytest.fixture(scope="module")
 def tension_law_retrieval():
     scene = hill_scene(tension_reel())
-    runs = {model: jt.simulate(scene, model, **RETRIEVAL) for model in ("dumbbell", "dumbbell:elastic", "bead:5")}
+    runs = {model: jt.simulate(scene, model, **RETRIEVAL)
+            for model in ("dumbbell", "dumbbell:elastic", "bead:5", "ritz:3")}
     return scene, runs
 
 
@@ -144,7 +145,7 @@ def test_tension_law_retrieval_models_agree(tension_law_retrieval):
     # stretch, ~1e-3 of L at most; the closed loop (a = 4, b = 2) brings L to L_c = 1000 m within 2 %.
     _, runs = tension_law_retrieval
     rigid = runs["dumbbell"]
-    for model in ("dumbbell:elastic", "bead:5"):
+    for model in ("dumbbell:elastic", "bead:5", "ritz:3"):
         other = runs[model]
         np.testing.assert_allclose(np.asarray(other.length), np.asarray(rigid.length), rtol=2e-3)
         np.testing.assert_allclose(np.asarray(other.theta), np.asarray(rigid.theta), atol=3e-3)
@@ -153,12 +154,14 @@ def test_tension_law_retrieval_models_agree(tension_law_retrieval):
 
 
 def test_tension_law_retrieval_bookkeeping(tension_law_retrieval):
-    # Energy budget (REFERENCES §2) across the removals, to the solver tolerance; deployed mass = ρL.
+    # Energy budget (REFERENCES §2) across the removals, to the solver tolerance; deployed mass = ρL. (The Ritz
+    # model's budget is not exact while the length changes, docs/ritz.md: the exit velocity lies outside its test
+    # space; it is checked to the 1e-4 of the work that the Ritz tests measure on a deployment.)
     scene, runs = tension_law_retrieval
-    for model in ("dumbbell:elastic", "bead:5"):
+    for model, tolerance in (("dumbbell:elastic", 1e-6), ("bead:5", 1e-6), ("ritz:3", 1e-4)):
         traj = runs[model]
         budget = np.asarray(traj.energy - traj.energy[0] + traj.dissipated - traj.deployer_work - traj.remesh_energy)
-        assert np.max(np.abs(budget)) < 1e-6 * np.max(np.abs(np.asarray(traj.deployer_work)))
+        assert np.max(np.abs(budget)) < tolerance * np.max(np.abs(np.asarray(traj.deployer_work)))
         np.testing.assert_allclose(np.asarray(traj.tether_mass), float(scene.tether.density) * np.asarray(traj.length),
                                    rtol=1e-12)
 

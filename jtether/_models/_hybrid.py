@@ -9,6 +9,7 @@ import numpy as np
 import optimistix as optx
 from numpy.polynomial import legendre
 
+from .._controllers import AbstractLengthDynamics
 from .._deployers import AbstractProfile
 from .._scene import Equilibrium, Scene
 from ._base import AbstractTetherModel, Nodes
@@ -107,6 +108,9 @@ class Hybrid(AbstractTetherModel):
         return self.capacity_beads + self.n_samples
 
     def check_scene(self, scene):
+        if isinstance(scene.deployer, AbstractLengthDynamics):
+            raise ValueError("the hybrid model runs fixed length or a prescribed length profile; for a deployer "
+                             "with length dynamics use ritz:m, bead:N or a dumbbell")
         self.ritz.check_scene(scene)
         if float(scene.tether.density) <= 0:
             raise ValueError("tether.density must be > 0 for the hybrid model")

@@ -19,6 +19,7 @@ import optimistix as optx
 from numpy.polynomial import legendre
 
 from .._custom_types import Array, Float, Scalar
+from .._controllers import AbstractLengthDynamics, DeployerReading
 from .._deployers import AbstractProfile
 from .._scene import Equilibrium, ExplicitNodes, Scene
 from ._base import AbstractTetherModel, Nodes, scales
@@ -126,9 +127,9 @@ class Ritz(AbstractTetherModel):
         if not scene.platform.fixed:
             raise ValueError(f"model {self.spec} fixes r = 0 at the deployer (seed Eq. 2.8): it needs "
                              "platform.kind = 'fixed'")
-        if scene.variable_length and not isinstance(scene.deployer, AbstractProfile):
-            raise ValueError(f"model {self.spec} runs fixed length or a prescribed length profile; got "
-                             f"{type(scene.deployer).__name__}")
+        if scene.variable_length and not isinstance(scene.deployer, (AbstractProfile, AbstractLengthDynamics)):
+            raise ValueError(f"model {self.spec} runs fixed length, a prescribed length profile or a deployer with "
+                             f"length dynamics; got {type(scene.deployer).__name__}")
         if isinstance(scene.initial, ExplicitNodes):
             raise ValueError(f"model {self.spec} has no nodes to set: use initial.kind = 'equilibrium' or "
                              "'straight'")
@@ -136,8 +137,12 @@ class Ritz(AbstractTetherModel):
             raise ValueError(f"tether.density must be > 0 for model {self.spec} (with order > 1 the mass matrix "
                              "of a massless tether is singular); use 'ritz:1' or the dumbbell")
 
-    def _lengths(self, t, scene):
-        """ℓ, ℓ̇, ℓ̈ [m, m/s, m/s²] at time t."""
+    def _lengths(self, t, y, scene):
+        """ℓ, ℓ̇, ℓ̈ [m, m/s, m/s²] at time t. Under length dynamics ℓ, ℓ̇ are states and ℓ̈ (which only the
+        transport acceleration reads) is returned as 0: `vector_field` computes it from the deployer."""
+        if isinstance(scene.deployer, AbstractLengthDynamics):
+            length, time = scales(scene)
+            return y[3][0] * length, y[3][1] * (length / time), jnp.asarray(0.0)
         if scene.variable_length:
             return scene.deployer.rates(t, scene.tether.length)
         return scene.tether.length, jnp.asarray(0.0), jnp.asarray(0.0)
@@ -222,22 +227,39 @@ class Ritz(AbstractTetherModel):
         length, time = scales(scene)
         return y[0] * length, y[1] * (length / time)
 
+    def _accelerations(self, q, qd, lengths, scene):
+        force = self.segment_force(q, qd, lengths, scene, scene.end_body.mass)
+        return jnp.linalg.solve(self.mass_matrix(lengths[0], scene), force)
+
     def vector_field(self, t, y, scene):
         length_scale, time = scales(scene)
         q, qd = self._unscale(y, scene)
-        lengths = self._lengths(t, scene)
-        force = self.segment_force(q, qd, lengths, scene, scene.end_body.mass)
-        qdd = jnp.linalg.solve(self.mass_matrix(lengths[0], scene), force)
+        lengths = self._lengths(t, y, scene)
+        dynamic = isinstance(scene.deployer, AbstractLengthDynamics)
+        if dynamic:
+            # ℓ̈ = α + β N(σ = 0): the exit tension and the end body's acceleration at ℓ̈ = 0 (q̈ is affine in ℓ̈
+            # through the transport term alone) are what the deployer reads.
+            exit = self.at(q, qd, lengths, scene, np.zeros(1))
+            reading = DeployerReading(t, lengths[0], lengths[1], q[0], qd[0],
+                                      self._accelerations(q, qd, lengths, scene)[0], exit["tension"][0],
+                                      exit["strain"][0])
+            alpha, beta = scene.deployer.length_acceleration(reading, scene)
+            lengths = (lengths[0], lengths[1], alpha + beta * exit["tension"][0])
+        qdd = self._accelerations(q, qd, lengths, scene)
         dissipation = self.segment_dissipation(q, qd, lengths, scene)
         deployer = self.exit_power(q, qd, lengths, scene) if scene.variable_length else jnp.asarray(0.0)
-        return y[1] / time, qdd * (time / length_scale), jnp.stack([dissipation, deployer]) / self._energy_scale(scene)
+        dy = (y[1] / time, qdd * (time / length_scale),
+              jnp.stack([dissipation, deployer]) / self._energy_scale(scene))
+        if dynamic:
+            dy = dy + (jnp.stack([lengths[1], lengths[2] * time]) / length_scale,)
+        return dy
 
     def _sample_sigma(self):
         return 1.0 - np.arange(self.n_samples + 1) / self.n_samples
 
     def observe(self, t, y, scene):
         q, qd = self._unscale(y, scene)
-        lengths = self._lengths(t, scene)
+        lengths = self._lengths(t, y, scene)
         nodes = self.at(q, qd, lengths, scene, self._sample_sigma())
         r = nodes["r"].at[-1].set(0.0)  # σ = 0 is the origin exactly (φ_i(0) = 0)
         mid = self.at(q, qd, lengths, scene, 1.0 - (np.arange(self.n_samples) + 0.5) / self.n_samples)
@@ -245,7 +267,7 @@ class Ritz(AbstractTetherModel):
 
     def energy(self, t, y, scene):
         q, qd = self._unscale(y, scene)
-        return self.segment_energy(q, qd, self._lengths(t, scene), scene, scene.end_body.mass)
+        return self.segment_energy(q, qd, self._lengths(t, y, scene), scene, scene.end_body.mass)
 
     def dissipated(self, t, y, scene):
         return y[2][0] * self._energy_scale(scene)
@@ -254,7 +276,7 @@ class Ritz(AbstractTetherModel):
         return y[2][1] * self._energy_scale(scene)
 
     def deployed_length(self, t, y, scene):
-        return self._lengths(t, scene)[0]
+        return self._lengths(t, y, scene)[0]
 
     def max_frequency(self, scene):
         """√λ_max of the taut, unstressed stiffness (EA/ℓ)∫φ_i'φ_j' = (EA/ℓ)·I against the mass matrix, at the
@@ -287,7 +309,11 @@ class Ritz(AbstractTetherModel):
     def initial_state(self, scene):
         length, time = scales(scene)
         ic = scene.initial
-        ell, rate, _ = self._lengths(jnp.asarray(0.0), scene)
+        dynamic = isinstance(scene.deployer, AbstractLengthDynamics)
+        if dynamic:
+            ell, rate = scene.tether.length, scene.deployer.initial_rate
+        else:
+            ell, rate, _ = self._lengths(jnp.asarray(0.0), None, scene)
         if isinstance(ic, Equilibrium):
             zeta = self.vertical_equilibrium(scene)
             e, de_dtheta, de_dphi = direction(ic.theta, ic.phi)
@@ -301,4 +327,7 @@ class Ritz(AbstractTetherModel):
             qd = jnp.linalg.solve(self.mass_matrix(ell, scene), moment)[:, None] * ic.velocity
         # A tether paying out at ℓ̇(0) slides out of the deployer: v = ℓ̇ r_s along the line, i.e. q̇ = (ℓ̇/ℓ) q.
         qd = qd + (rate / ell) * q
-        return q / length, qd * (time / length), jnp.zeros(2)
+        y0 = (q / length, qd * (time / length), jnp.zeros(2))
+        if dynamic:
+            y0 = y0 + (jnp.stack([ell / length, rate * time / length]),)
+        return y0
