@@ -208,7 +208,7 @@ def _key_data(key) -> list[int]:
 def _plan(scene, model, *, t1, t0, n_saves, solver, rtol, atol, dt0, max_steps, capacity, max_remesh):
     """The solve function, its arguments after the scene, the static extras, and the settings, as `simulate`
     builds them; every check runs here, before anything compiles."""
-    model = model_from_spec(model) if isinstance(model, str) else model
+    model = model_from_spec(model, scene) if isinstance(model, str) else model
     if not isinstance(model, AbstractTetherModel):
         raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
     if scene.variable_length and isinstance(model, Bead):

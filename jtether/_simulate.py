@@ -33,9 +33,20 @@ class SimulationError(RuntimeError):
     """A solve that did not reach t1: says where it stopped, after how many steps, and why."""
 
 
-def model_from_spec(spec: str) -> AbstractTetherModel:
-    """'bead:N', 'ritz:m', 'dumbbell' (rigid) or 'dumbbell:elastic'."""
+def model_from_spec(spec: str, scene: Scene | None = None) -> AbstractTetherModel:
+    """'bead:N', 'ritz:m', 'hybrid:m,N' (needs the `scene`: its bead spacing is L_max/N), 'dumbbell' (rigid) or
+    'dumbbell:elastic'."""
     name, _, arg = spec.partition(":")
+    if name == "hybrid":
+        try:
+            order, n_segments = (int(x) for x in arg.split(","))
+        except ValueError:
+            raise ValueError(f"model 'hybrid:m,N' needs integers m ≥ 1 (Ritz order) and N ≥ 1 (segments); got "
+                             f"{spec!r}") from None
+        if scene is None or not is_concrete(scene):
+            raise ValueError("model 'hybrid:m,N' is sized from the scene's values: pass a concrete scene (under "
+                             "jax transformations build jt.Hybrid.for_scene(scene, m, N) outside)")
+        return Hybrid.for_scene(scene, order, n_segments)
     if name == "bead":
         try:
             n = int(arg)
@@ -52,8 +63,8 @@ def model_from_spec(spec: str) -> AbstractTetherModel:
         return RigidDumbbell()
     if name == "dumbbell" and arg == "elastic":
         return ElasticDumbbell()
-    raise ValueError(f"unknown model {spec!r}; accepted: 'bead:N' (N ≥ 1), 'ritz:m' (m ≥ 1), 'dumbbell', "
-                     "'dumbbell:elastic'")
+    raise ValueError(f"unknown model {spec!r}; accepted: 'bead:N' (N ≥ 1), 'ritz:m' (m ≥ 1), 'hybrid:m,N', "
+                     "'dumbbell', 'dumbbell:elastic'")
 
 
 def _newton_kvaerno(cls):
@@ -300,7 +311,7 @@ def simulate(
     **Arguments:**
 
     - `scene`: a `Scene` (or a parsed `SceneFile`).
-    - `model`: a model instance or spec ('bead:N', 'ritz:m', 'dumbbell', 'dumbbell:elastic').
+    - `model`: a model instance or spec ('bead:N', 'ritz:m', 'hybrid:m,N', 'dumbbell', 'dumbbell:elastic').
     - `t1`, `t0`: end and start times [s]; `ts`: save times (default `n_saves` equally spaced).
     - `solver`: a diffrax solver, a name ('tsit5', 'dopri5', 'dopri8', 'kvaerno3', 'kvaerno5') or None/'auto' for
       the scene's default (`default_solver`).
@@ -325,7 +336,7 @@ def simulate(
     scene = scene_file.scene if scene_file else scene
     if not isinstance(scene, Scene):
         raise ValueError(f"scene must be a jtether.Scene or SceneFile; got {type(scene).__name__}")
-    model = model_from_spec(model) if isinstance(model, str) else model
+    model = model_from_spec(model, scene) if isinstance(model, str) else model
     if not isinstance(model, AbstractTetherModel):
         raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
     concrete = is_concrete((scene, t0, t1, ts))

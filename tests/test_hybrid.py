@@ -1,5 +1,6 @@
-"""The hybrid Ritz + bead model (seed §2.3): statics against REFERENCES §4, the exactness of a bead cut, and a
-deployment against the Ritz model and the dumbbell's steady angle."""
+"""The hybrid Ritz + bead model (seed §2.3): statics against REFERENCES §4, the exactness of a bead cut, station keeping
+against ritz:3 and bead:20, the 'hybrid:m,N' spec, and a deployment against the Ritz model and the dumbbell's steady
+angle."""
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -73,3 +74,30 @@ def test_deployment_agrees_with_ritz_and_holds_the_steady_angle():
                                                           hybrid.remesh_energy))
     scale = np.max(np.abs(energy))
     assert np.max(np.abs(energy - energy[0] + lost - work - remesh)) < 1e-5 * scale
+
+
+def test_hybrid_spec_needs_the_scene():
+    scene = check_case()
+    assert jt.model_from_spec("hybrid:3,4", scene) == jt.Hybrid.for_scene(scene, 3, 4)
+    with pytest.raises(ValueError, match="needs integers"):
+        jt.model_from_spec("hybrid:3", scene)
+    with pytest.raises(ValueError, match="pass a concrete scene"):
+        jt.model_from_spec("hybrid:3,4")
+
+
+def test_station_keeping_agrees_with_ritz_and_bead():
+    # A heavy tether (ρL/M = 1), 2 km at 400 km, 5.7° off the vertical, Kelvin–Voigt α = 1 s, 3000 s: the hybrid
+    # (Ritz segment + 3 beads of 500 m), ritz:3 (spectral: its error on this scene is ~5e-6 m, docs/ritz.md) and
+    # bead:20 (second order in ℓ: ~2e-5 m at ρL/M = 1, experiments/ritz_vs_bead.py). Measured spread 5e-5 m in the
+    # end-body position and 3.5e-4 of the platform tension; the bounds are twice that.
+    omega = float(jt.HillFrame.from_altitude(400e3).mean_motion)
+    scene = jt.Scene(field=jt.HillFrame(omega), tether=jt.Tether(2000.0, 5e-3, 1e4, jt.KelvinVoigt(1.0)),
+                     end_body=jt.EndBody(10.0), initial=jt.Equilibrium(0.1))
+    runs = {m: jt.simulate(scene, m, t1=3000.0, solver="kvaerno5", rtol=1e-8, atol=1e-8, n_saves=11)
+            for m in ("hybrid:3,4", "ritz:3", "bead:20")}
+    reference = runs["ritz:3"]
+    for m in ("hybrid:3,4", "bead:20"):
+        np.testing.assert_allclose(np.asarray(runs[m].positions[:, 0]), np.asarray(reference.positions[:, 0]),
+                                   atol=1e-4)
+        np.testing.assert_allclose(np.asarray(runs[m].tension_platform), np.asarray(reference.tension_platform),
+                                   rtol=7e-4)
