@@ -1,0 +1,1 @@
+"""Peer implementations of jtether's fixed-length bead equations, for the work-precision benchmark (issue 5)."""
