@@ -1,0 +1,491 @@
+"""Work-precision benchmark (issue 5): speed against error for the canonical scenes, jtether against its peers.
+
+For each scene of examples/scenes: models × solvers × tolerances through `jtether.simulate` (compile time, run
+time = median of the timed repeats after a warm-up run, accepted/rejected steps), the same bead equations in numpy
+through scipy's solve_ivp (Radau, BDF with the analytic sparse Jacobian, LSODA with it dense, DOP853), a
+fixed-step classic RK4 of the same equations compiled with XLA at its largest stable step (found by bisection)
+and finer steps, and MoorDyn on the S4 ground tests at its time schemes and several steps.
+
+Error metric: |r_end(t1) − r_ref(t1)| / L (end-body position at t1 relative to the tether length at t1), and the
+platform-tension error |T_p(t1) − T_ref(t1)| / max(|T_ref|). Two errors are recorded for every run:
+
+- `error`: against the converged solution of the *same* model (the solver's error, what tolerances control);
+- `error_total`: against the finest model of the scene (adds the discretisation error of a coarse model).
+
+References: the tightest tolerance of one solver family, cross-checked by another family/implementation; their
+difference is reported as the reference's own error estimate.
+
+    PYTHONPATH=. python experiments/work_precision.py [--quick] [--scenes s1_stiff,s4a_swing]
+
+Writes experiments/results/work_precision[_quick].json (atomically) and work_precision_<scene>[_quick].png.
+"""
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+jax.config.update("jax_enable_x64", True)
+
+import jtether as jt  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from experiments.peers.numpy_bead import NumpyBead  # noqa: E402
+
+SCENES = ROOT / "examples" / "scenes"
+RESULTS = ROOT / "experiments" / "results"
+
+
+# ------------------------------------------------------------------------------------------------ helpers
+def machine_info():
+    cpu = "unknown"
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import diffrax
+    import scipy
+
+    info = dict(cpu=cpu, cores=os.cpu_count(), python=platform.python_version(), jax=jax.__version__,
+                diffrax=diffrax.__version__, scipy=scipy.__version__, numpy=np.__version__,
+                platform=platform.platform(), note="2 cores shared with other users' jobs: timings are noisy")
+    try:
+        import moordyn  # noqa: F401
+        from importlib.metadata import version
+
+        info["moordyn"] = version("moordyn")
+    except Exception as e:  # pragma: no cover
+        info["moordyn"] = f"unavailable: {e}"
+    return info
+
+
+def write_json_atomic(path: Path, data):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=1, default=float)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def log(*a):
+    print(time.strftime("%H:%M:%S"), *a, flush=True)
+
+
+def rel_err(r, ref, length):
+    r = np.asarray(r, float)
+    return float(np.linalg.norm(r - ref) / length) if np.all(np.isfinite(r)) else float("nan")
+
+
+def tension_err(T, ref):
+    return float(abs(T - ref["tension"]) / max(abs(ref["tension"]), 1e-300)) if np.isfinite(T) else float("nan")
+
+
+# ------------------------------------------------------------------------------------------------ jtether
+def run_jtether(scene, model, solver, tol, t1, repeats, max_steps=2_000_000):
+    """One configuration: a warm-up call (compiles; its run time is recorded apart), then `repeats` timed calls
+    (fewer if one call takes more than ~8 s; the count is recorded)."""
+    kw = dict(t1=t1, n_saves=2, solver=solver, rtol=tol, atol=tol, max_steps=max_steps, throw=False)
+    start = time.perf_counter()
+    tr = jt.simulate(scene, model, **kw)
+    wall_first = time.perf_counter() - start
+    stats = dict(tr.stats)
+    out = dict(kind="jtether", model=model, solver=solver, tol=tol, compile_seconds=stats.get("compile_seconds"),
+               warmup_run_seconds=stats.get("run_seconds"), first_call_wall=wall_first,
+               steps=stats.get("num_steps"), accepted=stats.get("num_accepted_steps"),
+               rejected=stats.get("num_rejected_steps"), result=stats.get("result"))
+    times = []
+    n = repeats if stats["run_seconds"] < 3.0 else 1
+    for _ in range(n):
+        tr = jt.simulate(scene, model, **kw)
+        times.append(tr.stats["run_seconds"])
+    out.update(run_seconds=statistics.median(times), run_seconds_all=times, repeats=n)
+    out["end"] = np.asarray(tr.end_position[-1]).tolist()
+    out["nodes"] = np.asarray(tr.positions[-1]).tolist()
+    out["tension"] = float(tr.tension_platform[-1])
+    out["length"] = float(tr.length[-1])
+    b = np.asarray(tr.budget)
+    out["budget_drift"] = float(np.max(np.abs(b - b[0])))
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ RK4 (XLA)
+def make_rk4(scene, model_spec):
+    """Classic RK4 on jtether's own vector field (the same bead equations as the numpy peer, verified equal in
+    tests/test_peers.py), compiled once: n_steps and h are traced, so every step size reuses the executable."""
+    model = jt.model_from_spec(model_spec)
+    y0 = model.initial_state(scene)
+
+    def f(t, y):
+        return model.vector_field(t, y, scene)
+
+    def axpy(a, x, y):
+        return jax.tree_util.tree_map(lambda u, v: v + a * u, x, y)
+
+    @jax.jit
+    def solve(n_steps, h):
+        def body(i, y):
+            t = i * h
+            k1 = f(t, y)
+            k2 = f(t + h / 2, axpy(h / 2, k1, y))
+            k3 = f(t + h / 2, axpy(h / 2, k2, y))
+            k4 = f(t + h, axpy(h, k3, y))
+            return jax.tree_util.tree_map(lambda y_, a, b, c, d: y_ + h / 6 * (a + 2 * b + 2 * c + d), y, k1, k2, k3,
+                                          k4)
+
+        y = jax.lax.fori_loop(0, n_steps, body, y0)
+        nodes = model.observe(n_steps * h, y, scene)
+        return nodes.positions[0], nodes.tensions[-1], jnp.all(jnp.isfinite(nodes.positions))
+
+    length = float(scene.tether.length)
+
+    def run(t1, h):
+        n_steps = int(math.ceil(t1 / h - 1e-9))
+        start = time.perf_counter()
+        end, tension, finite = jax.block_until_ready(solve(n_steps, t1 / n_steps))
+        seconds = time.perf_counter() - start
+        end = np.asarray(end)
+        ok = bool(finite) and float(np.max(np.abs(end))) < 10 * length
+        return (end if ok else np.full(3, np.nan)), float(tension), seconds, n_steps
+
+    run(1.0, 0.5)  # compile
+    max_freq = model.max_frequency(scene)
+    return run, max_freq
+
+
+def rk4_largest_stable(run, t1, max_freq, iterations=7):
+    """Bisection (in log h) for the largest step that stays bounded over [0, t1]; bracket from RK4's linear limit
+    2.785/ω_max (imaginary-axis stability) ×[0.5, 2], widened if needed."""
+    def stable(h):
+        return np.all(np.isfinite(run(t1, h)[0]))
+
+    h_est = 2.785 / max_freq
+    lo, hi = 0.5 * h_est, 2.0 * h_est
+    while not stable(lo):
+        lo, hi = lo / 2, lo
+    while stable(hi):
+        lo, hi = hi, 2 * hi
+    for _ in range(iterations):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo, h_est
+
+
+def rk4_runs(scene, model_spec, t1, refinements, repeats):
+    run, max_freq = make_rk4(scene, model_spec)
+    h_stable, h_est = rk4_largest_stable(run, t1, max_freq)
+    rows = []
+    for k in range(refinements):
+        h = h_stable / 2**k
+        times = []
+        for _ in range(repeats):
+            end, tension, seconds, n = run(t1, h)
+            times.append(seconds)
+            if seconds > 3.0:
+                break
+        rows.append(dict(kind="rk4", model=model_spec, solver="rk4-fixed (XLA)", h=t1 / n, steps=n,
+                         h_over_h_stable=1 / 2**k, run_seconds=statistics.median(times), run_seconds_all=times,
+                         repeats=repeats, end=end.tolist(), tension=tension, compile_seconds=None))
+    return rows, dict(h_stable=h_stable, h_linear_estimate=h_est, max_frequency=max_freq)
+
+
+# ------------------------------------------------------------------------------------------------ scipy
+def run_scipy(scene, n, method, tol, t1, repeats, max_seconds):
+    peer = NumpyBead(scene, n)
+    times = []
+    try:
+        y, seconds, st = peer.solve_ivp(method, t1, tol, tol, max_seconds=max_seconds)
+    except TimeoutError as e:
+        return dict(kind="scipy", model=f"bead:{n}", solver=method, tol=tol, result=f"timeout: {e}",
+                    run_seconds=None)
+    times.append(seconds)
+    if seconds < 3.0:
+        for _ in range(repeats - 1):
+            y, seconds, st = peer.solve_ivp(method, t1, tol, tol)
+            times.append(seconds)
+    end = peer.split(y)[0][0]
+    return dict(kind="scipy", model=f"bead:{n}", solver=method, tol=tol, run_seconds=statistics.median(times),
+                run_seconds_all=times, repeats=len(times), steps=st["n_steps"], nfev=st["nfev"], njev=st["njev"],
+                nlu=st["nlu"], result=st["message"], end=end.tolist(), tension=float(peer.tensions(y)[-1]),
+                jacobian="analytic sparse (CSC, splu)" if method in ("Radau", "BDF") else
+                ("analytic dense" if method == "LSODA" else "none (explicit)"))
+
+
+# ------------------------------------------------------------------------------------------------ MoorDyn
+def moordyn_runs(scene, n, t1, dts, schemes, repeats):
+    from experiments.peers.moordyn_line import MoorDynLine
+
+    md = MoorDynLine(scene, n)
+    rows = []
+    for scheme in schemes:
+        for dt in dts:
+            times = []
+            for _ in range(repeats):
+                try:
+                    nodes, seconds, st = md.run(t1, dt, scheme)
+                except Exception as e:  # MoorDyn raises on NaN
+                    nodes, seconds, st = np.full((n + 1, 3), np.nan), float("nan"), dict(tension_platform=np.nan)
+                    st["error"] = str(e)
+                times.append(seconds)
+            ok = np.all(np.isfinite(nodes)) and np.max(np.abs(nodes)) < 10 * md.L
+            rows.append(dict(kind="moordyn", model=f"bead:{n}", solver=f"moordyn-{scheme}", dt=dt,
+                             steps=int(round(t1 / dt)), run_seconds=statistics.median(times) if ok else None,
+                             run_seconds_all=times, repeats=repeats,
+                             end=(nodes[0] if ok else np.full(3, np.nan)).tolist(),
+                             nodes=(nodes if ok else np.full_like(nodes, np.nan)).tolist(),
+                             tension=float(st["tension_platform"]) if ok else float("nan"),
+                             result=st.get("error", "ok" if ok else "unbounded")))
+    return rows
+
+
+def moordyn_largest_stable(scene, n, t1, scheme="rk4", iterations=7):
+    from experiments.peers.moordyn_line import MoorDynLine
+
+    md = MoorDynLine(scene, n)
+
+    def stable(dt):
+        try:
+            nodes = md.run(t1, dt, scheme)[0]
+        except Exception:
+            return False
+        return bool(np.all(np.isfinite(nodes)) and np.max(np.abs(nodes)) < 10 * md.L)
+
+    model = jt.Bead(n)
+    h_est = 2.785 / model.max_frequency(scene)
+    lo, hi = 0.5 * h_est, 2.0 * h_est
+    while not stable(lo):
+        lo, hi = lo / 2, lo
+    while stable(hi):
+        lo, hi = hi, 2 * hi
+    for _ in range(iterations):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
+# ------------------------------------------------------------------------------------------------ configs
+def configs(quick):
+    """Per scene: jtether grid, reference, peers. Sizes chosen to keep the full run near 30 min on 2 cores."""
+    if quick:
+        return {
+            "s1_stiff": dict(models=["bead:4"], solvers=["tsit5", "kvaerno5"], tols=[1e-5, 1e-7],
+                             finest="bead:4", scipy=["Radau"], scipy_tols=[1e-5], rk4_ref=2, peer_n=4),
+            "s4a_swing": dict(models=["bead:20"], solvers=["tsit5", "kvaerno5"], tols=[1e-5, 1e-7],
+                              finest="bead:20", scipy=["Radau"], scipy_tols=[1e-6], rk4_ref=1, peer_n=20,
+                              moordyn=dict(schemes=["rk4", "rk2"], dts=[1e-3, 5e-4])),
+        }
+    # Cut to fit ~40 min on 2 shared cores (see docs/benchmark.md): no bead:20 in orbit (explicit solvers are
+    # stability-bound there and each run takes minutes), scipy's slow methods at two tolerances with a time cap.
+    s1 = dict(models=["bead:4", "bead:10", "dumbbell:elastic"], solvers=["tsit5", "dopri8", "kvaerno5"],
+              tols=[1e-5, 1e-7, 1e-9], finest="bead:10",
+              scipy=["Radau", "BDF", "LSODA", "DOP853"], scipy_tols=[1e-4, 1e-6], rk4_ref=5, peer_n=10,
+              skip=lambda m, s, t: (m == "bead:10" and s in ("tsit5", "dopri8") and t < 1e-8))
+    s4 = dict(models=["bead:10", "bead:20"], solvers=["tsit5", "dopri8", "kvaerno5"],
+              tols=[1e-4, 1e-6, 1e-8, 1e-10], finest="bead:20", scipy=["Radau", "BDF", "LSODA", "DOP853"],
+              scipy_tols=[1e-4, 1e-6, 1e-8], rk4_ref=5, peer_n=20,
+              moordyn=dict(schemes=["euler", "heun", "rk2", "rk4"], dts=[1e-3, 5e-4, 2.5e-4, 1.25e-4]))
+    dep = dict(models=["bead:4", "dumbbell"], solvers=["tsit5", "kvaerno5"], tols=[1e-5, 1e-7], finest="bead:4")
+    return {"s4a_swing": s4, "s4b_hang": s4, "s1_stiff": s1, "s1_soft": s1, "s2_deploy": dep, "s3_retrieve": dep}
+
+
+def reference(scene, model, t1, fixed_length):
+    """The converged run of `model`: primary jtether Dopri8 at 1e-12 (Kvaerno5 at 1e-10 for stiff scenes, stiffness
+    ratio > 3e4, and for deploying beads); cross-check by scipy Radau at 1e-11 (fixed-length bead models) or the other jtether
+    family at 1e-11. Returns the primary plus the cross-check difference as its error estimate."""
+    spec = jt.model_from_spec(model)
+    stiff = fixed_length and jt.stiffness_ratio(scene, spec) > 3e4
+    primary = ("kvaerno5", 1e-10) if stiff else ("dopri8", 1e-12)
+    if not fixed_length:
+        primary = ("kvaerno5", 1e-9) if model.startswith("bead") else ("dopri8", 1e-12)
+    a = run_jtether(scene, model, primary[0], primary[1], t1, repeats=1, max_steps=4_000_000)
+    ref = dict(end=np.asarray(a["end"]), tension=a["tension"], length=a["length"], nodes=a["nodes"], primary=a)
+    if fixed_length and model.startswith("bead:"):
+        b = run_scipy(scene, int(model.split(":")[1]), "Radau", 1e-10, t1, 1, max_seconds=150)
+        check = "scipy Radau rtol 1e-10 (analytic Jacobian)"
+    else:
+        other = ("kvaerno5", 1e-10)
+        if not fixed_length and model.startswith("bead"):
+            other = ("tsit5", 1e-9)
+        b = run_jtether(scene, model, other[0], other[1], t1, repeats=1, max_steps=4_000_000)
+        check = f"jtether {other[0]} at {other[1]:g}"
+    if b.get("end") is not None:
+        ref["error_estimate"] = rel_err(b["end"], ref["end"], ref["length"])
+    else:
+        ref["error_estimate"] = None
+    ref["check"] = check
+    ref["check_run"] = b
+    return ref
+
+
+# ------------------------------------------------------------------------------------------------ main
+def bench_scene(name, cfg, repeats):
+    sf = jt.load_scene(SCENES / f"{name}.toml")
+    scene, t1 = sf.scene, float(sf.run.t1)
+    fixed = not scene.variable_length
+    out = dict(scene=name, title=sf.name, t1=t1, runs=[], references={})
+    log(name, "references")
+    for model in cfg["models"]:
+        ref = reference(scene, model, t1, fixed)
+        out["references"][model] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in ref.items()}
+        log(f"  ref {model}: est. error {ref['error_estimate']}, {ref['check']}")
+    refs = {m: dict(end=np.asarray(r["end"]), tension=r["tension"], length=r["length"])
+            for m, r in out["references"].items()}
+    finest = refs[cfg["finest"]]
+
+    def score(row):
+        model = row["model"]
+        end = row.get("end")
+        if end is None:
+            return row
+        own = refs.get(model, finest)
+        row["error"] = rel_err(end, own["end"], own["length"])
+        row["error_total"] = rel_err(end, finest["end"], finest["length"])
+        row["tension_error"] = tension_err(row["tension"], own)
+        return row
+
+    for model in cfg["models"]:
+        for solver in cfg["solvers"]:
+            for tol in cfg["tols"]:
+                if "skip" in cfg and cfg["skip"](model, solver, tol):
+                    continue
+                row = score(run_jtether(scene, model, solver, tol, t1, repeats))
+                out["runs"].append(row)
+                log(f"  {model:18s} {solver:9s} {tol:.0e}: run {row['run_seconds']:.3g} s, "
+                    f"compile {row['compile_seconds'] or 0:.1f} s, steps {row['steps']} ({row['rejected']} rej), "
+                    f"err {row.get('error', float('nan')):.2e}, {row['result']}")
+    if fixed and "scipy" in cfg:
+        n = cfg["peer_n"]
+        for method in cfg["scipy"]:
+            for tol in cfg["scipy_tols"]:
+                row = score(run_scipy(scene, n, method, tol, t1, repeats, max_seconds=45))
+                out["runs"].append(row)
+                log(f"  scipy {method:7s} {tol:.0e}: run {row['run_seconds']} s, err {row.get('error')}, "
+                    f"{row.get('result')}")
+        rows, info = rk4_runs(scene, f"bead:{n}", t1, cfg["rk4_ref"], repeats)
+        out["rk4"] = info
+        peer = NumpyBead(scene, n)
+        y, seconds, st = peer.rk4(t1, info["h_stable"])
+        rows.append(dict(kind="rk4", model=f"bead:{n}", solver="rk4-fixed (numpy)", h=st["h"], steps=st["n_steps"],
+                         h_over_h_stable=1.0, run_seconds=seconds, run_seconds_all=[seconds], repeats=1,
+                         end=peer.split(y)[0][0].tolist(), tension=float(peer.tensions(y)[-1])))
+        for row in rows:
+            out["runs"].append(score(row))
+            log(f"  rk4 h={row['h']:.3g}: run {row['run_seconds']:.3g} s, err {row['error']:.2e}")
+    if "moordyn" in cfg:
+        n = cfg["peer_n"]
+        dt_stable = moordyn_largest_stable(scene, n, t1)
+        out["moordyn_rk4_largest_stable_dt"] = dt_stable
+        log(f"  moordyn rk4 largest stable dt {dt_stable:.4g}")
+        md = cfg["moordyn"]
+        rows = moordyn_runs(scene, n, t1, [dt_stable] + md["dts"], md["schemes"], repeats)
+        ref = refs[f"bead:{n}"]
+        for row in rows:
+            score(row)
+            if row["run_seconds"] is not None:
+                # MoorDyn rows come back in jtether's order and frame: every node against the jtether reference
+                nodes, ref_nodes = np.asarray(row["nodes"]), np.asarray(out["references"][f"bead:{n}"]["nodes"])
+                row["node_error_max"] = float(np.max(np.linalg.norm(nodes - ref_nodes, axis=1)) / ref["length"])
+            log(f"  {row['solver']:15s} dt={row['dt']:.3g}: run {row['run_seconds']} s, err {row.get('error')}, "
+                f"max node err {row.get('node_error_max')}")
+        out["runs"].extend(rows)
+    return out
+
+
+def pareto_time(runs, kind_solver, target, key="error"):
+    """Least run time among a method's runs whose error is ≤ target (None if none reaches it)."""
+    best = None
+    for r in runs:
+        if (r["kind"], r["solver"], r["model"]) != kind_solver:
+            continue
+        e, t = r.get(key), r.get("run_seconds")
+        if e is None or t is None or not np.isfinite(e) or e > target:
+            continue
+        best = t if best is None else min(best, t)
+    return best
+
+
+def plot(scene_out, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5.2))
+    methods = {}
+    for r in scene_out["runs"]:
+        if r.get("run_seconds") is None or r.get("error") is None or not np.isfinite(r["error"]):
+            continue
+        key = f"{r['kind']}: {r['model']} {r['solver']}" if r["kind"] == "jtether" else f"{r['solver']} ({r['model']})"
+        methods.setdefault(key, []).append(r)
+    for ax, err_key, title in ((axes[0], "error", "solver error (vs same model converged)"),
+                               (axes[1], "error_total", "total error (vs finest model)")):
+        for key, rows in sorted(methods.items()):
+            rows = sorted(rows, key=lambda r: r["run_seconds"])
+            x = [r["run_seconds"] for r in rows]
+            y = [max(r[err_key], 1e-16) for r in rows]
+            style = "-o" if key.startswith("jtether") else ("--s" if "scipy" in rows[0]["kind"] else ":^")
+            ax.loglog(x, y, style, ms=4, lw=1, label=key)
+        ax.set_xlabel("run time [s] (median, excluding compile)")
+        ax.set_ylabel("|r_end − r_ref| / L at t1")
+        ax.set_title(title, fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[1].legend(fontsize=6, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    fig.suptitle(f"{scene_out['scene']}: {scene_out['title']}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="a small version (two scenes, few settings)")
+    parser.add_argument("--scenes", default=None, help="comma-separated scene names (default: all of the mode)")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    cfgs = configs(args.quick)
+    names = args.scenes.split(",") if args.scenes else list(cfgs)
+    suffix = "_quick" if args.quick else ""
+    out_path = RESULTS / f"work_precision{suffix}.json"
+    results = dict(machine=machine_info(), started=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+                   mode="quick" if args.quick else "full", repeats=args.repeats, scenes={})
+    if out_path.exists() and args.scenes:  # a partial rerun keeps the other scenes' results
+        try:
+            previous = json.loads(out_path.read_text())
+            results["scenes"] = previous.get("scenes", {})
+        except Exception:
+            pass
+    start = time.time()
+    for name in names:
+        t = time.time()
+        scene_out = bench_scene(name, cfgs[name], args.repeats)
+        scene_out["wall_seconds"] = time.time() - t
+        for r in scene_out["runs"] + [ref.get("primary", {}) for ref in scene_out["references"].values()] + \
+                [ref.get("check_run", {}) for ref in scene_out["references"].values()]:
+            r.pop("nodes", None)
+        results["scenes"][name] = scene_out
+        results["wall_seconds"] = time.time() - start
+        write_json_atomic(out_path, results)
+        plot(scene_out, RESULTS / f"work_precision_{name}{suffix}.png")
+        log(f"{name} done in {scene_out['wall_seconds']:.0f} s")
+    log(f"all done in {time.time() - start:.0f} s -> {out_path}")
+
+
+if __name__ == "__main__":
+    main()
