@@ -300,7 +300,7 @@ def configs(quick):
     s4 = dict(models=["bead:10", "bead:20"], solvers=["tsit5", "dopri8", "kvaerno5"],
               tols=[1e-4, 1e-6, 1e-8, 1e-10], finest="bead:20", scipy=["Radau", "BDF", "LSODA", "DOP853"],
               scipy_tols=[1e-4, 1e-6, 1e-8], rk4_ref=5, peer_n=20,
-              moordyn=dict(schemes=["euler", "heun", "rk2", "rk4"], dts=[1e-3, 5e-4, 2.5e-4, 1.25e-4]))
+              moordyn=dict(schemes=["euler", "heun", "rk2", "rk4"], dts=[5e-3, 2.5e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4]))
     dep = dict(models=["bead:4", "dumbbell"], solvers=["tsit5", "kvaerno5"], tols=[1e-5, 1e-7], finest="bead:4")
     return {"s4a_swing": s4, "s4b_hang": s4, "s1_stiff": s1, "s1_soft": s1, "s2_deploy": dep, "s3_retrieve": dep}
 
