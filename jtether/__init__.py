@@ -76,6 +76,7 @@ from ._simulate import (  # noqa: E402
     simulate as simulate,
     stiffness_ratio as stiffness_ratio,
 )
+from ._solvers import SubsteppedRK4 as SubsteppedRK4, stable_substep as stable_substep  # noqa: E402
 from ._trajectory import Trajectory as Trajectory  # noqa: E402
 from ._uncertainty import (  # noqa: E402
     AbstractDistribution as AbstractDistribution,

@@ -1,5 +1,6 @@
 """`simulate`: integrate a scene with a model, in the spirit of `diffrax.diffeqsolve`."""
 
+import math
 import time as _time
 from typing import Any
 
@@ -15,6 +16,7 @@ from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, 
 from ._models._base import scales
 from ._scene import Scene
 from ._scene_file import SceneFile, dump_scene
+from ._solvers import SubsteppedRK4, stable_substep
 from ._trajectory import Trajectory
 from ._validation import check_real, is_concrete
 
@@ -94,7 +96,15 @@ def default_solver(scene: Scene, model: AbstractTetherModel) -> tuple[str, dfx.A
     return name, SOLVERS[name]()
 
 
-def _resolve_solver(solver, scene, model):
+def _resolve_solver(solver, scene, model, ts=None):
+    if solver == "rk4":
+        # Fixed step at the stability limit of the fastest mode, in as many substeps as each save interval needs.
+        if not is_concrete((scene, ts)):
+            raise ValueError("solver='rk4' sizes its step from the scene's values, which are traced here: pass "
+                             "jt.SubsteppedRK4(substeps) built outside the transformation")
+        spacing = float(np.max(np.diff(np.asarray(ts)))) if ts is not None and len(ts) > 1 else 0.0
+        substeps = max(1, math.ceil(spacing / stable_substep(model.max_frequency(scene))))
+        return "rk4", SubsteppedRK4(substeps)
     if solver is None or solver == "auto":
         if not is_concrete(scene):
             raise ValueError("solver='auto' reads the scene's values, which are traced here: under jax.grad/jit/vmap "
@@ -103,7 +113,7 @@ def _resolve_solver(solver, scene, model):
         return default_solver(scene, model)
     if isinstance(solver, str):
         if solver not in SOLVERS:
-            raise ValueError(f"unknown solver {solver!r}; accepted: 'auto', {', '.join(map(repr, SOLVERS))}")
+            raise ValueError(f"unknown solver {solver!r}; accepted: 'auto', 'rk4', {', '.join(map(repr, SOLVERS))}")
         return solver, SOLVERS[solver]()
     if isinstance(solver, dfx.AbstractSolver):
         return type(solver).__name__, solver
@@ -113,7 +123,10 @@ def _resolve_solver(solver, scene, model):
 def _solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress_meter, adjoint, throw):
     y0 = model.initial_state(scene)
     kinks = scene.deployer.kink_times(scene.tether.length) if scene.variable_length else jnp.zeros(0)
-    if kinks.shape[0]:
+    if isinstance(solver, SubsteppedRK4):
+        # One diffrax step per save interval, so that saves fall on step boundaries (no interpolation).
+        controller, dt0 = dfx.StepTo(ts), None
+    elif kinks.shape[0]:
         # Step exactly onto the kinks of the length profile rather than across them.
         controller = dfx.ClipStepSizeController(controller, jump_ts=kinks)
     saveat = dfx.SaveAt(subs=[dfx.SubSaveAt(ts=ts), dfx.SubSaveAt(t1=True)])
@@ -360,13 +373,21 @@ def simulate(
             raise ValueError(f"max_steps must be an integer ≥ 1; got {max_steps!r}")
         if ts is None and (not isinstance(n_saves, int) or n_saves < 2):
             raise ValueError(f"n_saves must be an integer ≥ 2; got {n_saves!r}")
-    solver_name, solver = _resolve_solver(solver, scene, model)
     t0, t1 = jnp.asarray(t0, float), jnp.asarray(t1, float)
     ts = jnp.linspace(t0, t1, n_saves) if ts is None else jnp.asarray(ts, float)
     if concrete:
         check_real("ts", ts, low=float(t0), high=float(t1))
         if np.any(np.diff(np.asarray(ts)) < 0):
             raise ValueError("ts must be non-decreasing")
+    solver_name, solver = _resolve_solver(solver, scene, model, ts)
+    if isinstance(solver, SubsteppedRK4) and concrete:
+        if isinstance(model, (DeployingBead, Hybrid)) or scene.variable_length:
+            raise ValueError("the fixed-step 'rk4' solver is for fixed-length and dumbbell runs without bead "
+                             "insertions; use an adaptive solver for variable length")
+        times = np.asarray(ts)
+        if times[0] != float(t0) or times[-1] != float(t1) or np.any(np.diff(times) <= 0):
+            raise ValueError("the fixed-step 'rk4' solver steps from save to save: ts must increase strictly from "
+                             "t0 to t1")
     controller = dfx.PIDController(rtol=jnp.asarray(rtol, float), atol=jnp.asarray(atol, float))
     meter = dfx.TqdmProgressMeter() if progress else dfx.NoProgressMeter()
     adjoint = dfx.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
