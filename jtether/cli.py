@@ -114,7 +114,8 @@ def main(argv=None) -> int:
     run.add_argument("-o", "--output", default="run.npz", help="result file (.npz), default run.npz")
     run.add_argument("--plot", default="run.png", help="figure (.png), default run.png; '' for none")
     run.add_argument("--model", help="'bead:N', 'ritz:m', 'hybrid:m,N', 'dumbbell' or 'dumbbell:elastic' (overrides run.model)")
-    run.add_argument("--solver", help="'auto', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3', 'kvaerno5'")
+    run.add_argument("--solver", help="'auto', 'rk4' (fixed step at the stability limit), 'tsit5', 'dopri5', 'dopri8', "
+                     "'kvaerno3', 'kvaerno5'")
     run.add_argument("--rtol", type=float)
     run.add_argument("--atol", type=float)
     run.add_argument("--t1", type=float, help="end time [s]")
