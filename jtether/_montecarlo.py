@@ -28,9 +28,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell
+from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, Hybrid
 from ._scene import Scene
 from ._scene_file import SceneFile, dump_scene
+from ._solvers import SubsteppedRK4
 from ._simulate import (_CAPACITY_EXCEEDED, _LENGTH_LIMIT, _OUT_OF_ATTEMPTS, _compiled_call, _diffrax_message,
                         _resolve_solver, _solve, _solve_remeshing, model_from_spec)
 from ._uncertainty import Uncertainty, as_key, resolve, sample, set_parameters
@@ -222,15 +223,24 @@ def _plan(scene, model, *, t1, t0, n_saves, solver, rtol, atol, dt0, max_steps, 
     for name, value, low in (("max_steps", max_steps, 1), ("n_saves", n_saves, 2)):
         if not isinstance(value, int) or isinstance(value, bool) or value < low:
             raise ValueError(f"{name} must be an integer ≥ {low}; got {value!r}")
-    solver_name, solver = _resolve_solver(solver, scene, model)
     t0_, t1_ = jnp.asarray(t0, float), jnp.asarray(t1, float)
     ts = jnp.linspace(t0_, t1_, n_saves)
+    if solver == "rk4":
+        # Its step is sized from the nominal scene's highest frequency: a stiffer sample would be unstable.
+        raise ValueError("solver='rk4' sizes its fixed step from one scene; a sweep needs a step stable for its "
+                         "stiffest sample: pass jt.SubsteppedRK4(substeps) sized for it (substeps ≥ save interval / "
+                         "jt.stable_substep(max frequency of the stiffest sample)), or an adaptive solver")
+    solver_name, solver = _resolve_solver(solver, scene, model, ts)
+    remeshing = isinstance(model, DeployingBead) or (isinstance(model, Hybrid) and scene.variable_length)
+    if isinstance(solver, SubsteppedRK4) and (remeshing or scene.variable_length):
+        raise ValueError("the fixed-step 'rk4' solver is for fixed-length and dumbbell runs without bead "
+                         "insertions; use an adaptive solver for variable length")
     controller = dfx.PIDController(rtol=jnp.asarray(rtol, float), atol=jnp.asarray(atol, float))
     args = (model, solver, controller, t0_, t1_, ts, dt0, max_steps, dfx.NoProgressMeter(),
             dfx.RecursiveCheckpointAdjoint())
     settings = dict(model=model.spec, solver=solver_name, rtol=float(rtol), atol=float(atol), t0=float(t0),
                     t1=float(t1), n_saves=n_saves, max_steps=max_steps, dt0=dt0)
-    if isinstance(model, DeployingBead):
+    if remeshing:
         max_remesh = 4 * model.capacity + 16 if max_remesh is None else max_remesh
         if not isinstance(max_remesh, int) or max_remesh < 0:
             raise ValueError(f"max_remesh must be an integer ≥ 0; got {max_remesh!r}")

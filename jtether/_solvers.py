@@ -20,7 +20,9 @@ _tree_axpy = lambda a, x, y: jax.tree_util.tree_map(lambda xi, yi: a * xi + yi, 
 class SubsteppedRK4(dfx.AbstractSolver):
     """Classical fourth-order Runge–Kutta with `substeps` equal substeps per diffrax step (fixed step only: use
     `diffrax.ConstantStepSize` or `StepTo`). Dense output between steps is linear, so put the save times on step
-    boundaries (`simulate` does). Stable for |hλ| ≤ 2√2 on the imaginary axis, h the substep."""
+    boundaries (`simulate` does). Stable for |hλ| ≤ 2√2 on the imaginary axis, h the substep: size `substeps` for
+    the stiffest scene it will run (under `vmap` or in a sweep, the stiffest sample), since nothing checks the
+    step against the scene once it is built."""
 
     substeps: int = eqx.field(static=True, default=1)
 

@@ -47,3 +47,13 @@ def test_rk4_refusals():
         jt.simulate(LINE, "bead:4", t1=T1, solver="rk4", ts=[0.5, 1.0])
     with pytest.raises(ValueError, match="substeps"):
         jt.SubsteppedRK4(0)
+
+
+def test_monte_carlo_refuses_a_step_sized_for_the_nominal_scene():
+    # A sample stiffer than the nominal scene would run past RK4's stability limit (measured: EA up to 2× nominal
+    # gave peak tensions 7× off, without a NaN): the sweep asks for a solver sized for its stiffest sample.
+    import jax
+
+    uncertainty = jt.Uncertainty({"tether.EA": jt.Uniform(5e4, 2e5)})
+    with pytest.raises(ValueError, match="stiffest sample"):
+        jt.monte_carlo(LINE, "bead:4", uncertainty, 4, jax.random.PRNGKey(0), t1=T1, solver="rk4")
