@@ -1,0 +1,88 @@
+"""What each physics term costs in the bead model's vector field, to check that a term a scene leaves out costs
+nothing: the field (free space, uniform gravity, Hill/Clohessy–Wiltshire), the tension law (Hooke, Kelvin–Voigt,
+dashpot, smoothed) and a free platform.
+
+For each variant of one bead:20 scene: the number of equations in the vector field's jaxpr (what is traced: a term
+left out should add none) and the time per evaluation, from a compiled `lax.fori_loop` of `--evaluations` calls
+that feeds each result back into the state (so XLA cannot hoist the work), median of `--repeats`.
+
+Run:  python experiments/term_cost.py      Writes results/term_cost.json.
+"""
+
+import argparse
+import json
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jtether as jt
+
+RESULTS = Path(__file__).parent / "results"
+OMEGA = float(jt.HillFrame.from_altitude(400e3).mean_motion)
+
+
+def variants():
+    base = dict(tether=jt.Tether(1000.0, 1e-3, 1e5, jt.Hooke()), end_body=jt.EndBody(10.0),
+                initial=jt.StraightLine(direction=(0.0, 0.0, 1.0), strain=1e-4))
+    fields = {"free space": jt.FreeSpace(), "uniform gravity": jt.UniformGravity(9.81), "hill": jt.HillFrame(OMEGA)}
+    laws = {"hooke": jt.Hooke(), "kelvin_voigt": jt.KelvinVoigt(0.1), "dashpot": jt.Dashpot(0.1),
+            "smoothed": jt.Smoothed(0.1, 1e-5, 1e-3)}
+    out = {}
+    for field_name, field in fields.items():
+        out[f"{field_name}, hooke, fixed platform"] = jt.Scene(field=field, **base)
+    for law_name, law in laws.items():
+        tether = jt.Tether(1000.0, 1e-3, 1e5, law)
+        out[f"hill, {law_name}, fixed platform"] = jt.Scene(field=fields["hill"], **{**base, "tether": tether})
+    out["hill, hooke, free platform"] = jt.Scene(field=fields["hill"], platform=jt.Platform(False, 1000.0), **base)
+    return out
+
+
+def measure(scene, n, evaluations, repeats):
+    model = jt.Bead(n)
+    y0 = model.initial_state(scene)
+    equations = len(jax.make_jaxpr(lambda y: model.vector_field(0.0, y, scene))(y0).jaxpr.eqns)
+
+    @jax.jit
+    def loop(y):
+        # y ← y + 1e-12·f(y): each evaluation depends on the last.
+        body = lambda i, y: jax.tree_util.tree_map(lambda a, b: a + 1e-12 * b, y,  # noqa: E731
+                                                   model.vector_field(0.0, y, scene))
+        return jax.lax.fori_loop(0, evaluations, body, y)
+
+    jax.block_until_ready(loop(y0))
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(loop(y0))
+        times.append((time.perf_counter() - start) / evaluations)
+    return equations, statistics.median(times), times
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--evaluations", type=int, default=20000)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    rows = []
+    for name, scene in variants().items():
+        equations, seconds, times = measure(scene, 20, args.evaluations, args.repeats)
+        rows.append(dict(variant=name, jaxpr_equations=equations, microseconds_per_evaluation=seconds * 1e6,
+                         all_microseconds=[t * 1e6 for t in times]))
+        print(f"{name:38s} {equations:5d} equations  {seconds * 1e6:7.3f} µs/evaluation", flush=True)
+    out = dict(description=__doc__.split("\n\n")[0], model="bead:20", evaluations=args.evaluations,
+               repeats=args.repeats, note="medians of one run on a shared 2-core machine", rows=rows)
+    RESULTS.mkdir(exist_ok=True)
+    with tempfile.NamedTemporaryFile("w", dir=RESULTS, delete=False, suffix=".tmp") as f:
+        json.dump(out, f, indent=1)
+    os.replace(f.name, RESULTS / "term_cost.json")
+    print("wrote", RESULTS / "term_cost.json")
+
+
+if __name__ == "__main__":
+    main()
