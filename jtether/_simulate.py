@@ -210,7 +210,7 @@ def _solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_step
         ok = (sol.result == ok_results[0]) | (sol.result == ok_results[1])
         insert_hit, remove_hit, limit_hit, _ = (m & ~done & ok for m in sol.event_mask)
         event_hit = sol.result == dfx.RESULTS.event_occurred
-        overflow = insert_hit & (n >= model.capacity)
+        overflow = insert_hit & (n >= model.max_active)
         y_inserted, _ = model.insert(t_new, y_new, n, scene)
         y_removed, _ = model.remove(t_new, y_new, n, scene)
         y_next = jax.tree_util.tree_map(
@@ -253,10 +253,15 @@ def _failure_reason(out, scene, model, max_remesh) -> str:
     """Why a concrete solve failed, in words ('' if it did not)."""
     failure = int(out["failure"])
     if failure == _CAPACITY_EXCEEDED:
-        return (f"a bead insertion needed more than the capacity of {model.capacity} node rows; pass a larger "
+        return (f"a bead insertion needed more than the capacity of {model.max_active} node rows; pass a larger "
                 "capacity (or fewer segments)")
     if failure == _LENGTH_LIMIT:
         low, high = scene.deployer.length_range(scene.tether.length)
+        if isinstance(model, Hybrid):
+            low, high = (float(x) for x in model.length_limits(scene))
+            if low > float(scene.deployer.length_range(scene.tether.length)[0]):
+                return (f"the deployed length fell to {low:g} m, the shortest {model.spec} represents: the end body "
+                        f"and a Ritz segment of remove_below·ℓ (use more segments, or ritz:m or bead:N)")
         return (f"the deployed length reached the end of the deployer's range [{low:g}, {high:g}] m (min_length, "
                 "and max_length or the reel's stored tether)")
     if failure == _OUT_OF_ATTEMPTS:

@@ -39,15 +39,15 @@ def test_bead_cut_carries_the_curve_over_exactly():
     (y, n) = model.initial_state(scene)
     y = (y[0] + 0.01 * jnp.arange(9.0).reshape(3, 3) ** 2 / 9, y[1] + 0.02, *y[2:])  # a curved, moving segment
     t = jnp.asarray(1000.0)
-    eta, _, _ = model._ritz_lengths(t, n, scene)
+    eta, _, _ = model._lengths(t, y, n, scene)
     y_new, n_new = model.insert(t, y, n, scene)
     ell = model.segment_length
     before = model.observe(t, y, (scene, n))
     after = model.observe(t, y_new, (scene, n_new))
     sigma = np.linspace(0.0, 1.0, 7)
-    old = model.ritz.at(*model._unscale(y, scene)[:2], model._ritz_lengths(t, n, scene), scene,
+    old = model.ritz.at(*model._unscale(y, scene)[:2], model._lengths(t, y, n, scene), scene,
                         (eta - ell) / eta * sigma)
-    new = model.ritz.at(*model._unscale(y_new, scene)[:2], model._ritz_lengths(t, n_new, scene), scene, sigma)
+    new = model.ritz.at(*model._unscale(y_new, scene)[:2], model._lengths(t, y_new, n_new, scene), scene, sigma)
     assert n_new == n + 1
     assert np.allclose(new["r"], old["r"], rtol=0, atol=1e-9) and np.allclose(new["v"], old["v"], rtol=0, atol=1e-10)
     assert np.allclose(after.positions[n], before.positions[n], rtol=0, atol=1e-9)  # old c is bead n now

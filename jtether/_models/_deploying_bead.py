@@ -103,6 +103,11 @@ class DeployingBead(AbstractTetherModel):
     def spec(self):
         return "dumbbell:elastic" if self.massless else f"bead:{self.n_segments}"
 
+    @property
+    def max_active(self) -> int:
+        """The most active segments the padded arrays hold (the remeshing solve's capacity check)."""
+        return self.capacity
+
     def check_scene(self, scene):
         if not scene.variable_length:
             raise ValueError("DeployingBead needs a scene with a deployer that changes the length; use Bead for "

@@ -1,5 +1,6 @@
 """The hybrid Ritz + bead model of seed §2.3 (Eqs. 2.13–2.16, Fig. 2.7): a Ritz segment next to the deployer and
-beads beyond the hybrid point, with beads cut from the Ritz segment as it grows."""
+beads beyond the hybrid point, with beads cut from the Ritz segment as it grows and merged into it as it
+shrinks."""
 
 import math
 
@@ -9,7 +10,7 @@ import numpy as np
 import optimistix as optx
 from numpy.polynomial import legendre
 
-from .._controllers import AbstractLengthDynamics
+from .._controllers import AbstractLengthDynamics, DeployerReading
 from .._deployers import AbstractProfile
 from .._scene import Equilibrium, Scene
 from ._base import AbstractTetherModel, Nodes
@@ -45,12 +46,21 @@ class Hybrid(AbstractTetherModel):
     natural distance ℓ from c (σ* = (η − ℓ)/η), and the Ritz segment is re-expanded on [0, σ*]. A polynomial of
     degree m restricted to [0, σ*] is again one, so positions and material velocities are carried over exactly
     (collocation at m points); the cut piece's distributed mass becomes the lumped masses at its ends, which
-    changes the energy by the remesh term the trajectory reports. Retrieval (bead removal) is not implemented.
+    changes the energy by the remesh term the trajectory reports.
+
+    When η < `remove_below`·ℓ (and a bead besides the end body is left) the reverse: bead n − 1 becomes the hybrid
+    point and the Ritz segment grows to η + ℓ over the old segment and the link. Their union is not a polynomial,
+    so the new curve and material velocity are its mass-weighted L² projection onto the Ritz space with the end
+    held at the bead (docs/ritz.md §7); the energy it changes is again in the remesh term.
+
+    Under a deployer with length dynamics (rate controller, reel) L and L̇ are states, and L̈ = α + βN(σ = 0)
+    from the deployer reading the exit tension and the end body (row 0).
 
     Build it with `Hybrid.for_scene(scene, order, n_segments)`: ℓ = L_max/n_segments.
 
     State (scaled by L_max and the field's slow time T): `(q, p, rb, pb, w)`: the Ritz coefficients (order, 3), the
-    bead rows (capacity_beads, 3), w = (dissipated, deployer work) in units of M(L_max/T)².
+    bead rows (capacity_beads, 3), w = (dissipated, deployer work) in units of M(L_max/T)²; plus `(L, L̇T)/L_max`
+    under length dynamics.
 
     `observe` rows: the n beads (end body first), then the Ritz curve sampled at σ = 1 − k/`n_samples`
     (k = 0..n_samples, c first, the platform last), then padding.
@@ -64,13 +74,15 @@ class Hybrid(AbstractTetherModel):
     max_length: float = eqx.field(static=True)
     n_samples: int = eqx.field(static=True, default=8)
     insert_above: float = eqx.field(static=True, default=2.0)
+    remove_below: float = eqx.field(static=True, default=0.5)
 
     def __check_init__(self):
         if not isinstance(self.order, int) or self.order < 1:
             raise ValueError(f"hybrid model: order must be an integer ≥ 1; got {self.order!r}")
-        if not self.insert_above > 1.0:
-            raise ValueError(f"hybrid model: insert_above must be > 1 (η after a cut is η − ℓ > 0); got "
-                             f"{self.insert_above}")
+        if not 0.0 < self.remove_below < self.insert_above - 1.0:
+            raise ValueError("hybrid model: the thresholds must satisfy 0 < remove_below < insert_above − 1 (so "
+                             "that η lands inside the band after a cut, η − ℓ, and after a merge, η + ℓ); got "
+                             f"remove_below = {self.remove_below}, insert_above = {self.insert_above}")
 
     @classmethod
     def for_scene(cls, scene: Scene, order: int, n_segments: int, **kwargs) -> "Hybrid":
@@ -80,15 +92,19 @@ class Hybrid(AbstractTetherModel):
         if not isinstance(n_segments, int) or isinstance(n_segments, bool) or n_segments < 1:
             raise ValueError(f"hybrid model: n_segments must be an integer ≥ 1; got {n_segments!r}")
         initial = float(scene.tether.length)
-        longest = initial
-        if isinstance(scene.deployer, AbstractProfile):
-            low, longest = scene.deployer.length_range(initial)
-            if low < initial:
-                raise ValueError("the hybrid model cuts beads as the tether deploys; retrieval (bead removal) is "
-                                 "not implemented: use 'ritz:m' or 'bead:N'")
+        shortest = longest = initial
+        if scene.variable_length:
+            shortest, longest = scene.deployer.length_range(initial)
         ell = longest / n_segments
         insert_above = kwargs.get("insert_above", 2.0)
-        n0 = max(1, math.ceil(initial / ell - insert_above - 1e-12))
+        remove_below = kwargs.get("remove_below", 0.5)
+        if isinstance(scene.deployer, AbstractProfile) and shortest < (1.0 + remove_below) * ell:
+            raise ValueError(
+                f"the profile reaches {shortest:g} m, shorter than the hybrid model's shortest length (1 + "
+                f"remove_below)·ℓ = {(1.0 + remove_below) * ell:g} m (the end body and a Ritz segment of "
+                f"remove_below·ℓ): use n_segments ≥ {math.ceil((1.0 + remove_below) * longest / shortest)}")
+        # The fewest beads that leave η0 strictly below insert_above·ℓ (no cut at t = 0).
+        n0 = max(1, math.floor(initial / ell - insert_above + 1e-9) + 1)
         if initial - n0 * ell <= 0:
             raise ValueError(f"tether.length = {initial:g} m must exceed the bead spacing L_max/n_segments = "
                              f"{ell:g} m (the Ritz segment needs a positive length)")
@@ -107,15 +123,23 @@ class Hybrid(AbstractTetherModel):
     def capacity(self):
         return self.capacity_beads + self.n_samples
 
+    @property
+    def max_active(self) -> int:
+        """The most beads the padded arrays hold (the remeshing solve's capacity check)."""
+        return self.capacity_beads
+
     def check_scene(self, scene):
-        if isinstance(scene.deployer, AbstractLengthDynamics):
-            raise ValueError("the hybrid model runs fixed length or a prescribed length profile; for a deployer "
-                             "with length dynamics use ritz:m, bead:N or a dumbbell")
         self.ritz.check_scene(scene)
         if float(scene.tether.density) <= 0:
             raise ValueError("tether.density must be > 0 for the hybrid model")
         if not isinstance(scene.initial, Equilibrium):
             raise ValueError("the hybrid model starts from initial.kind = 'equilibrium' only")
+
+    def length_limits(self, scene):
+        """(shortest, longest) deployed length [m] a run may reach: the deployer's range, and no shorter than the
+        end body and a Ritz segment of remove_below·ℓ (below that no bead is left to merge)."""
+        low, high = scene.deployer.length_limits(scene.tether.length)
+        return jnp.maximum(low, (1.0 + self.remove_below) * self.segment_length), high
 
     # -- helpers -------------------------------------------------------------------------------------------------
 
@@ -130,15 +154,24 @@ class Hybrid(AbstractTetherModel):
         length, time = self.scales(scene)
         return scene.end_body.mass * (length / time) ** 2
 
+    @staticmethod
+    def _dynamic(scene):
+        return isinstance(scene.deployer, AbstractLengthDynamics)
+
     def _split(self, args):
         return args if isinstance(args, tuple) else (args, self.initial_active)
 
-    def _ritz_lengths(self, t, n, scene):
-        if scene.variable_length:
-            length, rate, accel = scene.deployer.rates(t, scene.tether.length)
+    def _lengths(self, t, y, n, scene):
+        """(η, η̇, η̈) of the Ritz segment [m, m/s, m/s²]. Under length dynamics L and L̇ are states and η̈ is
+        returned as 0: `vector_field` computes it from the deployer (only the transport acceleration reads it)."""
+        if self._dynamic(scene):
+            length, time = self.scales(scene)
+            total, rate, accel = y[5][0] * length, y[5][1] * (length / time), jnp.asarray(0.0)
+        elif scene.variable_length:
+            total, rate, accel = scene.deployer.rates(t, scene.tether.length)
         else:
-            length, rate, accel = scene.tether.length, jnp.asarray(0.0), jnp.asarray(0.0)
-        return length - n * self.segment_length, rate, accel
+            total, rate, accel = scene.tether.length, jnp.asarray(0.0), jnp.asarray(0.0)
+        return total - n * self.segment_length, rate, accel
 
     def _unscale(self, y, scene):
         length, time = self.scales(scene)
@@ -162,9 +195,8 @@ class Hybrid(AbstractTetherModel):
         tension = jnp.where(active, law.tension(strain, strain_rate, EA), 0.0)
         return tangent, strain, strain_rate, tension, active
 
-    def _forces(self, t, q, qd, rb, vb, n, scene, static=False):
+    def _forces(self, q, qd, rb, vb, n, lengths, scene, static=False):
         """Ritz generalised force (m, 3) [N] and bead accelerations (capacity_beads, 3) [m/s²]."""
-        lengths = self._ritz_lengths(t, n, scene)
         half_link = 0.5 * scene.tether.density * self.segment_length
         tangent, strain, _, tension, active = self._links(q, qd, rb, vb, n, scene)
         if static:
@@ -177,7 +209,7 @@ class Hybrid(AbstractTetherModel):
         velocity = jnp.zeros_like(vb) if static else vb
         accel = on_beads / masses[:, None] + scene.field.acceleration(rb, velocity)
         accel = jnp.where((jnp.arange(self.capacity_beads) < n)[:, None], accel, 0.0)
-        return ritz_force, accel, lengths
+        return ritz_force, accel
 
     # -- the model interface --------------------------------------------------------------------------------------
 
@@ -185,7 +217,17 @@ class Hybrid(AbstractTetherModel):
         scene, n = self._split(args)
         length, time = self.scales(scene)
         q, qd, rb, vb = self._unscale(y, scene)
-        ritz_force, accel, lengths = self._forces(t, q, qd, rb, vb, n, scene)
+        lengths = self._lengths(t, y, n, scene)
+        dynamic = self._dynamic(scene)
+        if dynamic:
+            # L̈ = α + βN(σ = 0); the deployer reads the end body (a bead: its acceleration does not involve L̈).
+            exit = self.ritz.at(q, qd, lengths, scene, np.zeros(1))
+            _, accel = self._forces(q, qd, rb, vb, n, lengths, scene)
+            reading = DeployerReading(t, lengths[0] + n * self.segment_length, lengths[1], rb[0], vb[0], accel[0],
+                                      exit["tension"][0], exit["strain"][0])
+            alpha, beta = scene.deployer.length_acceleration(reading, scene)
+            lengths = (lengths[0], lengths[1], alpha + beta * exit["tension"][0])
+        ritz_force, accel = self._forces(q, qd, rb, vb, n, lengths, scene)
         half_link = 0.5 * scene.tether.density * self.segment_length
         qdd = jnp.linalg.solve(self.ritz.mass_matrix(lengths[0], scene).at[0, 0].add(half_link
                                                                                     - scene.end_body.mass),
@@ -197,13 +239,16 @@ class Hybrid(AbstractTetherModel):
         dissipation = (jnp.sum(damping * self.segment_length * strain_rate)
                        + self.ritz.segment_dissipation(q, qd, lengths, scene))
         deployer = self.ritz.exit_power(q, qd, lengths, scene) if scene.variable_length else jnp.asarray(0.0)
-        return (y[1] / time, qdd * (time / length), jnp.where(active, y[3] / time, 0.0), accel * (time / length),
-                jnp.stack([dissipation, deployer]) / self._energy_scale(scene))
+        dy = (y[1] / time, qdd * (time / length), jnp.where(active, y[3] / time, 0.0), accel * (time / length),
+              jnp.stack([dissipation, deployer]) / self._energy_scale(scene))
+        if dynamic:
+            dy = dy + (jnp.stack([lengths[1], lengths[2] * time]) / length,)
+        return dy
 
     def observe(self, t, y, args):
         scene, n = self._split(args)
         q, qd, rb, vb = self._unscale(y, scene)
-        lengths = self._ritz_lengths(t, n, scene)
+        lengths = self._lengths(t, y, n, scene)
         k = self.n_samples
         samples = self.ritz.at(q, qd, lengths, scene, 1.0 - np.arange(k + 1) / k)
         mids = self.ritz.at(q, qd, lengths, scene, 1.0 - (np.arange(k) + 0.5) / k)
@@ -225,7 +270,7 @@ class Hybrid(AbstractTetherModel):
     def energy(self, t, y, args):
         scene, n = self._split(args)
         q, qd, rb, vb = self._unscale(y, scene)
-        lengths = self._ritz_lengths(t, n, scene)
+        lengths = self._lengths(t, y, n, scene)
         half_link = 0.5 * scene.tether.density * self.segment_length
         masses = self._bead_masses(n, scene)
         active = jnp.arange(self.capacity_beads) < n
@@ -242,20 +287,29 @@ class Hybrid(AbstractTetherModel):
         return y[4][1] * self._energy_scale(self._split(args)[0])
 
     def deployed_length(self, t, y, args):
-        scene, _ = self._split(args)
-        if scene.variable_length:
-            return scene.deployer.length(t, scene.tether.length)
-        return scene.tether.length
+        scene, n = self._split(args)
+        return self._lengths(t, y, n, scene)[0] + n * self.segment_length
 
     def tether_mass(self, t, y, args):
         """ρL [kg]: the Ritz segment ρη, the hybrid point ρℓ/2 and the beads' shares ρ(n − ½)ℓ."""
         return self._split(args)[0].tether.density * self.deployed_length(t, y, args)
 
+    def _shortest_segment(self, scene) -> float:
+        """The shortest natural length [m] the Ritz segment takes in the run."""
+        ell = self.segment_length
+        initial = float(scene.tether.length) - self.initial_active * ell
+        if not scene.variable_length:
+            return initial
+        low, _ = scene.deployer.length_range(float(scene.tether.length))
+        if low < float(scene.tether.length):
+            return self.remove_below * ell
+        return min(initial, (self.insert_above - 1.0) * ell)
+
     def max_frequency(self, scene):
-        # The stiffer of the bead links (2√(EA/(ℓ·ρℓ))) and the Ritz segment at its shortest, ℓ(insert_above − 1).
+        # The stiffer of the bead links (2√(EA/(ℓ·ρℓ))) and the Ritz segment at its shortest.
         EA, rho, ell = float(scene.tether.EA), float(scene.tether.density), self.segment_length
         beads = 2.0 * math.sqrt(EA / (rho * ell**2))
-        shortest = (self.insert_above - 1.0) * ell
+        shortest = self._shortest_segment(scene)
         mass = np.array(self.ritz.mass_matrix(jnp.asarray(shortest), scene))
         mass[0, 0] += 0.5 * rho * ell - float(scene.end_body.mass)
         return float(max(beads, math.sqrt(EA / shortest / np.linalg.eigvalsh(mass).min())))
@@ -267,12 +321,13 @@ class Hybrid(AbstractTetherModel):
         n0, m, ell = self.initial_active, self.order, self.segment_length
         length, _ = self.scales(scene)
         eta0 = scene.tether.length - n0 * ell
+        lengths = (eta0, jnp.asarray(0.0), jnp.asarray(0.0))
         zero_r, zero_b = jnp.zeros((m, 3)), jnp.zeros((self.capacity_beads, 3))
 
         def residual(x, _):
             q = zero_r.at[:, 2].set(x[:m] * length)
             rb = zero_b.at[:n0, 2].set(x[m:] * length)
-            ritz_force, accel, _ = self._forces(jnp.asarray(0.0), q, zero_r, rb, zero_b, n0, scene, static=True)
+            ritz_force, accel = self._forces(q, zero_r, rb, zero_b, n0, lengths, scene, static=True)
             return jnp.concatenate([ritz_force[:, 2] / scene.tether.EA, accel[:n0, 2] * scene.tether.density * ell
                                     / scene.tether.EA])
 
@@ -291,27 +346,40 @@ class Hybrid(AbstractTetherModel):
         rb = jnp.zeros((self.capacity_beads, 3)).at[:n0].set(heights[:, None] * e)
         vb = jnp.zeros((self.capacity_beads, 3)).at[:n0].set(heights[:, None] * spin)
         # Tether paying out at L̇(0) slides out along the line: v = L̇ r/(natural distance from the exit).
-        eta0, rate, _ = self._ritz_lengths(jnp.asarray(0.0), n0, scene)
+        eta0 = scene.tether.length - n0 * ell
+        if self._dynamic(scene):
+            rate = scene.deployer.initial_rate
+        else:
+            _, rate, _ = self._lengths(jnp.asarray(0.0), None, n0, scene)
         qd = qd + (rate / eta0) * q
         distance = eta0 + (n0 - jnp.arange(self.capacity_beads)) * ell
         vb = vb + jnp.where((jnp.arange(self.capacity_beads) < n0)[:, None], rate * rb / distance[:, None], 0.0)
         y0 = (q / length, qd * (time / length), rb / length, vb * (time / length), jnp.zeros(2))
+        if self._dynamic(scene):
+            y0 = y0 + (jnp.stack([scene.tether.length / length, rate * time / length]),)
         return (y0, n0) if scene.variable_length else y0
 
     # -- remeshing ------------------------------------------------------------------------------------------------
 
     def remesh_conditions(self, t, y, args):
-        """(insert, remove, limit): insert crosses zero when η reaches insert_above·ℓ; removal never happens, and a
-        prescribed profile has no length limit."""
+        """(insert, remove, limit): floats that cross zero when η reaches insert_above·ℓ, when η falls to
+        remove_below·ℓ with a bead left to merge, and when a length-dynamics deployer reaches `length_limits`."""
         scene, n = args
-        eta, _, _ = self._ritz_lengths(t, n, scene)
-        return eta - self.insert_above * self.segment_length, jnp.asarray(1.0), jnp.asarray(1.0)
+        eta, _, _ = self._lengths(t, y, n, scene)
+        insert = eta - self.insert_above * self.segment_length
+        remove = jnp.where(n >= 2, eta - self.remove_below * self.segment_length, 1.0)
+        limit = jnp.asarray(1.0)
+        if self._dynamic(scene):
+            low, high = self.length_limits(scene)
+            total = eta + n * self.segment_length
+            limit = jnp.minimum(total - low, high - total) / self.segment_length
+        return insert, remove, limit
 
     def insert(self, t, y, n, scene):
         """Cut a bead from the Ritz segment (see the class docstring)."""
         length, time = self.scales(scene)
         q, qd, rb, vb = self._unscale(y, scene)
-        eta, rate, _ = self._ritz_lengths(t, n, scene)
+        eta, rate, _ = self._lengths(t, y, n, scene)
         ell = self.segment_length
         cut = (eta - ell) / eta
         nodes = jnp.asarray(0.5 * (legendre.leggauss(self.order)[0] + 1.0))
@@ -324,10 +392,43 @@ class Hybrid(AbstractTetherModel):
         qd_new = jnp.linalg.solve(phi_new, r_t_new)
         rb = rb.at[n].set(q[0])
         vb = vb.at[n].set(qd[0])
-        return (q_new / length, qd_new * (time / length), rb / length, vb * (time / length), y[4]), n + 1
+        return (q_new / length, qd_new * (time / length), rb / length, vb * (time / length)) + tuple(y[4:]), n + 1
 
     def remove(self, t, y, n, scene):
-        """Retrieval is not implemented: the removal condition never crosses zero, so the remeshing solve never
-        selects this identity."""
-        return y, n
+        """Merge bead n − 1 into the Ritz segment (see the class docstring and docs/ritz.md §7): on the merged
+        segment of natural length η' = η + ℓ the old segment covers σ' ∈ [0, s], s = η/η', and the link (a
+        uniformly stretched straight line, material velocity linear along it) covers [s, 1]. The new r' and r'_t
+        are the L² projections of that curve and of v − c'r'_σ onto the Ritz space, with r'(1) and r'_t(1) held at
+        the bead's position and velocity (φ_1(1) = 1 and φ_i(1) = 0 for i ≥ 2, so only q'_2..q'_m are fitted,
+        against the exact Gram matrix)."""
+        length, time = self.scales(scene)
+        q, qd, rb, vb = self._unscale(y, scene)
+        eta, rate, _ = self._lengths(t, y, n, scene)
+        merged = eta + self.segment_length
+        split = eta / merged
+        bead_r, bead_v = rb[n - 1], vb[n - 1]
+        # Gauss points on each piece: every integrand is a polynomial of degree ≤ 2m there.
+        x, w = legendre.leggauss(self.order + 1)
+        nodes, weights = jnp.asarray(0.5 * (x + 1.0)), jnp.asarray(0.5 * w)
+        phi_old, dphi_old = basis_at(self.order, nodes)
+        old_r = phi_old @ q
+        old_v = phi_old @ qd + (rate * (1.0 - nodes) / eta)[:, None] * (dphi_old @ q)
+        link_r = q[0] + nodes[:, None] * (bead_r - q[0])
+        link_v = qd[0] + nodes[:, None] * (bead_v - qd[0])
+        sigma = jnp.concatenate([split * nodes, split + (1.0 - split) * nodes])
+        weight = jnp.concatenate([split * weights, (1.0 - split) * weights])
+        phi, dphi = basis_at(self.order, sigma)
+        interior_gram = self.ritz.gram()[1:, 1:]
 
+        def project(target, end):
+            if self.order == 1:
+                return end[None]
+            rest = target - phi[:, :1] * end[None]
+            return jnp.concatenate([end[None], jnp.linalg.solve(interior_gram, phi[:, 1:].T @ (weight[:, None]
+                                                                                               * rest))])
+
+        q_new = project(jnp.concatenate([old_r, link_r]), bead_r)
+        transport = (rate * (1.0 - sigma) / merged)[:, None] * (dphi @ q_new)
+        qd_new = project(jnp.concatenate([old_v, link_v]) - transport, bead_v)
+        rb, vb = rb.at[n - 1].set(0.0), vb.at[n - 1].set(0.0)
+        return (q_new / length, qd_new * (time / length), rb / length, vb * (time / length)) + tuple(y[4:]), n - 1
