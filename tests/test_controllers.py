@@ -166,6 +166,32 @@ def test_tension_law_retrieval_bookkeeping(tension_law_retrieval):
                                    rtol=1e-12)
 
 
+@pytest.mark.slow
+def test_tension_law_retrieval_hybrid_agrees(tension_law_retrieval):
+    # The hybrid under the closed-loop reel (L, L̇ as states, L̈ from the Ritz segment's exit tension): the same
+    # bounds as the other models above, and its budget across the bead merges to the solver tolerance (its short Ritz
+    # segment leaves little to the transport error: measured 9.3e-8 of the work; L within 9.4e-4,
+    # θ within 2.7e-4 rad of the rigid dumbbell).
+    scene, runs = tension_law_retrieval
+    hybrid = jt.simulate(scene, "hybrid:3,14", **RETRIEVAL)
+    rigid = runs["dumbbell"]
+    np.testing.assert_allclose(np.asarray(hybrid.length), np.asarray(rigid.length), rtol=2e-3)
+    np.testing.assert_allclose(np.asarray(hybrid.theta), np.asarray(rigid.theta), atol=3e-3)
+    assert hybrid.stats["removed"] >= 1
+    budget = np.asarray(hybrid.energy - hybrid.energy[0] + hybrid.dissipated - hybrid.deployer_work
+                        - hybrid.remesh_energy)
+    assert np.max(np.abs(budget)) < 1e-6 * np.max(np.abs(np.asarray(hybrid.deployer_work)))
+    np.testing.assert_allclose(np.asarray(hybrid.tether_mass), float(scene.tether.density) * np.asarray(hybrid.length),
+                               rtol=1e-12)
+
+
+def test_hybrid_stops_at_its_shortest_length():
+    # hybrid:3,7 has ℓ = 1000 m: with the end body the only bead left it cannot go below 1.5ℓ = 1500 m, so the
+    # retrieval to 1000 m stops there with an error that says so (the limit event, before any NaN).
+    with pytest.raises(jt.SimulationError, match="fell to 1500 m, the shortest hybrid:3,7 represents"):
+        jt.simulate(hill_scene(tension_reel()), "hybrid:3,7", **RETRIEVAL)
+
+
 @pytest.mark.parametrize("model", ["dumbbell", "dumbbell:elastic"])
 def test_reel_length_limit_stops_with_error(model, tension_law_retrieval):
     # The retrieval above passes 1500 m on its way to 1000 m; a reel that may not go below 1500 m stops there.

@@ -1,6 +1,7 @@
-"""The hybrid Ritz + bead model (seed §2.3): statics against REFERENCES §4, the exactness of a bead cut, station keeping
-against ritz:3 and bead:20, the 'hybrid:m,N' spec, and a deployment against the Ritz model and the dumbbell's steady
-angle."""
+"""The hybrid Ritz + bead model (seed §2.3): statics against REFERENCES §4, the exactness of a bead cut and of a bead
+merge on a straight line, station keeping against ritz:3 and bead:20, the 'hybrid:m,N' spec, a deployment against
+the Ritz model and the dumbbell's steady angle, a retrieval through six merges against the Ritz model, and the
+gradient through bead cuts against finite differences. (Under a closed-loop reel: tests/test_controllers.py.)"""
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -8,7 +9,22 @@ import numpy as np
 import pytest
 
 import jtether as jt
+from conftest import OMEGA
+from jtether._models._hybrid import basis_at
+from test_gradients import assert_gradient_matches
 from test_ritz import DEPLOY_T1, DEPLOY_TOL, RITZ, THETA_STAR, deployment_scene, exact_hooke
+
+
+OMEGA_400 = float(jt.HillFrame.from_altitude(400e3).mean_motion)
+RETRIEVAL_KAPPA = -0.3 * OMEGA_400
+
+
+def retrieval_scene():
+    # Exponential retrieval 2 km → 500 m at L̇/L = −0.3ω, ρL/M = 0.04 at the start, started at the dumbbell's
+    # steady angle sin 2θ* = 4κ/(3ω) (REFERENCES §3; for κ < 0 the libration about it grows as the line shortens).
+    theta = 0.5 * np.arcsin(4 * RETRIEVAL_KAPPA / (3 * OMEGA_400))
+    return jt.Scene(jt.HillFrame(OMEGA_400), jt.Tether(2000.0, 1e-3, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(50.0),
+                    initial=jt.Equilibrium(theta), deployer=jt.Exponential(RETRIEVAL_KAPPA, 500.0))
 
 
 def check_case():
@@ -51,6 +67,49 @@ def test_bead_cut_carries_the_curve_over_exactly():
     assert n_new == n + 1
     assert np.allclose(new["r"], old["r"], rtol=0, atol=1e-9) and np.allclose(new["v"], old["v"], rtol=0, atol=1e-10)
     assert np.allclose(after.positions[n], before.positions[n], rtol=0, atol=1e-9)  # old c is bead n now
+
+
+def straight_line_state(model, scene, t, strain=1e-3, spin=(0.0, 2e-3, 0.0)):
+    """A straight line along a fixed direction, uniformly stretched, in rigid rotation at `spin` [rad/s] while it
+    slides in or out at the profile's L̇(1 + ε): position and material velocity are linear in the natural
+    distance from the exit, so the Ritz space holds it exactly on any segment."""
+    (y, n) = model.initial_state(scene)
+    length, time = model.scales(scene)
+    eta, rate, _ = model._lengths(t, y, n, scene)
+    e = jnp.array([0.3, 0.1, 0.9]) / np.linalg.norm([0.3, 0.1, 0.9])
+    spin, slide = jnp.asarray(spin), rate * (1 + strain) * e
+    nodes = jnp.asarray(np.linspace(0.1, 0.9, model.order))
+    phi, dphi = basis_at(model.order, nodes)
+    r = ((1 + strain) * eta * nodes)[:, None] * e
+    r_t = jnp.cross(spin, r) + slide - (rate * (1 - nodes) / eta)[:, None] * ((1 + strain) * eta * e)
+    q, qd = jnp.linalg.solve(phi, r), jnp.linalg.solve(phi, r_t)
+    beads = (jnp.arange(model.capacity_beads) < n)[:, None]
+    distance = eta + (n - jnp.arange(model.capacity_beads)) * model.segment_length
+    rb = jnp.where(beads, ((1 + strain) * distance)[:, None] * e, 0.0)
+    vb = jnp.where(beads, jnp.cross(spin, rb) + slide, 0.0)
+    exact = lambda s, ell: (((1 + strain) * ell * s)[:, None] * e,  # noqa: E731
+                            jnp.cross(spin, ((1 + strain) * ell * s)[:, None] * e) + slide)
+    return (q / length, qd * (time / length), rb / length, vb * (time / length), y[4]), n, exact
+
+
+def test_bead_merge_reproduces_a_straight_line_exactly():
+    # The merged curve is the L² projection of the old segment and the link (docs/ritz.md §7): a straight,
+    # uniformly stretched line in rigid rotation, sliding at L̇(1 + ε), lies in the Ritz space on the merged
+    # segment too, so the projection must return it to round-off; mass is conserved (ρL before and after).
+    scene = retrieval_scene()
+    model = jt.Hybrid.for_scene(scene, 3, 8)
+    t = jnp.asarray(300.0)
+    y, n, exact = straight_line_state(model, scene, t)
+    y_new, n_new = model.remove(t, y, n, scene)
+    eta, _, _ = model._lengths(t, y_new, n_new, scene)
+    assert n_new == n - 1 and np.isclose(float(eta), float(model._lengths(t, y, n, scene)[0]) + model.segment_length)
+    sigma = np.linspace(0.0, 1.0, 9)
+    new = model.ritz.at(*model._unscale(y_new, scene)[:2], model._lengths(t, y_new, n_new, scene), scene, sigma)
+    r_exact, v_exact = exact(sigma, eta)
+    assert np.max(np.abs(np.asarray(new["r"] - r_exact))) < 1e-10  # m, on a 2 km line
+    assert np.max(np.abs(np.asarray(new["v"] - v_exact))) < 1e-12  # m/s, on speeds of ~1 m/s
+    assert np.isclose(float(model.tether_mass(t, y_new, (scene, n_new))), float(model.tether_mass(t, y, (scene, n))),
+                      rtol=1e-14)
 
 
 @pytest.mark.slow
@@ -101,3 +160,48 @@ def test_station_keeping_agrees_with_ritz_and_bead():
                                    atol=1e-4)
         np.testing.assert_allclose(np.asarray(runs[m].tension_platform), np.asarray(reference.tension_platform),
                                    rtol=7e-4)
+
+
+RETRIEVAL_T1 = 0.999 * np.log(4.0) / abs(RETRIEVAL_KAPPA)  # just before the profile stops at 500 m
+
+
+def test_retrieval_merges_beads_and_agrees_with_ritz():
+    # 2 km → 500 m with hybrid:3,8 (ℓ = 250 m): seven beads at the start, one at the end, so six merges. Against
+    # ritz:6 (spectral; ritz:3 and bead:20 are within 1.0 and 1.6 cm of it) the hybrid's end body is 7.9 cm off
+    # and θ 7.4e-5 rad: the bead part's lumping error, second order in ℓ (bead:20's 1.6 cm × (250/100)² = 10 cm);
+    # ritz:3 is used here (within 1 cm of ritz:6). Bounds: twice the measured. The budget is the Ritz segment's
+    # transport error (docs/ritz.md §4: ritz:3 alone leaves 1.9e-2 of the work on this retrieval, ritz:6 4.8e-4);
+    # measured 6.6e-4 for the hybrid, whose Ritz segment is short: bound 2e-3.
+    scene = retrieval_scene()
+    kw = dict(t1=RETRIEVAL_T1, solver="kvaerno5", rtol=1e-8, atol=1e-8, n_saves=41)
+    hybrid = jt.simulate(scene, "hybrid:3,8", **kw)
+    ritz = jt.simulate(scene, RITZ, **kw)
+    assert hybrid.stats["removed"] == 6 and hybrid.stats["inserted"] == 0
+    assert np.max(np.linalg.norm(np.asarray(hybrid.end_position - ritz.end_position), axis=-1)) < 0.16
+    assert np.max(np.abs(np.asarray(hybrid.theta - ritz.theta))) < 1.5e-4
+    np.testing.assert_allclose(np.asarray(hybrid.tether_mass), float(scene.tether.density) * np.asarray(hybrid.length),
+                               rtol=1e-12)
+    energy, work, lost, remesh = (np.asarray(a) for a in (hybrid.energy, hybrid.deployer_work, hybrid.dissipated,
+                                                          hybrid.remesh_energy))
+    assert np.max(np.abs(energy - energy[0] + lost - work - remesh)) < 2e-3 * np.max(np.abs(work))
+
+
+def test_shortest_length_is_refused_before_compiling():
+    # With only the end body left as a bead no merge is possible: the profile must stay above (1 + remove_below)ℓ.
+    with pytest.raises(ValueError, match=r"shorter than the hybrid model's shortest length .* n_segments ≥ 6"):
+        jt.Hybrid.for_scene(retrieval_scene(), 3, 4)
+
+
+@pytest.mark.slow
+def test_gradient_through_bead_cuts():
+    # d(final θ)/d(profile coefficients) through a deployment 300 m → 850 m with hybrid:2,6 (ℓ = 150 m, three cuts),
+    # against central differences to 1e-4 (the tolerance argument of tests/test_gradients.py, at rtol 1e-9).
+    def scene_of(c):
+        return jt.Scene(jt.HillFrame(OMEGA), jt.Tether(300.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(100.0),
+                        initial=jt.Equilibrium(0.05), deployer=jt.SmoothProfile(5000.0, 850.0, c))
+
+    c0 = np.asarray(jt.SmoothProfile.linear_like(5000.0, 850.0, 2).coefficients)
+    model = jt.Hybrid.for_scene(scene_of(jnp.asarray(c0)), 2, 6)
+    kw = dict(solver="kvaerno5", t1=5500.0, n_saves=3, rtol=1e-9, atol=1e-9, max_steps=8192)
+    assert jt.simulate(scene_of(c0), model, **kw).stats["inserted"] == 3
+    assert_gradient_matches(lambda c: jt.simulate(scene_of(c), model, **kw).theta[-1], c0)

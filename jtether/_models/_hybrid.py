@@ -323,15 +323,20 @@ class Hybrid(AbstractTetherModel):
         eta0 = scene.tether.length - n0 * ell
         lengths = (eta0, jnp.asarray(0.0), jnp.asarray(0.0))
         zero_r, zero_b = jnp.zeros((m, 3)), jnp.zeros((self.capacity_beads, 3))
+        masses = self._bead_masses(n0, scene)
 
         def residual(x, _):
             q = zero_r.at[:, 2].set(x[:m] * length)
             rb = zero_b.at[:n0, 2].set(x[m:] * length)
             ritz_force, accel = self._forces(q, zero_r, rb, zero_b, n0, lengths, scene, static=True)
-            return jnp.concatenate([ritz_force[:, 2] / scene.tether.EA, accel[:n0, 2] * scene.tether.density * ell
-                                    / scene.tether.EA])
+            # Forces over EA in every row (the end body's row too), so the Jacobian is ~ℓ/L_max throughout.
+            bead_force = accel[:n0, 2] * masses[:n0]
+            return jnp.concatenate([ritz_force[:, 2], bead_force]) / scene.tether.EA
 
-        start = jnp.concatenate([jnp.zeros(m).at[0].set(eta0), eta0 + (n0 - jnp.arange(n0)) * ell]) / length
+        # Start slightly stretched: at exactly zero strain round-off leaves some links slack (tension-only laws), their
+        # stiffness drops out of the Jacobian, and Newton's first step folds the chain.
+        stretch = 1.0 + 1e-6
+        start = stretch * jnp.concatenate([jnp.zeros(m).at[0].set(eta0), eta0 + (n0 - jnp.arange(n0)) * ell]) / length
         sol = optx.root_find(residual, optx.Newton(rtol=1e-13, atol=1e-13), start, max_steps=64, throw=True)
         return sol.value[:m] * length, sol.value[m:] * length
 
