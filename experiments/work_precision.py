@@ -99,15 +99,18 @@ def tension_err(T, ref):
 
 
 # ------------------------------------------------------------------------------------------------ jtether
-def run_jtether(scene, model, solver, tol, t1, repeats, max_steps=2_000_000):
+def run_jtether(scene, model, solver, tol, t1, repeats, max_steps=2_000_000, name=None):
     """One configuration: a warm-up call (compiles; its run time is recorded apart), then `repeats` timed calls
-    (fewer if one call takes more than ~8 s; the count is recorded)."""
-    kw = dict(t1=t1, n_saves=2, solver=solver, rtol=tol, atol=tol, max_steps=max_steps, throw=False)
+    (one if a call takes more than 3 s; the count is recorded). `solver` is a name or a diffrax solver object
+    (then `name` labels the row); `tol` None passes no tolerances (fixed-step solvers)."""
+    kw = dict(t1=t1, n_saves=2, solver=solver, max_steps=max_steps, throw=False)
+    if tol is not None:
+        kw.update(rtol=tol, atol=tol)
     start = time.perf_counter()
     tr = jt.simulate(scene, model, **kw)
     wall_first = time.perf_counter() - start
     stats = dict(tr.stats)
-    out = dict(kind="jtether", model=model, solver=solver, tol=tol, compile_seconds=stats.get("compile_seconds"),
+    out = dict(kind="jtether", model=model, solver=name or solver, tol=tol, compile_seconds=stats.get("compile_seconds"),
                warmup_run_seconds=stats.get("run_seconds"), first_call_wall=wall_first,
                steps=stats.get("num_steps"), accepted=stats.get("num_accepted_steps"),
                rejected=stats.get("num_rejected_steps"), result=stats.get("result"))
@@ -124,6 +127,22 @@ def run_jtether(scene, model, solver, tol, t1, repeats, max_steps=2_000_000):
     b = np.asarray(tr.budget)
     out["budget_drift"] = float(np.max(np.abs(b - b[0])))
     return out
+
+
+def run_jtether_rk4(scene, model, factor, t1, repeats):
+    """jtether's fixed-step solver: `jt.SubsteppedRK4(k)` passed explicitly, with k sized as `solver="rk4"` sizes
+    it (jtether/_simulate.py `_resolve_solver`: k = ceil(save spacing / stable_substep(ω_max)), the substep
+    0.9·2√2/ω_max), times `factor` (1, 2, 4: the convergence line). n_saves = 2, so one diffrax step spans
+    [0, t1] and holds all k substeps."""
+    spec = jt.model_from_spec(model)
+    ts = np.linspace(0.0, t1, 2)
+    spacing = float(np.max(np.diff(ts)))
+    k_default = max(1, math.ceil(spacing / jt.stable_substep(spec.max_frequency(scene))))
+    k = k_default * factor
+    row = run_jtether(scene, model, jt.SubsteppedRK4(k), None, t1, repeats, name="rk4")
+    row.update(substeps=k, substeps_default=k_default, substep_factor=factor, h=spacing / k,
+               h_stable_substep=float(jt.stable_substep(spec.max_frequency(scene))))
+    return row
 
 
 # ------------------------------------------------------------------------------------------------ RK4 (XLA)
@@ -286,7 +305,8 @@ def configs(quick):
     if quick:
         return {
             "s1_stiff": dict(models=["bead:4"], solvers=["tsit5", "kvaerno5"], tols=[1e-5, 1e-7],
-                             finest="bead:4", scipy=["Radau"], scipy_tols=[1e-5], rk4_ref=2, peer_n=4),
+                             finest="bead:4", scipy=["Radau"], scipy_tols=[1e-5], rk4_ref=2, peer_n=4,
+                             numpy_rk4_ref=1),
             "s4a_swing": dict(models=["bead:20"], solvers=["tsit5", "kvaerno5"], tols=[1e-5, 1e-7],
                               finest="bead:20", scipy=["Radau"], scipy_tols=[1e-6], rk4_ref=1, peer_n=20,
                               moordyn=dict(schemes=["rk4", "rk2"], dts=[1e-3, 5e-4])),
@@ -370,6 +390,14 @@ def bench_scene(name, cfg, repeats):
                 log(f"  {model:18s} {solver:9s} {tol:.0e}: run {row['run_seconds']:.3g} s, "
                     f"compile {row['compile_seconds'] or 0:.1f} s, steps {row['steps']} ({row['rejected']} rej), "
                     f"err {row.get('error', float('nan')):.2e}, {row['result']}")
+    if fixed:
+        for model in cfg["models"]:
+            for factor in cfg.get("rk4_factors", (1, 2, 4)):
+                row = score(run_jtether_rk4(scene, model, factor, t1, repeats))
+                out["runs"].append(row)
+                log(f"  {model:18s} rk4 ×{factor} ({row['substeps']} substeps, h={row['h']:.3g}): run "
+                    f"{row['run_seconds']:.3g} s, compile {row['compile_seconds'] or 0:.1f} s, "
+                    f"err {row.get('error', float('nan')):.2e}, {row['result']}")
     if fixed and "scipy" in cfg:
         n = cfg["peer_n"]
         for method in cfg["scipy"]:
@@ -381,10 +409,12 @@ def bench_scene(name, cfg, repeats):
         rows, info = rk4_runs(scene, f"bead:{n}", t1, cfg["rk4_ref"], repeats)
         out["rk4"] = info
         peer = NumpyBead(scene, n)
-        y, seconds, st = peer.rk4(t1, info["h_stable"])
-        rows.append(dict(kind="rk4", model=f"bead:{n}", solver="rk4-fixed (numpy)", h=st["h"], steps=st["n_steps"],
-                         h_over_h_stable=1.0, run_seconds=seconds, run_seconds_all=[seconds], repeats=1,
-                         end=peer.split(y)[0][0].tolist(), tension=float(peer.tensions(y)[-1])))
+        for k in range(cfg.get("numpy_rk4_ref", 2)):  # at the largest stable step and half of it (one run each)
+            y, seconds, st = peer.rk4(t1, info["h_stable"] / 2**k)
+            rows.append(dict(kind="rk4", model=f"bead:{n}", solver="rk4-fixed (numpy)", h=st["h"],
+                             steps=st["n_steps"], h_over_h_stable=1 / 2**k, run_seconds=seconds,
+                             run_seconds_all=[seconds], repeats=1, end=peer.split(y)[0][0].tolist(),
+                             tension=float(peer.tensions(y)[-1])))
         for row in rows:
             out["runs"].append(score(row))
             log(f"  rk4 h={row['h']:.3g}: run {row['run_seconds']:.3g} s, err {row['error']:.2e}")
