@@ -42,6 +42,7 @@ import jtether as jt  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from experiments.peers.numpy_bead import NumpyBead  # noqa: E402
+from experiments.peers.numpy_deploying_bead import NumpyDeployingBead  # noqa: E402
 
 SCENES = ROOT / "examples" / "scenes"
 RESULTS = ROOT / "experiments" / "results"
@@ -247,6 +248,32 @@ def run_scipy(scene, n, method, tol, t1, repeats, max_seconds):
                 ("analytic dense" if method == "LSODA" else "none (explicit)"))
 
 
+def run_scipy_deploying(scene, n, method, tol, t1, repeats, max_seconds):
+    """The variable-length peer (experiments/peers/numpy_deploying_bead.py): solve_ivp with terminal events for
+    insertions/removals and restarts; Radau/BDF get the Jacobian's sparsity pattern (scipy's finite differences
+    on it), LSODA its own dense finite differences, DOP853 none. One timed run over `max_seconds` is a timeout."""
+    peer = NumpyDeployingBead(scene, n)
+    times = []
+    try:
+        y, n_act, seconds, st = peer.solve_ivp(method, t1, tol, tol, max_seconds=max_seconds)
+    except TimeoutError as e:
+        return dict(kind="scipy", model=f"bead:{n}", solver=method, tol=tol, result=f"timeout: {e}",
+                    run_seconds=None, time_cap=max_seconds)
+    times.append(seconds)
+    if seconds < 3.0:
+        for _ in range(repeats - 1):
+            y, n_act, seconds, st = peer.solve_ivp(method, t1, tol, tol)
+            times.append(seconds)
+    end = peer.split(y, n_act)[0][0]
+    return dict(kind="scipy", model=f"bead:{n}", solver=method, tol=tol, run_seconds=statistics.median(times),
+                run_seconds_all=times, repeats=len(times), steps=st["n_steps"], nfev=st["nfev"], njev=st["njev"],
+                nlu=st["nlu"], inserted=st["inserted"], removed=st["removed"], restarts=st["restarts"],
+                result=st["message"], end=end.tolist(), tension=float(peer.tensions(t1, y, n_act)[-1]),
+                time_cap=max_seconds, peer="numpy DeployingBead (events + restarts)",
+                jacobian="sparsity pattern, finite differences" if method in ("Radau", "BDF") else
+                ("LSODA's own dense finite differences" if method == "LSODA" else "none (explicit)"))
+
+
 # ------------------------------------------------------------------------------------------------ MoorDyn
 def moordyn_runs(scene, n, t1, dts, schemes, repeats):
     from experiments.peers.moordyn_line import MoorDynLine
@@ -321,7 +348,8 @@ def configs(quick):
               tols=[1e-4, 1e-6, 1e-8, 1e-10], finest="bead:20", scipy=["Radau", "BDF", "LSODA", "DOP853"],
               scipy_tols=[1e-4, 1e-6, 1e-8], rk4_ref=5, peer_n=20,
               moordyn=dict(schemes=["euler", "heun", "rk2", "rk4"], dts=[5e-3, 2.5e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4]))
-    dep = dict(models=["bead:4", "dumbbell"], solvers=["tsit5", "kvaerno5"], tols=[1e-5, 1e-7], finest="bead:4")
+    dep = dict(models=["bead:4", "dumbbell"], solvers=["tsit5", "kvaerno5"], tols=[1e-5, 1e-7], finest="bead:4",
+               scipy=["Radau", "BDF", "LSODA", "DOP853"], scipy_tols=[1e-5, 1e-7], peer_n=4, scipy_cap=40)
     return {"s4a_swing": s4, "s4b_hang": s4, "s1_stiff": s1, "s1_soft": s1, "s2_deploy": dep, "s3_retrieve": dep}
 
 
@@ -359,7 +387,8 @@ def bench_scene(name, cfg, repeats):
     sf = jt.load_scene(SCENES / f"{name}.toml")
     scene, t1 = sf.scene, float(sf.run.t1)
     fixed = not scene.variable_length
-    out = dict(scene=name, title=sf.name, t1=t1, runs=[], references={})
+    out = dict(scene=name, title=sf.name, t1=t1, runs=[], references={},
+               started=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))
     log(name, "references")
     for model in cfg["models"]:
         ref = reference(scene, model, t1, fixed)
@@ -398,6 +427,14 @@ def bench_scene(name, cfg, repeats):
                 log(f"  {model:18s} rk4 ×{factor} ({row['substeps']} substeps, h={row['h']:.3g}): run "
                     f"{row['run_seconds']:.3g} s, compile {row['compile_seconds'] or 0:.1f} s, "
                     f"err {row.get('error', float('nan')):.2e}, {row['result']}")
+    if not fixed and "scipy" in cfg:
+        n = cfg["peer_n"]
+        for method in cfg["scipy"]:
+            for tol in cfg["scipy_tols"]:
+                row = score(run_scipy_deploying(scene, n, method, tol, t1, repeats, max_seconds=cfg["scipy_cap"]))
+                out["runs"].append(row)
+                log(f"  scipy {method:7s} {tol:.0e}: run {row['run_seconds']} s, err {row.get('error')}, "
+                    f"{row.get('inserted')} ins / {row.get('removed')} rem, {row.get('result')}")
     if fixed and "scipy" in cfg:
         n = cfg["peer_n"]
         for method in cfg["scipy"]:
@@ -499,6 +536,10 @@ def main():
         try:
             previous = json.loads(out_path.read_text())
             results["scenes"] = previous.get("scenes", {})
+            # the invocations that measured the scenes kept here (each scene also records its own start)
+            results["previous_invocations"] = previous.get("previous_invocations", []) + [dict(
+                started=previous.get("started"), wall_seconds=previous.get("wall_seconds"),
+                mode=previous.get("mode"), scenes=sorted(previous.get("scenes", {})))]
         except Exception:
             pass
     start = time.time()
