@@ -58,7 +58,7 @@ def main():
           f"scipy {m['scipy']}, MoorDyn {m.get('moordyn')}. Medians from one run ({data['started']}).\n")
     for name, s in data["scenes"].items():
         runs = s["runs"]
-        print(f"### {name}: {s['title']}\n")
+        print(f"#### {name}: {s['title']}\n")
         peer_models = {r["model"] for r in runs if r["kind"] != "jtether"}
         if peer_models:
             model = sorted(peer_models)[0]
@@ -155,7 +155,7 @@ CLASS_TARGETS = [1e-3, 1e-6, 1e-9]
 def print_class_table(data):
     """Per scene class: the jtether model + solver that reaches each total error (against the scene's finest
     model) on every scene of the class at the least summed run time; its setting and run time per scene."""
-    print("### Cheapest jtether model + solver per scene class\n")
+    print("#### Cheapest jtether model + solver per scene class\n")
     print("Total end-body error |r_end − r_ref|/L at t1 against the finest model of each scene; the model + solver "
           "whose cheapest qualifying run per scene has the least summed run time over the class (tolerance or "
           "substeps may differ per scene); the runner-up beside it.\n")
@@ -187,7 +187,7 @@ def print_class_table(data):
 
 def print_ratio_table(data):
     """Speed ratios at matched error (same model, error against its converged run): peer time / jtether time."""
-    print("### Speed ratios at matched error (same model for every method; > 1: jtether faster)\n")
+    print("#### Speed ratios at matched error (same model for every method; > 1: jtether faster)\n")
     print("| scene | model | error ≤ | jtether (best) | vs best scipy | vs numpy RK4 | vs XLA RK4 | vs MoorDyn |")
     print("|---|---|---|---|---|---|---|---|")
     for name, s in data["scenes"].items():

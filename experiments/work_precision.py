@@ -501,14 +501,18 @@ def plot(scene_out, path):
             continue
         key = f"{r['kind']}: {r['model']} {r['solver']}" if r["kind"] == "jtether" else f"{r['solver']} ({r['model']})"
         methods.setdefault(key, []).append(r)
+    colours = plt.get_cmap("tab20").colors
     for ax, err_key, title in ((axes[0], "error", "solver error (vs same model converged)"),
                                (axes[1], "error_total", "total error (vs finest model)")):
-        for key, rows in sorted(methods.items()):
+        for i, (key, rows) in enumerate(sorted(methods.items())):
             rows = sorted(rows, key=lambda r: r["run_seconds"])
             x = [r["run_seconds"] for r in rows]
             y = [max(r[err_key], 1e-16) for r in rows]
-            style = "-o" if key.startswith("jtether") else ("--s" if "scipy" in rows[0]["kind"] else ":^")
-            ax.loglog(x, y, style, ms=4, lw=1, label=key)
+            if key.startswith("jtether"):  # jtether's fixed-step rk4: diamonds, thicker
+                style, lw = ("-D", 2.0) if rows[0]["solver"] == "rk4" else ("-o", 1.0)
+            else:
+                style, lw = ("--s" if "scipy" in rows[0]["kind"] else ":^"), 1.0
+            ax.loglog(x, y, style, ms=4, lw=lw, color=colours[i % len(colours)], label=key)
         ax.set_xlabel("run time [s] (median, excluding compile)")
         ax.set_ylabel("|r_end − r_ref| / L at t1")
         ax.set_title(title, fontsize=9)
@@ -525,7 +529,14 @@ def main():
     parser.add_argument("--quick", action="store_true", help="a small version (two scenes, few settings)")
     parser.add_argument("--scenes", default=None, help="comma-separated scene names (default: all of the mode)")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--replot", action="store_true", help="only redraw the figures from the JSON")
     args = parser.parse_args()
+    if args.replot:
+        suffix = "_quick" if args.quick else ""
+        data = json.loads((RESULTS / f"work_precision{suffix}.json").read_text())
+        for name, scene_out in data["scenes"].items():
+            plot(scene_out, RESULTS / f"work_precision_{name}{suffix}.png")
+        return
     cfgs = configs(args.quick)
     names = args.scenes.split(",") if args.scenes else list(cfgs)
     suffix = "_quick" if args.quick else ""
