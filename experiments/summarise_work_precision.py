@@ -56,6 +56,14 @@ def main():
     m = data["machine"]
     print(f"Machine: {m['cpu']}, {m['cores']} cores (shared), jax {m['jax']}, diffrax {m['diffrax']}, "
           f"scipy {m['scipy']}, MoorDyn {m.get('moordyn')}. Medians from one run ({data['started']}).\n")
+    previous = data.get("previous_invocations") or []
+    if previous:  # a partial rerun: say which invocation measured each scene
+        earlier = previous[-1]
+        fresh = [n for n, s in data["scenes"].items() if s.get("started")]
+        kept = [n for n in data["scenes"] if n not in fresh]
+        print(f"Scenes {', '.join(kept)} from the run started {earlier['started']} ({earlier['wall_seconds']:.0f} s "
+              f"wall); {', '.join(fresh)} from the rerun started {data['started']} ({data['wall_seconds']:.0f} s "
+              "wall).\n")
     for name, s in data["scenes"].items():
         runs = s["runs"]
         print(f"#### {name}: {s['title']}\n")
@@ -203,8 +211,12 @@ def print_ratio_table(data):
                          lambda r: r["solver"] == "rk4-fixed (XLA)", lambda r: r["kind"] == "moordyn"):
                 p = cheapest(runs, target, pred=pred)
                 has = any(pred(r) for r in runs)
-                cells.append(fmt_ratio(jt_, p) if p is not None and jt_ is not None else
-                             ("not reached" if has and p is None else "—"))
+                if p is not None and jt_ is not None:
+                    cells.append(fmt_ratio(jt_, p))
+                elif p is not None:
+                    cells.append(f"jtether not reached ({label(p)})")
+                else:
+                    cells.append("not reached" if has else "—")
             print(f"| {name} | {model} | {target:.0e} | {label(jt_)} | " + " | ".join(cells) + " |")
     print()
 
