@@ -42,6 +42,7 @@ import jtether as jt  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from experiments.peers.numpy_bead import NumpyBead  # noqa: E402
+from experiments.peers.numpy_deploying_bead import NumpyDeployingBead  # noqa: E402
 
 SCENES = ROOT / "examples" / "scenes"
 RESULTS = ROOT / "experiments" / "results"
@@ -99,15 +100,18 @@ def tension_err(T, ref):
 
 
 # ------------------------------------------------------------------------------------------------ jtether
-def run_jtether(scene, model, solver, tol, t1, repeats, max_steps=2_000_000):
+def run_jtether(scene, model, solver, tol, t1, repeats, max_steps=2_000_000, name=None):
     """One configuration: a warm-up call (compiles; its run time is recorded apart), then `repeats` timed calls
-    (fewer if one call takes more than ~8 s; the count is recorded)."""
-    kw = dict(t1=t1, n_saves=2, solver=solver, rtol=tol, atol=tol, max_steps=max_steps, throw=False)
+    (one if a call takes more than 3 s; the count is recorded). `solver` is a name or a diffrax solver object
+    (then `name` labels the row); `tol` None passes no tolerances (fixed-step solvers)."""
+    kw = dict(t1=t1, n_saves=2, solver=solver, max_steps=max_steps, throw=False)
+    if tol is not None:
+        kw.update(rtol=tol, atol=tol)
     start = time.perf_counter()
     tr = jt.simulate(scene, model, **kw)
     wall_first = time.perf_counter() - start
     stats = dict(tr.stats)
-    out = dict(kind="jtether", model=model, solver=solver, tol=tol, compile_seconds=stats.get("compile_seconds"),
+    out = dict(kind="jtether", model=model, solver=name or solver, tol=tol, compile_seconds=stats.get("compile_seconds"),
                warmup_run_seconds=stats.get("run_seconds"), first_call_wall=wall_first,
                steps=stats.get("num_steps"), accepted=stats.get("num_accepted_steps"),
                rejected=stats.get("num_rejected_steps"), result=stats.get("result"))
@@ -124,6 +128,22 @@ def run_jtether(scene, model, solver, tol, t1, repeats, max_steps=2_000_000):
     b = np.asarray(tr.budget)
     out["budget_drift"] = float(np.max(np.abs(b - b[0])))
     return out
+
+
+def run_jtether_rk4(scene, model, factor, t1, repeats):
+    """jtether's fixed-step solver: `jt.SubsteppedRK4(k)` passed explicitly, with k sized as `solver="rk4"` sizes
+    it (jtether/_simulate.py `_resolve_solver`: k = ceil(save spacing / stable_substep(ω_max)), the substep
+    0.9·2√2/ω_max), times `factor` (1, 2, 4: the convergence line). n_saves = 2, so one diffrax step spans
+    [0, t1] and holds all k substeps."""
+    spec = jt.model_from_spec(model)
+    ts = np.linspace(0.0, t1, 2)
+    spacing = float(np.max(np.diff(ts)))
+    k_default = max(1, math.ceil(spacing / jt.stable_substep(spec.max_frequency(scene))))
+    k = k_default * factor
+    row = run_jtether(scene, model, jt.SubsteppedRK4(k), None, t1, repeats, name="rk4")
+    row.update(substeps=k, substeps_default=k_default, substep_factor=factor, h=spacing / k,
+               h_stable_substep=float(jt.stable_substep(spec.max_frequency(scene))))
+    return row
 
 
 # ------------------------------------------------------------------------------------------------ RK4 (XLA)
@@ -228,6 +248,32 @@ def run_scipy(scene, n, method, tol, t1, repeats, max_seconds):
                 ("analytic dense" if method == "LSODA" else "none (explicit)"))
 
 
+def run_scipy_deploying(scene, n, method, tol, t1, repeats, max_seconds):
+    """The variable-length peer (experiments/peers/numpy_deploying_bead.py): solve_ivp with terminal events for
+    insertions/removals and restarts; Radau/BDF get the Jacobian's sparsity pattern (scipy's finite differences
+    on it), LSODA its own dense finite differences, DOP853 none. One timed run over `max_seconds` is a timeout."""
+    peer = NumpyDeployingBead(scene, n)
+    times = []
+    try:
+        y, n_act, seconds, st = peer.solve_ivp(method, t1, tol, tol, max_seconds=max_seconds)
+    except TimeoutError as e:
+        return dict(kind="scipy", model=f"bead:{n}", solver=method, tol=tol, result=f"timeout: {e}",
+                    run_seconds=None, time_cap=max_seconds)
+    times.append(seconds)
+    if seconds < 3.0:
+        for _ in range(repeats - 1):
+            y, n_act, seconds, st = peer.solve_ivp(method, t1, tol, tol)
+            times.append(seconds)
+    end = peer.split(y, n_act)[0][0]
+    return dict(kind="scipy", model=f"bead:{n}", solver=method, tol=tol, run_seconds=statistics.median(times),
+                run_seconds_all=times, repeats=len(times), steps=st["n_steps"], nfev=st["nfev"], njev=st["njev"],
+                nlu=st["nlu"], inserted=st["inserted"], removed=st["removed"], restarts=st["restarts"],
+                result=st["message"], end=end.tolist(), tension=float(peer.tensions(t1, y, n_act)[-1]),
+                time_cap=max_seconds, peer="numpy DeployingBead (events + restarts)",
+                jacobian="sparsity pattern, finite differences" if method in ("Radau", "BDF") else
+                ("LSODA's own dense finite differences" if method == "LSODA" else "none (explicit)"))
+
+
 # ------------------------------------------------------------------------------------------------ MoorDyn
 def moordyn_runs(scene, n, t1, dts, schemes, repeats):
     from experiments.peers.moordyn_line import MoorDynLine
@@ -286,7 +332,8 @@ def configs(quick):
     if quick:
         return {
             "s1_stiff": dict(models=["bead:4"], solvers=["tsit5", "kvaerno5"], tols=[1e-5, 1e-7],
-                             finest="bead:4", scipy=["Radau"], scipy_tols=[1e-5], rk4_ref=2, peer_n=4),
+                             finest="bead:4", scipy=["Radau"], scipy_tols=[1e-5], rk4_ref=2, peer_n=4,
+                             numpy_rk4_ref=1),
             "s4a_swing": dict(models=["bead:20"], solvers=["tsit5", "kvaerno5"], tols=[1e-5, 1e-7],
                               finest="bead:20", scipy=["Radau"], scipy_tols=[1e-6], rk4_ref=1, peer_n=20,
                               moordyn=dict(schemes=["rk4", "rk2"], dts=[1e-3, 5e-4])),
@@ -301,7 +348,8 @@ def configs(quick):
               tols=[1e-4, 1e-6, 1e-8, 1e-10], finest="bead:20", scipy=["Radau", "BDF", "LSODA", "DOP853"],
               scipy_tols=[1e-4, 1e-6, 1e-8], rk4_ref=5, peer_n=20,
               moordyn=dict(schemes=["euler", "heun", "rk2", "rk4"], dts=[5e-3, 2.5e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4]))
-    dep = dict(models=["bead:4", "dumbbell"], solvers=["tsit5", "kvaerno5"], tols=[1e-5, 1e-7], finest="bead:4")
+    dep = dict(models=["bead:4", "dumbbell"], solvers=["tsit5", "kvaerno5"], tols=[1e-5, 1e-7], finest="bead:4",
+               scipy=["Radau", "BDF", "LSODA", "DOP853"], scipy_tols=[1e-5, 1e-7], peer_n=4, scipy_cap=40)
     return {"s4a_swing": s4, "s4b_hang": s4, "s1_stiff": s1, "s1_soft": s1, "s2_deploy": dep, "s3_retrieve": dep}
 
 
@@ -339,7 +387,8 @@ def bench_scene(name, cfg, repeats):
     sf = jt.load_scene(SCENES / f"{name}.toml")
     scene, t1 = sf.scene, float(sf.run.t1)
     fixed = not scene.variable_length
-    out = dict(scene=name, title=sf.name, t1=t1, runs=[], references={})
+    out = dict(scene=name, title=sf.name, t1=t1, runs=[], references={},
+               started=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))
     log(name, "references")
     for model in cfg["models"]:
         ref = reference(scene, model, t1, fixed)
@@ -370,6 +419,22 @@ def bench_scene(name, cfg, repeats):
                 log(f"  {model:18s} {solver:9s} {tol:.0e}: run {row['run_seconds']:.3g} s, "
                     f"compile {row['compile_seconds'] or 0:.1f} s, steps {row['steps']} ({row['rejected']} rej), "
                     f"err {row.get('error', float('nan')):.2e}, {row['result']}")
+    if fixed:
+        for model in cfg["models"]:
+            for factor in cfg.get("rk4_factors", (1, 2, 4)):
+                row = score(run_jtether_rk4(scene, model, factor, t1, repeats))
+                out["runs"].append(row)
+                log(f"  {model:18s} rk4 ×{factor} ({row['substeps']} substeps, h={row['h']:.3g}): run "
+                    f"{row['run_seconds']:.3g} s, compile {row['compile_seconds'] or 0:.1f} s, "
+                    f"err {row.get('error', float('nan')):.2e}, {row['result']}")
+    if not fixed and "scipy" in cfg:
+        n = cfg["peer_n"]
+        for method in cfg["scipy"]:
+            for tol in cfg["scipy_tols"]:
+                row = score(run_scipy_deploying(scene, n, method, tol, t1, repeats, max_seconds=cfg["scipy_cap"]))
+                out["runs"].append(row)
+                log(f"  scipy {method:7s} {tol:.0e}: run {row['run_seconds']} s, err {row.get('error')}, "
+                    f"{row.get('inserted')} ins / {row.get('removed')} rem, {row.get('result')}")
     if fixed and "scipy" in cfg:
         n = cfg["peer_n"]
         for method in cfg["scipy"]:
@@ -381,10 +446,12 @@ def bench_scene(name, cfg, repeats):
         rows, info = rk4_runs(scene, f"bead:{n}", t1, cfg["rk4_ref"], repeats)
         out["rk4"] = info
         peer = NumpyBead(scene, n)
-        y, seconds, st = peer.rk4(t1, info["h_stable"])
-        rows.append(dict(kind="rk4", model=f"bead:{n}", solver="rk4-fixed (numpy)", h=st["h"], steps=st["n_steps"],
-                         h_over_h_stable=1.0, run_seconds=seconds, run_seconds_all=[seconds], repeats=1,
-                         end=peer.split(y)[0][0].tolist(), tension=float(peer.tensions(y)[-1])))
+        for k in range(cfg.get("numpy_rk4_ref", 2)):  # at the largest stable step and half of it (one run each)
+            y, seconds, st = peer.rk4(t1, info["h_stable"] / 2**k)
+            rows.append(dict(kind="rk4", model=f"bead:{n}", solver="rk4-fixed (numpy)", h=st["h"],
+                             steps=st["n_steps"], h_over_h_stable=1 / 2**k, run_seconds=seconds,
+                             run_seconds_all=[seconds], repeats=1, end=peer.split(y)[0][0].tolist(),
+                             tension=float(peer.tensions(y)[-1])))
         for row in rows:
             out["runs"].append(score(row))
             log(f"  rk4 h={row['h']:.3g}: run {row['run_seconds']:.3g} s, err {row['error']:.2e}")
@@ -434,14 +501,18 @@ def plot(scene_out, path):
             continue
         key = f"{r['kind']}: {r['model']} {r['solver']}" if r["kind"] == "jtether" else f"{r['solver']} ({r['model']})"
         methods.setdefault(key, []).append(r)
+    colours = plt.get_cmap("tab20").colors
     for ax, err_key, title in ((axes[0], "error", "solver error (vs same model converged)"),
                                (axes[1], "error_total", "total error (vs finest model)")):
-        for key, rows in sorted(methods.items()):
+        for i, (key, rows) in enumerate(sorted(methods.items())):
             rows = sorted(rows, key=lambda r: r["run_seconds"])
             x = [r["run_seconds"] for r in rows]
             y = [max(r[err_key], 1e-16) for r in rows]
-            style = "-o" if key.startswith("jtether") else ("--s" if "scipy" in rows[0]["kind"] else ":^")
-            ax.loglog(x, y, style, ms=4, lw=1, label=key)
+            if key.startswith("jtether"):  # jtether's fixed-step rk4: diamonds, thicker
+                style, lw = ("-D", 2.0) if rows[0]["solver"] == "rk4" else ("-o", 1.0)
+            else:
+                style, lw = ("--s" if "scipy" in rows[0]["kind"] else ":^"), 1.0
+            ax.loglog(x, y, style, ms=4, lw=lw, color=colours[i % len(colours)], label=key)
         ax.set_xlabel("run time [s] (median, excluding compile)")
         ax.set_ylabel("|r_end − r_ref| / L at t1")
         ax.set_title(title, fontsize=9)
@@ -458,7 +529,14 @@ def main():
     parser.add_argument("--quick", action="store_true", help="a small version (two scenes, few settings)")
     parser.add_argument("--scenes", default=None, help="comma-separated scene names (default: all of the mode)")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--replot", action="store_true", help="only redraw the figures from the JSON")
     args = parser.parse_args()
+    if args.replot:
+        suffix = "_quick" if args.quick else ""
+        data = json.loads((RESULTS / f"work_precision{suffix}.json").read_text())
+        for name, scene_out in data["scenes"].items():
+            plot(scene_out, RESULTS / f"work_precision_{name}{suffix}.png")
+        return
     cfgs = configs(args.quick)
     names = args.scenes.split(",") if args.scenes else list(cfgs)
     suffix = "_quick" if args.quick else ""
@@ -469,6 +547,10 @@ def main():
         try:
             previous = json.loads(out_path.read_text())
             results["scenes"] = previous.get("scenes", {})
+            # the invocations that measured the scenes kept here (each scene also records its own start)
+            results["previous_invocations"] = previous.get("previous_invocations", []) + [dict(
+                started=previous.get("started"), wall_seconds=previous.get("wall_seconds"),
+                mode=previous.get("mode"), scenes=sorted(previous.get("scenes", {})))]
         except Exception:
             pass
     start = time.time()
