@@ -114,7 +114,7 @@ def test_bead_merge_reproduces_a_straight_line_exactly():
 
 @pytest.mark.slow
 def test_deployment_agrees_with_ritz_and_holds_the_steady_angle():
-    # 500 m → 2 km with hybrid:3,8 (ℓ = 250 m, five cuts) against ritz:3 on the same scene. Both represent the
+    # 500 m → 2 km with hybrid:3,8 (ℓ = 250 m, six cuts) against ritz:3 on the same scene. Both represent the
     # tether-mass effect (relative size ρL/M ≤ 2e-3) with small discretisation errors, so they agree far better
     # than with the dumbbell: measured 2.3e-6 rad, 2.1 mm end body, 2.6e-5 platform tension (read at different
     # points: the tension varies by < 2e-3 along the line, the tolerance is 1e-3). |θ − θ*| as for the Ritz model.
@@ -124,7 +124,7 @@ def test_deployment_agrees_with_ritz_and_holds_the_steady_angle():
     model = jt.Hybrid.for_scene(scene, 3, 8)
     hybrid = jt.simulate(scene, model, t1=DEPLOY_T1, n_saves=101, **DEPLOY_TOL)
     ritz = jt.simulate(scene, RITZ, t1=DEPLOY_T1, n_saves=101, **DEPLOY_TOL)
-    assert hybrid.stats["inserted"] == 5
+    assert hybrid.stats["inserted"] == 6
     assert np.max(np.abs(np.asarray(hybrid.theta) - THETA_STAR)) < 2e-3 * THETA_STAR
     assert np.max(np.abs(np.asarray(hybrid.theta - ritz.theta))) < 2e-5
     assert np.max(np.linalg.norm(np.asarray(hybrid.end_position - ritz.end_position), axis=-1)) < 0.04
@@ -194,7 +194,7 @@ def test_shortest_length_is_refused_before_compiling():
 
 @pytest.mark.slow
 def test_gradient_through_bead_cuts():
-    # d(final θ)/d(profile coefficients) through a deployment 300 m → 850 m with hybrid:2,6 (ℓ = 150 m, three cuts),
+    # d(final θ)/d(profile coefficients) through a deployment 300 m → 850 m with hybrid:2,6 (ℓ = 142 m, four cuts),
     # against central differences to 1e-4 (the tolerance argument of tests/test_gradients.py, at rtol 1e-9).
     def scene_of(c):
         return jt.Scene(jt.HillFrame(OMEGA), jt.Tether(300.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(100.0),
@@ -203,5 +203,5 @@ def test_gradient_through_bead_cuts():
     c0 = np.asarray(jt.SmoothProfile.linear_like(5000.0, 850.0, 2).coefficients)
     model = jt.Hybrid.for_scene(scene_of(jnp.asarray(c0)), 2, 6)
     kw = dict(solver="kvaerno5", t1=5500.0, n_saves=3, rtol=1e-9, atol=1e-9, max_steps=8192)
-    assert jt.simulate(scene_of(c0), model, **kw).stats["inserted"] == 3
+    assert jt.simulate(scene_of(c0), model, **kw).stats["inserted"] == 4
     assert_gradient_matches(lambda c: jt.simulate(scene_of(c), model, **kw).theta[-1], c0)

@@ -73,7 +73,9 @@ class Hybrid(AbstractTetherModel):
     initial_active: int = eqx.field(static=True)
     max_length: float = eqx.field(static=True)
     n_samples: int = eqx.field(static=True, default=8)
-    insert_above: float = eqx.field(static=True, default=2.0)
+    # Not an integer: a profile that ends at L_max = n_segments·ℓ leaves η on a multiple of ℓ, and a threshold
+    # there would make the event condition touch zero with L̇ = 0, where the event's Newton root find divides by 0.
+    insert_above: float = eqx.field(static=True, default=1.75)
     remove_below: float = eqx.field(static=True, default=0.5)
 
     def __check_init__(self):
@@ -96,7 +98,7 @@ class Hybrid(AbstractTetherModel):
         if scene.variable_length:
             shortest, longest = scene.deployer.length_range(initial)
         ell = longest / n_segments
-        insert_above = kwargs.get("insert_above", 2.0)
+        insert_above = kwargs.get("insert_above", 1.75)
         remove_below = kwargs.get("remove_below", 0.5)
         if isinstance(scene.deployer, AbstractProfile) and shortest < (1.0 + remove_below) * ell:
             raise ValueError(
