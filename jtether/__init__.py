@@ -72,6 +72,7 @@ from ._scene_file import (  # noqa: E402
 from ._simulate import (  # noqa: E402
     SimulationError as SimulationError,
     default_solver as default_solver,
+    max_rate as max_rate,
     model_from_spec as model_from_spec,
     simulate as simulate,
     stiffness_ratio as stiffness_ratio,

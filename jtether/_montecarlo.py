@@ -230,7 +230,8 @@ def _plan(scene, model, *, t1, t0, n_saves, solver, rtol, atol, dt0, max_steps, 
         raise ValueError("solver='rk4' sizes its fixed step from one scene; a sweep needs a step stable for its "
                          "stiffest sample: pass jt.SubsteppedRK4(substeps) sized for it (substeps ≥ save interval / "
                          "jt.stable_substep(max frequency of the stiffest sample)), or an adaptive solver")
-    solver_name, solver = _resolve_solver(solver, scene, model, ts)
+    # sweep=True: 'auto' never picks rk4 here (its step would be sized for the nominal scene only).
+    solver_name, solver = _resolve_solver(solver, scene, model, ts, rtol, sweep=True, t0=t0_, t1=t1_)
     remeshing = isinstance(model, DeployingBead) or (isinstance(model, Hybrid) and scene.variable_length)
     if isinstance(solver, SubsteppedRK4) and (remeshing or scene.variable_length):
         raise ValueError("the fixed-step 'rk4' solver is for fixed-length and dumbbell runs without bead "
