@@ -1,15 +1,22 @@
 """The fixed-step `SubsteppedRK4` solver (jtether/_solvers.py): fourth-order convergence, the stability-limit step
-that `solver="rk4"` picks, and its refusals.
+that `solver="rk4"` picks, and its refusals; and the automatic choice `default_solver` (which solver `"auto"` picks
+for the benchmark's scene classes, docs/benchmark.md "The automatic choice"), checked without running a solve.
 
 Physics/maths checked: halving the RK4 substep divides the global error by 2⁴ = 16 (up to the O(h⁵) terms: the
 ratio must lie in [12, 20]); at the default step (0.9 × 2√2/ω_max) the run is stable and accurate to the solver
 error the work-precision benchmark measured (1.7e-8 of L on S4a), here bounded by 1e-6 of L.
 """
 
+import math
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import jtether as jt
+from conftest import OMEGA, libration_scene
+
+SCENES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
 
 LINE = jt.Scene(field=jt.UniformGravity(9.81), tether=jt.Tether(100.0, 0.1, 1e5, jt.Dashpot(1e-3)),
                 end_body=jt.EndBody(10.0), initial=jt.StraightLine(direction=(1.0, 0.0, 0.0)))
@@ -57,3 +64,105 @@ def test_monte_carlo_refuses_a_step_sized_for_the_nominal_scene():
     uncertainty = jt.Uncertainty({"tether.EA": jt.Uniform(5e4, 2e5)})
     with pytest.raises(ValueError, match="stiffest sample"):
         jt.monte_carlo(LINE, "bead:4", uncertainty, 4, jax.random.PRNGKey(0), t1=T1, solver="rk4")
+
+
+# ---------------------------------------------------------------------------------------------- the automatic choice
+def auto(scene, model, t1, n_saves=101, rtol=1e-8, **kw):
+    if isinstance(model, str):
+        model = jt.model_from_spec(model, scene)
+    if scene.variable_length and isinstance(model, jt.Bead):
+        model = jt.DeployingBead.for_scene(scene, model.n_segments)
+    return jt.default_solver(scene, model, np.linspace(0.0, t1, n_saves), rtol, **kw)
+
+
+def benchmark_scene(name):
+    sf = jt.load_scene(SCENES / f"{name}.toml")
+    return sf.scene, sf.run.t1
+
+
+@pytest.mark.parametrize("name, model", [("s4a_swing", "bead:20"), ("s4b_hang", "bead:20"), ("s1_stiff", "bead:10"),
+                                         ("s1_soft", "bead:10")])
+def test_auto_picks_rk4_for_stability_bound_fixed_length(name, model):
+    # Lightly damped (αΩ_max ≤ 0.7) and stiff (ratio 1.3e3–5.6e4): rk4 at the stability step, as measured cheapest
+    # (fixed_step.json), with one diffrax step per save interval and the step of `stable_substep(max_rate)`.
+    scene, t1 = benchmark_scene(name)
+    m = jt.model_from_spec(model, scene)
+    name_, solver = auto(scene, m, t1, rtol=1e-8)
+    assert name_ == "rk4" and isinstance(solver, jt.SubsteppedRK4)
+    assert jt.max_rate(scene, m) == m.max_frequency(scene)
+    assert solver.substeps == math.ceil((t1 / 100) / jt.stable_substep(m.max_frequency(scene)))
+
+
+@pytest.mark.parametrize("name", ["s2_deploy", "s3_retrieve"])
+def test_auto_picks_tsit5_for_variable_length(name):
+    scene, t1 = benchmark_scene(name)
+    for model in ("bead:4", "bead:10", "dumbbell"):
+        for rtol in (1e-5, 1e-9):
+            assert auto(scene, model, t1, rtol=rtol)[0] == "tsit5", (model, rtol)
+
+
+def test_auto_picks_kvaerno5_for_heavy_damping():
+    # α = 4 s on light beads (bead:5: Ω_max = 100 rad/s, αΩ = 400): the damping rate αΩ² = 4e4 s⁻¹ sets any
+    # explicit step. Fixed length and a deployment alike go implicit.
+    scene = libration_scene(theta_deg=1.0)
+    rate = jt.max_rate(scene, jt.Bead(5))
+    omega = jt.Bead(5).max_frequency(scene)
+    assert math.isclose(rate, 4.0 * omega**2, rel_tol=1e-4)
+    assert auto(scene, "bead:5", 6000.0)[0] == "kvaerno5"
+    deploying = jt.Scene(scene.field, scene.tether, scene.end_body, deployer=jt.UniformRate(0.5, 1500.0))
+    assert auto(deploying, "bead:5", 1000.0)[0] == "kvaerno5"
+    # Light damping on the same stiff line: rk4 at fixed length, Tsit5 for the deployment.
+    light = jt.Scene(scene.field, jt.Tether(1000.0, 1e-4, 1e4, jt.KelvinVoigt(1e-3)), scene.end_body,
+                     initial=scene.initial)
+    assert jt.max_rate(light, jt.Bead(5)) == jt.Bead(5).max_frequency(light)
+    assert auto(light, "bead:5", 6000.0)[0] == "rk4"
+    light_deploying = jt.Scene(light.field, light.tether, light.end_body, deployer=jt.UniformRate(0.5, 1500.0))
+    assert auto(light_deploying, "bead:5", 1000.0)[0] == "tsit5"
+
+
+def test_rk4_step_is_damping_aware():
+    # Past critical damping of the top mode the fast real root |s| ≈ αΩ² bounds RK4: 'rk4' takes that step.
+    from jtether._simulate import _resolve_solver
+
+    scene, model = libration_scene(theta_deg=1.0), jt.Bead(5)
+    _, solver = _resolve_solver("rk4", scene, model, np.linspace(0.0, 1.0, 2))
+    assert solver.substeps == math.ceil(1.0 / jt.stable_substep(jt.max_rate(scene, model)))
+    assert solver.substeps > 300 * math.ceil(1.0 / jt.stable_substep(model.max_frequency(scene)))
+
+
+def test_auto_when_the_stability_step_is_not_small_against_the_slow_motion():
+    # The elastic dumbbell on S1-soft: Ω = 0.4 rad/s, ratio 354. At rtol 1e-7 rk4's stability step (6.4 s) keeps
+    # the libration phase error below rtol over the orbit; at 1e-9 it does not (the accuracy step is 4.4 s), so
+    # the run is accuracy-bound and an error-controlled explicit solver is chosen.
+    scene, t1 = benchmark_scene("s1_soft")
+    assert auto(scene, "dumbbell:elastic", t1, rtol=1e-7)[0] == "rk4"
+    assert auto(scene, "dumbbell:elastic", t1, rtol=1e-9)[0] == "tsit5"
+    assert auto(scene, "dumbbell", t1)[0] == "tsit5"  # ratio 2: never stiff
+
+
+def test_auto_without_usable_save_times_or_in_a_sweep():
+    # No save times (or a sweep): rk4 is not available; S1-stiff (ratio 5.6e4 > 2e4) goes to Kvaerno5 at
+    # rtol ≥ 1e-7, to Dopri8 at ≤ 1e-9; S4 (ratio 1.3e3) to Tsit5.
+    scene, t1 = benchmark_scene("s1_stiff")
+    model = jt.Bead(10)
+    assert jt.default_solver(scene, model, None, 1e-7)[0] == "kvaerno5"
+    assert jt.default_solver(scene, model, None, 1e-9)[0] == "dopri8"
+    assert auto(scene, model, t1, rtol=1e-7, sweep=True)[0] == "kvaerno5"
+    s4, t1_s4 = benchmark_scene("s4a_swing")
+    assert auto(s4, "bead:20", t1_s4, sweep=True)[0] == "tsit5"
+    # Save times that do not start at t0: simulate's 'auto' does not pick rk4 (which steps from save to save).
+    from jtether._simulate import _resolve_solver
+
+    assert _resolve_solver("auto", LINE, jt.Bead(4), np.linspace(0.0, T1, 11), 1e-6, t0=0.0, t1=T1)[0] == "rk4"
+    assert _resolve_solver("auto", LINE, jt.Bead(4), np.array([0.5, T1]), 1e-6, t0=0.0, t1=T1)[0] == "tsit5"
+
+
+def test_auto_in_monte_carlo_never_picks_rk4():
+    # The sweep's 'auto' is decided on the nominal scene with sweep=True (checked before anything compiles).
+    from jtether._montecarlo import _plan
+
+    for name, expected in (("s1_stiff", "kvaerno5"), ("s4a_swing", "tsit5")):
+        scene, t1 = benchmark_scene(name)
+        *_, settings = _plan(scene, "bead:10", t1=t1, t0=0.0, n_saves=101, solver="auto", rtol=1e-7, atol=1e-7,
+                             dt0=None, max_steps=1000, capacity=None, max_remesh=None)
+        assert settings["solver"] == expected, (name, settings["solver"])
