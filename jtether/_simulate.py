@@ -546,6 +546,8 @@ def simulate(
     nodes = out["nodes"]
     if remeshing:
         settings.update(capacity=model.capacity, max_remesh=max_remesh)
+    if isinstance(solver, SubsteppedRK4):
+        settings.update(substeps=solver.substeps)
     platform = jnp.take_along_axis(nodes.tensions, (jnp.sum(nodes.active, -1) - 2)[:, None], axis=1)[:, 0]
     return Trajectory(
         t=out["t"], positions=nodes.positions, velocities=nodes.velocities, active=nodes.active,
