@@ -17,6 +17,14 @@ def _scene(path) -> SceneFile:
     return load_scene(path)
 
 
+def _solver_note(requested, settings) -> str:
+    """' (auto)' when the rule chose the solver, and rk4's substeps a save interval."""
+    notes = ["auto"] if requested in (None, "auto") else []
+    if "substeps" in settings:
+        notes.append(f"{settings['substeps']} RK4 substeps a save interval")
+    return f" ({'; '.join(notes)})" if notes else ""
+
+
 def _run(args) -> int:
     scene_file = _scene(args.scene)
     run = scene_file.run
@@ -44,7 +52,8 @@ def _run(args) -> int:
     budget = (budget_series[-1] - budget_series[0]) / max(abs(energy[0]), 1e-300)
     lines = [
         f"scene     {scene_file.name or args.scene}",
-        f"model     {s['model']}, solver {s['solver']}, rtol {s['rtol']:g}, atol {s['atol']:g}",
+        f"model     {s['model']}, solver {s['solver']}{_solver_note(args.solver or run.solver, s)}, rtol {s['rtol']:g}, "
+        f"atol {s['atol']:g}",
         f"steps     {st['num_steps']} ({st['num_accepted_steps']} accepted, {st['num_rejected_steps']} rejected)",
         f"time      run {st['run_seconds']:.3f} s, compile {st['compile_seconds']:.2f} s, simulated {s['t1']:.6g} s",
         f"libration final θ = {np.degrees(float(traj.theta[-1])):+.4f} deg, φ = {np.degrees(float(traj.phi[-1])):+.4f}"
@@ -114,7 +123,8 @@ def main(argv=None) -> int:
     run.add_argument("-o", "--output", default="run.npz", help="result file (.npz), default run.npz")
     run.add_argument("--plot", default="run.png", help="figure (.png), default run.png; '' for none")
     run.add_argument("--model", help="'bead:N', 'ritz:m', 'hybrid:m,N', 'dumbbell' or 'dumbbell:elastic' (overrides run.model)")
-    run.add_argument("--solver", help="'auto', 'rk4' (fixed step at the stability limit), 'tsit5', 'dopri5', 'dopri8', "
+    run.add_argument("--solver", help="'auto' (rk4, Tsit5 or Kvaerno5 from the scene: docs/benchmark.md, 'The "
+                     "automatic choice'), 'rk4' (fixed step at the stability limit), 'tsit5', 'dopri5', 'dopri8', "
                      "'kvaerno3', 'kvaerno5'")
     run.add_argument("--rtol", type=float)
     run.add_argument("--atol", type=float)
