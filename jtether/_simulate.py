@@ -444,8 +444,10 @@ def simulate(
     - `scene`: a `Scene` (or a parsed `SceneFile`).
     - `model`: a model instance or spec ('bead:N', 'ritz:m', 'hybrid:m,N', 'dumbbell', 'dumbbell:elastic').
     - `t1`, `t0`: end and start times [s]; `ts`: save times (default `n_saves` equally spaced).
-    - `solver`: a diffrax solver, a name ('tsit5', 'dopri5', 'dopri8', 'kvaerno3', 'kvaerno5') or None/'auto' for
-      the scene's default (`default_solver`).
+    - `solver`: a diffrax solver, a name ('rk4', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3', 'kvaerno5') or
+      None/'auto' for the automatic choice (`default_solver`: rk4, Tsit5, Dopri8 or Kvaerno5 from the scene, the
+      save times and rtol). 'rk4' takes a fixed step: the stability limit of `max_rate`, or shorter where its
+      phase error on the slow motion would exceed rtol.
     - `rtol`, `atol`: tolerances of the PID step-size controller, applied to the scaled state (positions in tether
       lengths, velocities in tether lengths per slow time unit).
     - `dt0`: first step (None: diffrax's automatic choice; (t1 − t0)·1e-4 for variable length); `max_steps`: step
