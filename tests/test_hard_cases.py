@@ -26,24 +26,34 @@ def assert_finite(traj):
 # ---------------------------------------------------------------------------------------------- stiff, light
 def test_stiff_light_tether_completes_or_stops_clearly():
     # EA 1e7 N on 1e-3 kg/m, 10 m segments (bead:10 on 100 m), 10 kg end mass in orbit at 400 km, 10° off the
-    # vertical: highest frequency 2√(EA/(ℓ·ρℓ)) = 2e4 rad/s, a stiffness ratio ≈ 1.8e7 against the orbit.
-    # The static strain is only ~4e-10 (tension 3ω²LM ≈ 4 mN): the strain is a difference of numbers ~1 that
-    # agree to 9–10 digits, the case where round-off swamps the error estimate (DESIGN.md). Measured: Kvaerno5
-    # at rtol 1e-6 rejects more steps than it accepts and does not reach 60 s in 5 000 steps. The requirement
-    # is then a clear stop: a SimulationError that names the step cap, no NaN returned as a result.
+    # vertical: highest frequency 2√(EA/(ℓ·ρℓ)) = 2e4 rad/s, a stiffness ratio ≈ 1.8e7 against the orbit, and
+    # α = 1e-4 s damps that mode exactly critically (αΩ = 2), so the automatic rule picks rk4 at its stability
+    # step (1.3e-4 s: 7 857 substeps a save interval).
     scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(100.0, 1e-3, 1e7, jt.KelvinVoigt(1e-4)), jt.EndBody(10.0),
                      initial=jt.Equilibrium(math.radians(10.0)))
     model = jt.Bead(10)
     assert jt.stiffness_ratio(scene, model) > 1e7
-    try:
-        traj = jt.simulate(scene, model, t1=60.0, n_saves=61, solver="kvaerno5", rtol=1e-6, atol=1e-6,
-                           max_steps=1500)
-    except jt.SimulationError as e:
-        assert "maximum number of solver steps" in str(e) and "kvaerno5" in str(e), str(e)
-        return
+    traj = jt.simulate(scene, model, t1=20.0, n_saves=21, rtol=1e-6, atol=1e-6)
+    assert traj.settings["solver"] == "rk4" and traj.stats["result"] == "successful"
     assert_finite(traj)
+    # Budget (Jacobi energy + dissipated) to 1e-10 of M(Lω)² (0.13 J). What could move it: round-off, ~1e-16 of
+    # the scale a substep over 1.6e5 substeps (random walk ~4e-14); RK4's error on the libration, (ω_s h)⁴ω_s t/120
+    # ~ 1e-30; and the axial modes' numerical damping at the stability step, which the budget does not see, bounded
+    # by all the energy they hold: the 10° start over-stretches the line by ~3 % of its static strain 4e-10,
+    # ½EA(Δε)²L ≈ 7e-14 J ≈ 6e-13 of the scale. Measured over 60 s: 1.1e-13 of the scale.
     scale = 10.0 * (100.0 * OMEGA) ** 2
-    assert budget_drift(traj) < 1e-4 * scale, (budget_drift(traj), scale)
+    assert budget_drift(traj) < 1e-10 * scale, (budget_drift(traj), scale)
+    # The libration moves on as it should: θ ≈ 10° cos(√3ωt), 0.008° below 10° at 20 s.
+    assert abs(np.degrees(float(traj.theta[-1])) - 10.0) < 0.1
+
+    # Kvaerno5 (Newton root finder) cannot run it: at rtol 1e-6 it rejects more steps than it accepts and reaches
+    # only ~0.02 s of 60 s in 1 500 steps (300 here, to keep the test short). The cause is the root finder's
+    # residual test, not the small strain: the same frequency with a 1000× larger strain fails the same way
+    # (docs/benchmark.md, hard cases). The requirement there is a clear stop: a SimulationError that names the
+    # step cap, no NaN returned as a result.
+    with pytest.raises(jt.SimulationError, match="maximum number of solver steps") as error:
+        jt.simulate(scene, model, t1=60.0, n_saves=61, solver="kvaerno5", rtol=1e-6, atol=1e-6, max_steps=300)
+    assert "kvaerno5" in str(error.value)
 
 
 # ---------------------------------------------------------------------------------------------- snap
