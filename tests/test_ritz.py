@@ -174,9 +174,11 @@ def test_small_amplitude_libration_frequencies(angle):
 def test_jacobi_energy_conserved_without_damping():
     # Fixed length: the material velocity lies in the test space, so the Galerkin equations conserve the discrete
     # Jacobi energy exactly; drift measures the integrator (rtol 1e-11). Kelvin–Voigt with α = 0 is Hooke while
-    # taut (and shares the compiled solve); the line stays taut.
+    # taut (and shares the compiled solve); the line stays taut. The solver is pinned: the test is about the
+    # Galerkin equations, and 'auto' would now pick rk4 (undamped, ratio 5.7e3), whose own compile of the Ritz
+    # field costs ~35 s here against ~1 s for this run sharing the Kvaerno5 executable of the damped test below.
     scene = libration_scene(theta_deg=5.0, EA=1e2, alpha=0.0)
-    traj = jt.simulate(scene, RITZ, t1=ORBIT, n_saves=N_SAVES, rtol=1e-11, atol=1e-11)
+    traj = jt.simulate(scene, RITZ, t1=ORBIT, n_saves=N_SAVES, solver="kvaerno5", rtol=1e-11, atol=1e-11)
     assert float(np.min(np.asarray(traj.tensions))) > 0.0
     energy = np.asarray(traj.energy)
     drift = np.max(np.abs(energy - energy[0])) / abs(energy[0])
