@@ -1,15 +1,19 @@
-"""The hybrid Ritz + bead model (seed §2.3): statics against REFERENCES §4, the exactness of a bead cut and of a bead
+"""The hybrid Ritz + bead model (seed §2.3): statics against REFERENCES §4, the libration frequencies √3ω and 2ω and the
+first axial frequency (REFERENCES §3, §5) from the Jacobian, the exactness of a bead cut and of a bead
 merge on a straight line, station keeping against ritz:3 and bead:20, the 'hybrid:m,N' spec, a deployment against
 the Ritz model and the dumbbell's steady angle, a retrieval through six merges against the Ritz model, and the
 gradient through bead cuts against finite differences. (Under a closed-loop reel: tests/test_controllers.py.)"""
 
 import equinox as eqx
+import jax
+import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 import jtether as jt
-from conftest import OMEGA
+from conftest import OMEGA, libration_scene
 from jtether._models._hybrid import basis_at
 from test_gradients import assert_gradient_matches
 from test_ritz import DEPLOY_T1, DEPLOY_TOL, RITZ, THETA_STAR, deployment_scene, exact_hooke
@@ -45,6 +49,48 @@ def test_static_end_height_converges_with_bead_spacing():
     # (the Ritz segment, 1–2ℓ long, takes a share of the line that changes with ℓ, so the order is not exactly 2).
     e8, e16 = static_end_error(8), static_end_error(16)
     assert e16 < 1e-4 and 1.5 < np.log2(e8 / e16) < 2.5, (e8, e16)
+
+
+def jacobian_eigenvalues(model, scene):
+    """Eigenvalues of the Jacobian of the model's own vector field at its equilibrium (the linearised motion)."""
+    @eqx.filter_jit
+    def jacobian(sc):
+        flat, unravel = jax.flatten_util.ravel_pytree(model.initial_state(sc))
+        return jax.jacfwd(lambda f: jax.flatten_util.ravel_pytree(model.vector_field(0.0, unravel(f), sc))[0])(flat)
+
+    return np.linalg.eigvals(np.asarray(jacobian(scene)))
+
+
+def test_small_amplitude_libration_frequencies():
+    # The two slowest oscillations of the linearised hybrid at the vertical equilibrium (light tether, ρL/M = 1e-3,
+    # libration_scene): out of plane 2ω holds for any mass distribution along a straight line (exact: measured
+    # 1e-12); in plane √3ω shifts with the tether's mass and stretch (measured −2.6e-5 for hybrid:3,4, the same
+    # for 3,8; the 1e-3 of the foundation tests would not bite, so the bound is 1e-4). Nothing grows (Re λ ≤ 0).
+    eig = jacobian_eigenvalues(jt.Hybrid.for_scene(libration_scene(), 3, 4), libration_scene())
+    slow = np.sort(eig.imag[eig.imag > 1e-12]) / OMEGA
+    assert abs(slow[0] / np.sqrt(3) - 1) < 1e-4 and abs(slow[1] / 2 - 1) < 1e-9, slow[:2]
+    assert slow[2] > 50  # the rest are axial and transverse string modes, far above
+    assert np.max(eig.real) < 1e-9
+
+
+def axial_error(n_segments):
+    """Relative error of the first axial frequency of a heavy line (ρL/M = 1) hanging in uniform gravity against
+    REFERENCES §5, β₁ tan β₁ = ρL/M."""
+    L, M, EA = 100.0, 10.0, 1e5
+    scene = jt.Scene(jt.UniformGravity(), jt.Tether(L, M / L, EA, jt.KelvinVoigt(0.0)), jt.EndBody(M))
+    eig = jacobian_eigenvalues(jt.Hybrid.for_scene(scene, 3, n_segments), scene)
+    beta_1 = brentq(lambda b: b * np.tan(b) - 1.0, 1e-6, np.pi / 2 - 1e-9)
+    exact = beta_1 * np.sqrt(EA / (M / L)) / L
+    omega = eig.imag[eig.imag > 0]
+    return omega[np.argmin(np.abs(omega - exact))] / exact - 1
+
+
+def test_first_axial_frequency_converges_with_bead_spacing():
+    # The beads lump mass, so the frequency falls below the exact one with an error second order in ℓ (as the bead
+    # model's, tests/test_static.py), the spectral Ritz segment adding nothing visible. Measured: −6.8e-4 at
+    # ℓ = L/8, −1.9e-4 at L/16 (order 1.85; the Ritz segment's share of the line changes with ℓ, as in the statics).
+    e8, e16 = axial_error(8), axial_error(16)
+    assert -5e-4 < e16 < 0 and e8 < e16 and 1.5 < np.log2(e8 / e16) < 2.5, (e8, e16)
 
 
 def test_bead_cut_carries_the_curve_over_exactly():
