@@ -16,6 +16,25 @@ import scipy.sparse as sp
 import jtether as jt
 
 
+
+def law_and_field(scene):
+    """(law name, α [s], field name, ω [rad/s], g [m/s²]) of a jtether scene, for the numpy peers; ω and g are 0
+    where the field has none. Raises for laws the peers do not implement."""
+    law, field = scene.tether.law, scene.field
+    if isinstance(law, jt.Hooke):
+        name, alpha = "hooke", 0.0
+    elif isinstance(law, jt.KelvinVoigt):
+        name, alpha = "kelvin_voigt", float(law.alpha)
+    elif isinstance(law, jt.Dashpot):
+        name, alpha = "dashpot", float(law.alpha)
+    else:
+        raise ValueError(f"law {type(law).__name__} not in the numpy peer")
+    if isinstance(field, jt.HillFrame):
+        return name, alpha, "hill", float(field.mean_motion), 0.0
+    if isinstance(field, jt.UniformGravity):
+        return name, alpha, "gravity", 0.0, float(field.g)
+    return name, alpha, "free", 0.0, 0.0
+
 class NumpyBead:
     """The bead:N equations of a fixed-length `scene` with a fixed platform, in numpy."""
 
@@ -30,24 +49,12 @@ class NumpyBead:
         self.ell0 = self.length / n_segments
         self.EA = float(tether.EA)
         self.masses = np.asarray(self.model.node_masses(scene))[: self.n].astype(float)
-        law = tether.law
-        if isinstance(law, jt.Hooke):
-            self.law, self.alpha = "hooke", 0.0
-        elif isinstance(law, jt.KelvinVoigt):
-            self.law, self.alpha = "kelvin_voigt", float(law.alpha)
-        elif isinstance(law, jt.Dashpot):
-            self.law, self.alpha = "dashpot", float(law.alpha)
-        else:
-            raise ValueError(f"law {type(law).__name__} not in the numpy peer")
-        field = scene.field
-        if isinstance(field, jt.HillFrame):
-            self.field, self.w = "hill", float(field.mean_motion)
+        self.law, self.alpha, self.field, self.w, self.g = law_and_field(scene)
+        if self.field == "hill":
             self.time_scale = 1.0 / self.w
-        elif isinstance(field, jt.UniformGravity):
-            self.field, self.g = "gravity", float(field.g)
+        elif self.field == "gravity":
             self.time_scale = float(np.sqrt(self.length / self.g))
         else:
-            self.field = "free"
             self.time_scale = float(np.sqrt((float(scene.end_body.mass) + float(tether.density) * self.length)
                                             * self.length / self.EA))
         self.nfev = 0

@@ -26,6 +26,7 @@ import scipy.integrate
 import scipy.sparse as sp
 
 import jtether as jt
+from experiments.peers.numpy_bead import law_and_field
 
 
 class NumpyProfile:
@@ -93,22 +94,7 @@ class NumpyDeployingBead:
         self.capacity = int(self.model.capacity)
         tether = scene.tether
         self.rho, self.EA, self.M = float(tether.density), float(tether.EA), float(scene.end_body.mass)
-        law = tether.law
-        if isinstance(law, jt.Hooke):
-            self.law, self.alpha = "hooke", 0.0
-        elif isinstance(law, jt.KelvinVoigt):
-            self.law, self.alpha = "kelvin_voigt", float(law.alpha)
-        elif isinstance(law, jt.Dashpot):
-            self.law, self.alpha = "dashpot", float(law.alpha)
-        else:
-            raise ValueError(f"law {type(law).__name__} not in the numpy peer")
-        field = scene.field
-        if isinstance(field, jt.HillFrame):
-            self.field, self.w = "hill", float(field.mean_motion)
-        elif isinstance(field, jt.UniformGravity):
-            self.field, self.g = "gravity", float(field.g)
-        else:
-            self.field = "free"
+        self.law, self.alpha, self.field, self.w, self.g = law_and_field(scene)
         self.profile = NumpyProfile(scene.deployer, float(tether.length))
         length, time_ = self.model.scales(scene)
         self.length_scale, self.time_scale = float(length), float(time_)
