@@ -35,6 +35,18 @@ def law_and_field(scene):
         return name, alpha, "gravity", 0.0, float(field.g)
     return name, alpha, "free", 0.0, 0.0
 
+
+def add_field_acceleration(a, field, w, g, r, v):
+    """Add to `a` (in place, as the peers did inline) the field's acceleration of free points at r with velocities
+    v: the Hill/CW terms, or gravity along +z. Returns `a`."""
+    if field == "hill":
+        a[:, 0] += 2 * w * v[:, 2]
+        a[:, 1] -= w * w * r[:, 1]
+        a[:, 2] += -2 * w * v[:, 0] + 3 * w * w * r[:, 2]
+    elif field == "gravity":
+        a[:, 2] += g
+    return a
+
 class NumpyBead:
     """The bead:N equations of a fixed-length `scene` with a fixed platform, in numpy."""
 
@@ -101,14 +113,7 @@ class NumpyBead:
         force = f[: self.n].copy()
         force[1:] -= f[: self.n - 1]
         a = force / self.masses[:, None]
-        if self.field == "hill":
-            w = self.w
-            a[:, 0] += 2 * w * v[:, 2]
-            a[:, 1] -= w * w * r[:, 1]
-            a[:, 2] += -2 * w * v[:, 0] + 3 * w * w * r[:, 2]
-        elif self.field == "gravity":
-            a[:, 2] += self.g
-        return a
+        return add_field_acceleration(a, self.field, self.w, self.g, r, v)
 
     def rhs(self, t, y):
         self.nfev += 1

@@ -26,7 +26,7 @@ import scipy.integrate
 import scipy.sparse as sp
 
 import jtether as jt
-from experiments.peers.numpy_bead import law_and_field
+from experiments.peers.numpy_bead import add_field_acceleration, law_and_field
 
 
 class NumpyProfile:
@@ -158,14 +158,7 @@ class NumpyDeployingBead:
         force = f.copy()
         force[1:] -= f[:-1]
         a = force / self.masses(eta, n)[:, None]
-        if self.field == "hill":
-            w = self.w
-            a[:, 0] += 2 * w * v[:, 2]
-            a[:, 1] -= w * w * r[:, 1]
-            a[:, 2] += -2 * w * v[:, 0] + 3 * w * w * r[:, 2]
-        elif self.field == "gravity":
-            a[:, 2] += self.g
-        return a
+        return add_field_acceleration(a, self.field, self.w, self.g, r, v)
 
     def rhs(self, t, y, n):
         self.nfev += 1
