@@ -78,6 +78,8 @@ from ._simulate import (  # noqa: E402
     stiffness_ratio as stiffness_ratio,
 )
 from ._solvers import SubsteppedRK4 as SubsteppedRK4, stable_substep as stable_substep  # noqa: E402
+from ._solvers import (SubsteppedLeapfrog as SubsteppedLeapfrog, leapfrog_amplification as leapfrog_amplification,  # noqa: E402
+                       leapfrog_substep as leapfrog_substep)
 from ._trajectory import Trajectory as Trajectory  # noqa: E402
 from ._uncertainty import (  # noqa: E402
     AbstractDistribution as AbstractDistribution,

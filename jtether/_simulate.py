@@ -16,7 +16,7 @@ from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, 
 from ._models._base import scales
 from ._scene import Scene
 from ._scene_file import SceneFile, dump_scene
-from ._solvers import SubsteppedRK4, stable_substep
+from ._solvers import SubsteppedLeapfrog, SubsteppedRK4, leapfrog_substep, stable_substep
 from ._trajectory import Trajectory
 from ._validation import check_real, is_concrete
 
@@ -152,6 +152,35 @@ def _rk4_substeps(scene, model, ts, rtol):
     return h_stable, h_accurate
 
 
+def _leapfrog_substeps(scene, model, ts, rtol):
+    """(stability substep, accuracy substep) [s] of `SubsteppedLeapfrog` (λ = 1) for this scene over the span of
+    `ts`: the first keeps the top axial mode (s² + αΩ²s + Ω² = 0, Ω = `max_frequency`) stable with the 0.9 margin
+    of `leapfrog_substep` (with stiffness-proportional damping c/Ω = αΩ grows with Ω, so the top mode binds); the
+    second bounds velocity Verlet's phase error on the slow mode, (hω_s)²/24 per radian, to rtol over the span
+    (the second-order analogue of `_rk4_substeps`'s (hω_s)⁴/120)."""
+    omega = float(model.max_frequency(scene))
+    alpha = float(getattr(scene.tether.law, "alpha", 0.0))
+    h_stable = leapfrog_substep(omega, alpha * omega)
+    _, slow = scales(scene)
+    omega_slow = SLOW_FREQUENCY_FACTOR / float(slow)
+    span = float(ts[-1] - ts[0]) if ts is not None and len(ts) > 1 else 0.0
+    if span <= 0.0:
+        return h_stable, math.inf
+    h_accurate = math.sqrt(24.0 * float(rtol) / (omega_slow * span)) / omega_slow
+    return h_stable, h_accurate
+
+
+def _leapfrog_refusal(scene, model):
+    """Why `SubsteppedLeapfrog` cannot run this model on this scene, or None."""
+    if scene.variable_length or isinstance(model, (DeployingBead, Hybrid)):
+        return ("the fixed-step 'leapfrog' solver is for fixed-length runs without bead insertions; use an "
+                "adaptive solver for variable length")
+    if getattr(model, "drift", None) is None:
+        return (f"the 'leapfrog' solver needs a state (q, *rest) with dq/dt a function of the rest alone (the "
+                f"model's `drift` hook); model {model.spec} has none (its state is not positions and velocities)")
+    return None
+
+
 def _rk4_ts(ts, t0=None, t1=None):
     """The save times as a numpy array if rk4 can step on them (concrete, strictly increasing, from t0 to t1),
     else None."""
@@ -221,6 +250,18 @@ def _resolve_solver(solver, scene, model, ts=None, rtol=1e-8, sweep=False, t0=No
         spacing = float(np.max(np.diff(np.asarray(ts)))) if ts is not None and len(ts) > 1 else 0.0
         substeps = max(1, math.ceil(spacing / min(_rk4_substeps(scene, model, ts, rtol))))
         return "rk4", SubsteppedRK4(substeps)
+    if solver == "leapfrog":
+        # As 'rk4': one diffrax step per save interval, at the leapfrog's stability limit of the top mode (damping
+        # included) or shorter where the slow motion needs it for rtol (`_leapfrog_substeps`).
+        if not is_concrete((scene, ts, rtol)):
+            raise ValueError("solver='leapfrog' sizes its step from the scene's values, which are traced here: pass "
+                             "jt.SubsteppedLeapfrog(model.drift, substeps) built outside the transformation")
+        reason = _leapfrog_refusal(scene, model)
+        if reason:
+            raise ValueError(reason)
+        spacing = float(np.max(np.diff(np.asarray(ts)))) if ts is not None and len(ts) > 1 else 0.0
+        substeps = max(1, math.ceil(spacing / min(_leapfrog_substeps(scene, model, ts, rtol))))
+        return "leapfrog", SubsteppedLeapfrog(model.drift, substeps)
     if solver is None or solver == "auto":
         if not is_concrete((scene, rtol)):
             raise ValueError("solver='auto' reads the scene's values, which are traced here: under jax.grad/jit/vmap "
@@ -231,7 +272,7 @@ def _resolve_solver(solver, scene, model, ts=None, rtol=1e-8, sweep=False, t0=No
         return default_solver(scene, model, usable, float(rtol), sweep=sweep)
     if isinstance(solver, str):
         if solver not in SOLVERS:
-            raise ValueError(f"unknown solver {solver!r}; accepted: 'auto', 'rk4', {', '.join(map(repr, SOLVERS))}")
+            raise ValueError(f"unknown solver {solver!r}; accepted: 'auto', 'rk4', 'leapfrog', {', '.join(map(repr, SOLVERS))}")
         return solver, SOLVERS[solver]()
     if isinstance(solver, dfx.AbstractSolver):
         return type(solver).__name__, solver
@@ -241,7 +282,7 @@ def _resolve_solver(solver, scene, model, ts=None, rtol=1e-8, sweep=False, t0=No
 def _solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress_meter, adjoint, throw):
     y0 = model.initial_state(scene)
     kinks = scene.deployer.kink_times(scene.tether.length) if scene.variable_length else jnp.zeros(0)
-    if isinstance(solver, SubsteppedRK4):
+    if isinstance(solver, (SubsteppedRK4, SubsteppedLeapfrog)):
         # One diffrax step per save interval, so that saves fall on step boundaries (no interpolation).
         controller, dt0 = dfx.StepTo(ts), None
     elif kinks.shape[0]:
@@ -452,7 +493,9 @@ def simulate(
     - `solver`: a diffrax solver, a name ('rk4', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3', 'kvaerno5') or
       None/'auto' for the automatic choice (`default_solver`: rk4, Tsit5, Dopri8 or Kvaerno5 from the scene, the
       save times and rtol). 'rk4' takes a fixed step: the stability limit of `max_rate`, or shorter where its
-      phase error on the slow motion would exceed rtol.
+      phase error on the slow motion would exceed rtol. 'leapfrog' likewise (`SubsteppedLeapfrog`: second order,
+      one force evaluation per step, stable to h·Ω ≈ 1.1–2 by damping; fixed-length chain models only); never
+      chosen automatically.
     - `rtol`, `atol`: tolerances of the PID step-size controller, applied to the scaled state (positions in tether
       lengths, velocities in tether lengths per slow time unit).
     - `dt0`: first step (None: diffrax's automatic choice; (t1 − t0)·1e-4 for variable length); `max_steps`: step
@@ -513,6 +556,14 @@ def simulate(
         if times[0] != float(t0) or times[-1] != float(t1) or np.any(np.diff(times) <= 0):
             raise ValueError("the fixed-step 'rk4' solver steps from save to save: ts must increase strictly from "
                              "t0 to t1")
+    if isinstance(solver, SubsteppedLeapfrog) and concrete:
+        reason = _leapfrog_refusal(scene, model)
+        if reason:
+            raise ValueError(reason)
+        times = np.asarray(ts)
+        if times[0] != float(t0) or times[-1] != float(t1) or np.any(np.diff(times) <= 0):
+            raise ValueError("the fixed-step 'leapfrog' solver steps from save to save: ts must increase strictly "
+                             "from t0 to t1")
     controller = dfx.PIDController(rtol=jnp.asarray(rtol, float), atol=jnp.asarray(atol, float))
     meter = dfx.TqdmProgressMeter() if progress else dfx.NoProgressMeter()
     adjoint = dfx.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
@@ -553,7 +604,7 @@ def simulate(
     nodes = out["nodes"]
     if remeshing:
         settings.update(capacity=model.capacity, max_remesh=max_remesh)
-    if isinstance(solver, SubsteppedRK4):
+    if isinstance(solver, (SubsteppedRK4, SubsteppedLeapfrog)):
         settings.update(substeps=solver.substeps)
     platform = jnp.take_along_axis(nodes.tensions, (jnp.sum(nodes.active, -1) - 2)[:, None], axis=1)[:, 0]
     return Trajectory(

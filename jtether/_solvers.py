@@ -63,3 +63,97 @@ def stable_substep(max_frequency: float, safety: float = 0.9) -> float:
     """The largest RK4 step [s] for a highest natural frequency `max_frequency` [rad/s]: 2√2/ω_max, times
     `safety`."""
     return safety * 2.0 * jnp.sqrt(2.0).item() / max_frequency
+
+
+class SubsteppedLeapfrog(dfx.AbstractSolver):
+    """Kick–drift–kick leapfrog (velocity Verlet) with `substeps` equal substeps per diffrax step, for states
+    `y = (q, *rest)` whose rate dq/dt = `drift(rest, args)` depends on the rest (velocities, accumulators) only,
+    and ∂(dq/dt)/∂rest is linear (fixed step only: `StepTo` or `ConstantStepSize`; linear dense output).
+
+    Velocity-dependent forces (Coriolis 2ω×v, Kelvin–Voigt damping EAα·ε̇) make velocity Verlet's last kick
+    implicit. This is its explicit form with one new vector-field evaluation per substep (Groot & Warren 1997,
+    "modified velocity Verlet", with λ = `predictor`): from the carried rate g = f_rest(q, rest),
+
+        rest½ = rest + h/2·g;  q' = q + h·drift(rest½);  g' = f_rest(q', rest + λh·g);  rest' = rest½ + h/2·g'
+
+    and g' is carried to the next substep (first same as last). λ = 1 evaluates the forces at an Euler predictor of
+    the new velocities, wrong by O(h²), so the method is second order for any ∂g/∂rest; λ = ½ (the plain staggered
+    leapfrog) is first order in the velocity-dependent terms. Stability: h·ω < 2 undamped; a damped top mode
+    (s² + cs + ω² = 0) lowers it, to h·ω < 1.11 at c/ω = 0.62 (λ = 1) — `leapfrog_substep` computes the bound.
+    The carried rate is recomputed at the start of a diffrax step after a jump."""
+
+    drift: Callable = eqx.field(static=True)
+    substeps: int = eqx.field(static=True, default=1)
+    predictor: float = eqx.field(static=True, default=1.0)
+
+    term_structure: ClassVar = dfx.AbstractTerm
+    interpolation_cls: ClassVar[Callable[..., dfx.LocalLinearInterpolation]] = dfx.LocalLinearInterpolation
+
+    def __check_init__(self):
+        if not isinstance(self.substeps, int) or self.substeps < 1:
+            raise ValueError(f"substeps must be an integer ≥ 1; got {self.substeps!r}")
+        if not callable(self.drift):
+            raise ValueError(f"drift must be a function (rest, args) -> dq/dt; got {self.drift!r}")
+        if not 0.0 <= float(self.predictor) <= 1.0:
+            raise ValueError(f"predictor must lie in [0, 1]; got {self.predictor!r}")
+
+    def order(self, terms):
+        return 2 if self.predictor == 1.0 else 1
+
+    @staticmethod
+    def _split(y):
+        if not isinstance(y, tuple) or len(y) < 2:
+            raise ValueError("SubsteppedLeapfrog needs a state tuple (q, *rest) with q the drift part; got "
+                             f"{type(y).__name__}")
+        return y[0], y[1:]
+
+    def init(self, terms, t0, t1, y0, args):
+        self._split(y0)
+        return terms.vf(t0, y0, args)[1:]
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        h = (t1 - t0) / self.substeps
+        g0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args)[1:], lambda: solver_state)
+        lam = self.predictor
+
+        def substep(i, carry):
+            (q, rest), g = carry
+            t = t0 + i * h
+            rest_half = _tree_axpy(h / 2, g, rest)
+            q1 = _tree_axpy(h, self.drift(rest_half, args), q)
+            rest_pred = _tree_axpy(lam * h, g, rest)
+            g1 = terms.vf(t + h, (q1, *rest_pred), args)[1:]
+            return (q1, _tree_axpy(h / 2, g1, rest_half)), g1
+
+        (q1, rest1), g1 = jax.lax.fori_loop(0, self.substeps, substep, (self._split(y0), g0))
+        y1 = (q1, *rest1)
+        return y1, None, dict(y0=y0, y1=y1), g1, dfx.RESULTS.successful
+
+
+def leapfrog_amplification(h_omega: float, damping: float = 0.0, predictor: float = 1.0) -> float:
+    """Spectral radius of one `SubsteppedLeapfrog` substep on x'' + c x' + ω² x = 0, state (x, v, carried force),
+    at h·ω = `h_omega` and c/ω = `damping`."""
+    import numpy as np
+
+    h, c, lam = float(h_omega), float(damping), float(predictor)
+    m = np.zeros((3, 3))
+    for j, (x, v, f) in enumerate(np.eye(3)):
+        v_half = v + h / 2 * f
+        x1 = x + h * v_half
+        f1 = -x1 - c * (v + lam * h * f)
+        m[:, j] = (x1, v_half + h / 2 * f1, f1)
+    return float(np.max(np.abs(np.linalg.eigvals(m))))
+
+
+def leapfrog_substep(max_frequency: float, damping: float = 0.0, safety: float = 0.9, predictor: float = 1.0):
+    """The largest `SubsteppedLeapfrog` step [s] for a top mode s² + cs + ω² = 0 with ω = `max_frequency`
+    [rad/s] and c/ω = `damping` (Kelvin–Voigt: αω), times `safety`: the h·ω where the substep's amplification
+    (`leapfrog_amplification`) first exceeds 1, found by bisection below the undamped bound 2."""
+    lo, hi = 0.0, 2.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if leapfrog_amplification(mid, damping, predictor) <= 1.0 + 1e-12 else (lo, mid)
+    return safety * lo / float(max_frequency)

@@ -118,6 +118,12 @@ class AbstractChain(AbstractTetherModel):
         power = jnp.sum(damping * ell0 * strain_rate)
         return dq, dp, power / self._energy_scale(scene)
 
+    def drift(self, rest, scene):
+        """dq/dt from the rest of the state `rest = (p, [w])`: the hook of `SubsteppedLeapfrog` (the first
+        output of `vector_field`, which depends on p alone and linearly)."""
+        _, time = scales(scene)
+        return rest[0] / time
+
     def observe(self, t, y, scene):
         r, v = self._unscale(y, scene)
         *_, tension = self._tensions(r, v, scene)
