@@ -5,7 +5,9 @@ ratio is taken within each round (median over rounds reported).
 - S1-stiff (bead:10, one orbit), error ≤ 1e-6 of L: jtether `solver="rk4"` (jt.SubsteppedRK4 at the default
   stable substep, n_saves = 2) against scipy Radau at rtol 1e-6 with the analytic sparse Jacobian (the best scipy
   method at 1e-6 in work_precision.json) and the numpy fixed-step RK4 at jtether's substep and at the half of its
-  own largest bounded step (both reach ~1e-10 there).
+  own largest bounded step (both reach ~1e-10 there). Also jtether `solver="leapfrog"` (jt.SubsteppedLeapfrog at
+  its default step `leapfrog_substep(Ω, αΩ)`, one force evaluation per substep, second order); every peer's ratio
+  is given to both jtether methods (`ratio_to_jtether`: to rk4; `ratio_to_jtether_leapfrog`).
 - S4a/S4b (bead:20, 5 s): jtether rk4 against MoorDyn RK4 at its largest stable dt (work_precision.json's value).
 
 Errors against the references of experiments/results/work_precision.json (same model, same t1).
@@ -42,6 +44,15 @@ def jtether_rk4(scene, model, t1):
     return np.asarray(tr.end_position[-1]), tr.stats["run_seconds"], dict(substeps=k, h=t1 / k)
 
 
+def jtether_leapfrog(scene, model, t1):
+    spec = jt.model_from_spec(model)
+    omega = float(spec.max_frequency(scene))
+    h = jt.leapfrog_substep(omega, float(getattr(scene.tether.law, "alpha", 0.0)) * omega)
+    k = max(1, math.ceil(t1 / h))
+    tr = jt.simulate(scene, model, t1=t1, n_saves=2, solver=jt.SubsteppedLeapfrog(spec.drift, k))
+    return np.asarray(tr.end_position[-1]), tr.stats["run_seconds"], dict(substeps=k, h=t1 / k)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
@@ -57,12 +68,15 @@ def main():
     ref_end, L = np.asarray(ref["end"]), ref["length"]
     peer = NumpyBead(scene, 10)
     h_jt = jtether_rk4(scene, "bead:10", t1)[2]["h"]  # compiles
+    jtether_leapfrog(scene, "bead:10", t1)
     h_half = wp["scenes"]["s1_stiff"]["rk4"]["h_stable"] / 2
     rows = []
     for i in range(args.rounds):
         r = {}
         end, sec, info = jtether_rk4(scene, "bead:10", t1)
         r["jtether rk4"] = dict(run_seconds=sec, error=rel_err(end, ref_end, L), **info)
+        end, sec, info = jtether_leapfrog(scene, "bead:10", t1)
+        r["jtether leapfrog"] = dict(run_seconds=sec, error=rel_err(end, ref_end, L), **info)
         radau = run_scipy(scene, 10, "Radau", 1e-6, t1, 1, None)
         r["scipy Radau 1e-6"] = dict(run_seconds=radau["run_seconds"], error=rel_err(radau["end"], ref_end, L))
         for label, h in (("numpy RK4 at jtether's substep", h_jt), ("numpy RK4 at h_stable/2", h_half)):
@@ -71,12 +85,17 @@ def main():
         for k, v in r.items():
             if k != "jtether rk4":
                 v["ratio_to_jtether"] = v["run_seconds"] / r["jtether rk4"]["run_seconds"]
+            if not k.startswith("jtether"):
+                v["ratio_to_jtether_leapfrog"] = v["run_seconds"] / r["jtether leapfrog"]["run_seconds"]
         rows.append(r)
         print(f"S1-stiff round {i}: " + "; ".join(f"{k}: {v['run_seconds']:.3g} s, err {v['error']:.2g}"
                                                   + (f", ×{v['ratio_to_jtether']:.3g}" if 'ratio_to_jtether' in v
                                                      else "") for k, v in r.items()), flush=True)
     out["floors"]["s1_stiff"] = dict(rounds=rows, median_ratio={
         k: statistics.median(r[k]["ratio_to_jtether"] for r in rows) for k in rows[0] if k != "jtether rk4"},
+        median_ratio_to_leapfrog={k: statistics.median(r[k]["ratio_to_jtether_leapfrog"] for r in rows)
+                                  for k in rows[0] if not k.startswith("jtether")},
+        median_seconds={k: statistics.median(r[k]["run_seconds"] for r in rows) for k in rows[0]},
         floor=dict(scipy=10, numpy_rk4=100))
 
     # S4

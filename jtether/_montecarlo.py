@@ -31,7 +31,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, Hybrid
 from ._scene import Scene
 from ._scene_file import SceneFile, dump_scene
-from ._solvers import SubsteppedRK4
+from ._solvers import SubsteppedLeapfrog, SubsteppedRK4
 from ._simulate import (_CAPACITY_EXCEEDED, _LENGTH_LIMIT, _OUT_OF_ATTEMPTS, _compiled_call, _diffrax_message,
                         _resolve_solver, _solve, _solve_remeshing, model_from_spec)
 from ._uncertainty import Uncertainty, as_key, resolve, sample, set_parameters
@@ -230,12 +230,23 @@ def _plan(scene, model, *, t1, t0, n_saves, solver, rtol, atol, dt0, max_steps, 
         raise ValueError("solver='rk4' sizes its fixed step from one scene; a sweep needs a step stable for its "
                          "stiffest sample: pass jt.SubsteppedRK4(substeps) sized for it (substeps ≥ save interval / "
                          "jt.stable_substep(max frequency of the stiffest sample)), or an adaptive solver")
+    if solver == "leapfrog":
+        raise ValueError("solver='leapfrog' sizes its fixed step from one scene; a sweep needs a step stable for its "
+                         "stiffest sample: pass jt.SubsteppedLeapfrog(model.drift, substeps) sized for it "
+                         "(substeps ≥ save interval / jt.leapfrog_substep(Ω, αΩ) of the stiffest sample), or an "
+                         "adaptive solver")
     # sweep=True: 'auto' never picks rk4 here (its step would be sized for the nominal scene only).
     solver_name, solver = _resolve_solver(solver, scene, model, ts, rtol, sweep=True, t0=t0_, t1=t1_)
     remeshing = isinstance(model, DeployingBead) or (isinstance(model, Hybrid) and scene.variable_length)
     if isinstance(solver, SubsteppedRK4) and (remeshing or scene.variable_length):
         raise ValueError("the fixed-step 'rk4' solver is for fixed-length and dumbbell runs without bead "
                          "insertions; use an adaptive solver for variable length")
+    if isinstance(solver, SubsteppedLeapfrog):
+        from ._simulate import _leapfrog_refusal
+
+        reason = _leapfrog_refusal(scene, model)
+        if reason:
+            raise ValueError(reason)
     controller = dfx.PIDController(rtol=jnp.asarray(rtol, float), atol=jnp.asarray(atol, float))
     args = (model, solver, controller, t0_, t1_, ts, dt0, max_steps, dfx.NoProgressMeter(),
             dfx.RecursiveCheckpointAdjoint())

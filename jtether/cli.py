@@ -21,7 +21,8 @@ def _solver_note(requested, settings) -> str:
     """' (auto)' when the rule chose the solver, and rk4's substeps a save interval."""
     notes = ["auto"] if requested in (None, "auto") else []
     if "substeps" in settings:
-        notes.append(f"{settings['substeps']} RK4 substeps a save interval")
+        method = "leapfrog" if "leapfrog" in settings["solver"].lower() else "RK4"
+        notes.append(f"{settings['substeps']} {method} substeps a save interval")
     return f" ({'; '.join(notes)})" if notes else ""
 
 
@@ -124,7 +125,8 @@ def main(argv=None) -> int:
     run.add_argument("--plot", default="run.png", help="figure (.png), default run.png; '' for none")
     run.add_argument("--model", help="'bead:N', 'ritz:m', 'hybrid:m,N', 'dumbbell' or 'dumbbell:elastic' (overrides run.model)")
     run.add_argument("--solver", help="'auto' (rk4, Tsit5 or Kvaerno5 from the scene: docs/benchmark.md, 'The "
-                     "automatic choice'), 'rk4' (fixed step at the stability limit), 'tsit5', 'dopri5', 'dopri8', "
+                     "automatic choice'), 'rk4' (fixed step at the stability limit), 'leapfrog' (likewise, "
+                     "second order, one force evaluation a step), 'tsit5', 'dopri5', 'dopri8', "
                      "'kvaerno3', 'kvaerno5'")
     run.add_argument("--rtol", type=float)
     run.add_argument("--atol", type=float)

@@ -56,6 +56,101 @@ def test_rk4_refusals():
         jt.SubsteppedRK4(0)
 
 
+# ------------------------------------------------------------------------------------------------------ the leapfrog
+# `SubsteppedLeapfrog` (solver="leapfrog"): kick–drift–kick with the forces of the last kick evaluated at an Euler
+# predictor of the new velocities (λ = 1), one force evaluation per substep. Its global error is O(h²): the ratio
+# per halving is 4 up to the O(h³) terms, here required in [3.4, 4.6] (measured 4.0001 on LINE, 3.996 on S1-stiff,
+# experiments/results/leapfrog_check.json); the plain staggered form (λ = ½) lags the velocity forces by h/2 and
+# is first order (ratio in [1.7, 2.3]; measured 2.03–2.06). LINE's Dashpot makes the forces velocity dependent.
+def leapfrog(model, substeps, predictor=1.0):
+    return jt.SubsteppedLeapfrog(model.drift, substeps, predictor)
+
+
+@pytest.mark.parametrize("predictor, low, high", [(1.0, 3.4, 4.6), (0.5, 1.7, 2.3)])
+def test_leapfrog_order(reference, predictor, low, high):
+    m = jt.Bead(4)
+    errors = [end_error(jt.simulate(LINE, m, t1=T1, solver=leapfrog(m, n, predictor), n_saves=2), reference)
+              for n in (1000, 2000)]
+    assert low < errors[0] / errors[1] < high, errors
+
+
+# Kelvin–Voigt on LINE at αΩ_max = 0.6 (S1-stiff: 0.63): the damped top mode bounds the leapfrog at hΩ = 1.11.
+KV_LINE = jt.Scene(field=LINE.field, tether=jt.Tether(100.0, 0.1, 1e5, jt.KelvinVoigt(0.6 / 80.0)),
+                   end_body=LINE.end_body, initial=LINE.initial)
+
+
+def test_leapfrog_step_bound():
+    # The damped-oscillator model of the bound: hΩ = 2 undamped; the step map's spectral radius is 1 up to the
+    # bound and above 1 past it.
+    assert math.isclose(jt.leapfrog_substep(1.0, 0.0, safety=1.0), 2.0, rel_tol=1e-9)
+    bound = jt.leapfrog_substep(1.0, 0.6, safety=1.0)
+    assert 1.0 < bound < 1.3
+    assert jt.leapfrog_amplification(0.99 * bound, 0.6) <= 1.0 + 1e-12 < jt.leapfrog_amplification(1.01 * bound, 0.6)
+    m = jt.Bead(4)
+    omega = m.max_frequency(KV_LINE)
+    assert math.isclose(omega, 80.0, rel_tol=1e-12)
+    # solver="leapfrog": one diffrax step per save interval at 0.9 × the bound for Ω_max and αΩ_max.
+    traj = jt.simulate(KV_LINE, m, t1=5.0, solver="leapfrog", n_saves=2)
+    assert traj.settings["solver"] == "leapfrog" and traj.stats["num_steps"] == 1
+    assert traj.settings["substeps"] == math.ceil(5.0 / jt.leapfrog_substep(omega, 0.6))
+
+
+def test_leapfrog_stable_at_its_default_step_and_not_past_the_bound():
+    # 5 s of the released line (every axial mode excited) at the default step matches Dopri8 at 1e-13 to the
+    # method's error (second order: |x_h − x_ref| ≈ (4/3)|x_h − x_h/2|, allowed 2× that); at 1.1 × the bound the
+    # top mode grows by ~1.2 a step (leapfrog_amplification) and the run is destroyed.
+    m = jt.Bead(4)
+    ref = jt.simulate(KV_LINE, m, t1=5.0, solver="dopri8", rtol=1e-13, atol=1e-13, n_saves=2)
+    k = math.ceil(5.0 / jt.leapfrog_substep(80.0, 0.6))
+    x = [np.asarray(jt.simulate(KV_LINE, m, t1=5.0, solver=leapfrog(m, n), n_saves=2).positions[-1, 0])
+         for n in (k, 2 * k)]
+    x_ref = np.asarray(ref.positions[-1, 0])
+    error, richardson = np.linalg.norm(x[0] - x_ref), 4.0 / 3.0 * np.linalg.norm(x[0] - x[1])
+    assert error < 2.0 * richardson + 1e-10 and error < 1e-4 * 100.0, (error, richardson)
+    k_over = math.floor(5.0 / (1.1 * jt.leapfrog_substep(80.0, 0.6, safety=1.0)))
+    over = np.asarray(jt.simulate(KV_LINE, m, t1=5.0, solver=leapfrog(m, k_over), n_saves=2, throw=False)
+                      .positions[-1, 0])
+    assert not np.all(np.isfinite(over)) or np.linalg.norm(over - x_ref) > 100.0
+
+
+def test_leapfrog_agrees_with_tsit5_in_orbit():
+    # A 10° libration in the Hill frame (Coriolis and Kelvin–Voigt forces, αΩ_max = 0.5) for 300 s at the default
+    # step, against Tsit5 at rtol 1e-12: within the leapfrog's own error (Richardson estimate as above) and 1e-6
+    # of L.
+    scene = libration_scene(theta_deg=10.0, alpha=0.5 / 80.0)
+    m = jt.Bead(4)
+    ref = np.asarray(jt.simulate(scene, m, t1=300.0, solver="tsit5", rtol=1e-12, atol=1e-12, n_saves=2)
+                     .positions[-1, 0])
+    lf = jt.simulate(scene, m, t1=300.0, solver="leapfrog", n_saves=2)
+    half = jt.simulate(scene, m, t1=300.0, solver=leapfrog(m, 2 * lf.settings["substeps"]), n_saves=2)
+    x, x2 = np.asarray(lf.positions[-1, 0]), np.asarray(half.positions[-1, 0])
+    error, richardson = np.linalg.norm(x - ref) / 1000.0, 4.0 / 3.0 * np.linalg.norm(x - x2) / 1000.0
+    assert error < 2.0 * richardson + 1e-11 and error < 1e-6, (error, richardson)
+
+
+def test_leapfrog_refusals():
+    deploying = jt.Scene(field=jt.HillFrame.from_altitude(400e3), tether=jt.Tether(100.0, 1e-3, 1e4, jt.Hooke()),
+                         end_body=jt.EndBody(10.0), deployer=jt.UniformRate(1.0, 200.0))
+    with pytest.raises(ValueError, match="variable length"):
+        jt.simulate(deploying, "bead:4", t1=10.0, solver="leapfrog")
+    orbit = libration_scene(theta_deg=1.0, alpha=1e-3)
+    for spec in ("ritz:3", "dumbbell", "hybrid:2,4"):
+        with pytest.raises(ValueError, match="leapfrog"):
+            jt.simulate(orbit, spec, t1=10.0, solver="leapfrog")
+    with pytest.raises(ValueError, match="ts must increase strictly from t0 to t1"):
+        jt.simulate(LINE, "bead:4", t1=T1, solver="leapfrog", ts=[0.5, 1.0])
+    with pytest.raises(ValueError, match="substeps"):
+        jt.SubsteppedLeapfrog(jt.Bead(4).drift, 0)
+    import jax
+
+    uncertainty = jt.Uncertainty({"tether.EA": jt.Uniform(5e4, 2e5)})
+    with pytest.raises(ValueError, match="stiffest sample"):
+        jt.monte_carlo(LINE, "bead:4", uncertainty, 4, jax.random.PRNGKey(0), t1=T1, solver="leapfrog")
+    # Never the automatic choice.
+    for scene in (LINE, KV_LINE, orbit):
+        assert jt.default_solver(scene, jt.Bead(4), np.linspace(0.0, 1.0, 11), 1e-6)[0] != "leapfrog"
+
+
 def test_monte_carlo_refuses_a_step_sized_for_the_nominal_scene():
     # A sample stiffer than the nominal scene would run past RK4's stability limit (measured: EA up to 2× nominal
     # gave peak tensions 7× off, without a NaN): the sweep asks for a solver sized for its stiffest sample.
