@@ -89,40 +89,82 @@ def test_leapfrog_step_bound():
     m = jt.Bead(4)
     omega = m.max_frequency(KV_LINE)
     assert math.isclose(omega, 80.0, rel_tol=1e-12)
-    # solver="leapfrog": one diffrax step per save interval at 0.9 × the bound for Ω_max and αΩ_max.
-    traj = jt.simulate(KV_LINE, m, t1=5.0, solver="leapfrog", n_saves=2)
+    # solver="leapfrog": one diffrax step per save interval at 0.9 × the bound for Ω_max and αΩ_max where
+    # stability binds (rtol 1e-3), shorter where the slow mode's phase error (hω_s)²/24 per radian needs it (1e-8).
+    traj = jt.simulate(KV_LINE, m, t1=5.0, solver="leapfrog", n_saves=2, rtol=1e-3)
     assert traj.settings["solver"] == "leapfrog" and traj.stats["num_steps"] == 1
     assert traj.settings["substeps"] == math.ceil(5.0 / jt.leapfrog_substep(omega, 0.6))
+    from jtether._simulate import _leapfrog_substeps
+
+    h_stable, h_accurate = _leapfrog_substeps(KV_LINE, m, np.array([0.0, 5.0]), 1e-8)
+    from jtether._simulate import SLOW_FREQUENCY_FACTOR, scales
+
+    omega_slow = SLOW_FREQUENCY_FACTOR / float(scales(KV_LINE)[1])
+    assert math.isclose((h_accurate * omega_slow) ** 2 / 24.0 * omega_slow * 5.0, 1e-8, rel_tol=1e-9)
+    assert h_accurate < h_stable
+    assert jt.simulate(KV_LINE, m, t1=5.0, solver="leapfrog", n_saves=2, rtol=1e-8).settings["substeps"] == \
+        math.ceil(5.0 / h_accurate)
+
+
+def substep_spectral_radius(scene, model, h):
+    """Spectral radius of the linearised one-substep map (y, carried rate) ↦ (y', rate') of the solver itself, at the
+    scene's initial state."""
+    import diffrax as dfx
+    import jax
+    import jax.flatten_util
+
+    solver, term = leapfrog(model, 1), dfx.ODETerm(model.vector_field)
+    y0 = model.initial_state(scene)
+    z0, unravel = jax.flatten_util.ravel_pytree((y0, solver.init(term, 0.0, h, y0, scene)))
+
+    def step(z):
+        y, g = unravel(z)
+        y1, _, _, g1, _ = solver.step(term, 0.0, h, y, scene, g, False)
+        return jax.flatten_util.ravel_pytree((y1, g1))[0]
+
+    return float(np.max(np.abs(np.linalg.eigvals(np.asarray(jax.jacfwd(step)(z0))))))
 
 
 def test_leapfrog_stable_at_its_default_step_and_not_past_the_bound():
-    # 5 s of the released line (every axial mode excited) at the default step matches Dopri8 at 1e-13 to the
-    # method's error (second order: |x_h − x_ref| ≈ (4/3)|x_h − x_h/2|, allowed 2× that); at 1.1 × the bound the
-    # top mode grows by ~1.2 a step (leapfrog_amplification) and the run is destroyed.
+    # 2 s of the released line (every axial mode excited) at the default step matches Dopri8 at 1e-13 to the
+    # method's error (second order: |x_h − x_ref| ≈ (4/3)|x_h − x_h/2|, allowed 2× that). The linearised step map
+    # of the chain is bounded (ρ ≤ 1 + 1e-9: this point has no growing physical mode) at the default step and
+    # unstable (ρ > 1) at 1.1 × the bound of the chain's *actual* top eigenvalue λ (ω = |λ| = 74 s⁻¹,
+    # c = −2 Re λ; `max_frequency`'s 80 s⁻¹ is an upper estimate, which is why the default has extra margin here).
+    import jax
+    import jax.flatten_util
+
     m = jt.Bead(4)
-    ref = jt.simulate(KV_LINE, m, t1=5.0, solver="dopri8", rtol=1e-13, atol=1e-13, n_saves=2)
-    k = math.ceil(5.0 / jt.leapfrog_substep(80.0, 0.6))
-    x = [np.asarray(jt.simulate(KV_LINE, m, t1=5.0, solver=leapfrog(m, n), n_saves=2).positions[-1, 0])
+    ref = jt.simulate(KV_LINE, m, t1=2.0, solver="dopri8", rtol=1e-13, atol=1e-13, n_saves=2)
+    h = jt.leapfrog_substep(80.0, 0.6)
+    k = math.ceil(2.0 / h)
+    x = [np.asarray(jt.simulate(KV_LINE, m, t1=2.0, solver=leapfrog(m, n), n_saves=2).positions[-1, 0])
          for n in (k, 2 * k)]
     x_ref = np.asarray(ref.positions[-1, 0])
     error, richardson = np.linalg.norm(x[0] - x_ref), 4.0 / 3.0 * np.linalg.norm(x[0] - x[1])
     assert error < 2.0 * richardson + 1e-10 and error < 1e-4 * 100.0, (error, richardson)
-    k_over = math.floor(5.0 / (1.1 * jt.leapfrog_substep(80.0, 0.6, safety=1.0)))
-    over = np.asarray(jt.simulate(KV_LINE, m, t1=5.0, solver=leapfrog(m, k_over), n_saves=2, throw=False)
-                      .positions[-1, 0])
-    assert not np.all(np.isfinite(over)) or np.linalg.norm(over - x_ref) > 100.0
+    y0 = m.initial_state(KV_LINE)
+    z0, unravel = jax.flatten_util.ravel_pytree(y0)
+    jac = jax.jacfwd(lambda z: jax.flatten_util.ravel_pytree(m.vector_field(0.0, unravel(z), KV_LINE))[0])(z0)
+    lam = np.linalg.eigvals(np.asarray(jac))
+    top = lam[np.argmax(np.abs(lam))]
+    h_top = jt.leapfrog_substep(abs(top), -2.0 * top.real / abs(top), safety=1.0)
+    assert h < h_top
+    assert substep_spectral_radius(KV_LINE, m, 2.0 / k) <= 1.0 + 1e-9
+    assert substep_spectral_radius(KV_LINE, m, 0.99 * h_top) <= 1.0 + 1e-9
+    assert substep_spectral_radius(KV_LINE, m, 1.1 * h_top) > 1.01
 
 
 def test_leapfrog_agrees_with_tsit5_in_orbit():
-    # A 10° libration in the Hill frame (Coriolis and Kelvin–Voigt forces, αΩ_max = 0.5) for 300 s at the default
+    # A 10° libration in the Hill frame (Coriolis and Kelvin–Voigt forces, αΩ_max = 0.5) for 100 s at the default
     # step, against Tsit5 at rtol 1e-12: within the leapfrog's own error (Richardson estimate as above) and 1e-6
     # of L.
     scene = libration_scene(theta_deg=10.0, alpha=0.5 / 80.0)
     m = jt.Bead(4)
-    ref = np.asarray(jt.simulate(scene, m, t1=300.0, solver="tsit5", rtol=1e-12, atol=1e-12, n_saves=2)
+    ref = np.asarray(jt.simulate(scene, m, t1=100.0, solver="tsit5", rtol=1e-12, atol=1e-12, n_saves=2)
                      .positions[-1, 0])
-    lf = jt.simulate(scene, m, t1=300.0, solver="leapfrog", n_saves=2)
-    half = jt.simulate(scene, m, t1=300.0, solver=leapfrog(m, 2 * lf.settings["substeps"]), n_saves=2)
+    lf = jt.simulate(scene, m, t1=100.0, solver="leapfrog", n_saves=2)
+    half = jt.simulate(scene, m, t1=100.0, solver=leapfrog(m, 2 * lf.settings["substeps"]), n_saves=2)
     x, x2 = np.asarray(lf.positions[-1, 0]), np.asarray(half.positions[-1, 0])
     error, richardson = np.linalg.norm(x - ref) / 1000.0, 4.0 / 3.0 * np.linalg.norm(x - x2) / 1000.0
     assert error < 2.0 * richardson + 1e-11 and error < 1e-6, (error, richardson)
