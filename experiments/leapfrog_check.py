@@ -14,15 +14,14 @@ the real bead:10 equations, its convergence order, and its error/time against th
     PYTHONPATH=. python experiments/leapfrog_check.py      Writes results/leapfrog_check.json.
 """
 
+import json
 import math
 import sys
 import time
 from pathlib import Path
-import json
 
 import jax
 import jax.flatten_util
-import jax.numpy as jnp
 import numpy as np
 
 jax.config.update("jax_enable_x64", True)
