@@ -13,6 +13,7 @@ import diffrax as dfx
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 _tree_axpy = lambda a, x, y: jax.tree_util.tree_map(lambda xi, yi: a * xi + yi, x, y)  # noqa: E731
 
@@ -136,8 +137,6 @@ class SubsteppedLeapfrog(dfx.AbstractSolver):
 def leapfrog_amplification(h_omega: float, damping: float = 0.0, predictor: float = 1.0) -> float:
     """Spectral radius of one `SubsteppedLeapfrog` substep on x'' + c x' + ω² x = 0, state (x, v, carried force),
     at h·ω = `h_omega` and c/ω = `damping`."""
-    import numpy as np
-
     h, c, lam = float(h_omega), float(damping), float(predictor)
     m = np.zeros((3, 3))
     for j, (x, v, f) in enumerate(np.eye(3)):
