@@ -162,10 +162,9 @@ def test_bead_merge_reproduces_a_straight_line_exactly():
 def test_deployment_agrees_with_ritz_and_holds_the_steady_angle():
     # 500 m → 2 km with hybrid:3,8 (ℓ = 250 m, six cuts) against ritz:3 on the same scene. Both represent the
     # tether-mass effect (relative size ρL/M ≤ 2e-3) with small discretisation errors, so they agree far better
-    # than with the dumbbell: measured (with insert_above 2, five cuts) 2.3e-6 rad, 2.1 mm end body, 2.6e-5 platform
-    # tension (read at different points: the tension varies by < 2e-3 along the line, the tolerance is 1e-3).
-    # |θ − θ*| as for the Ritz model.
-    # The energy budget (with the remesh term) is exact only for the continuum (docs/ritz.md §4); measured 1.0e-6
+    # than with the dumbbell: measured 2.7e-6 rad, 2.5 mm end body, 2.6e-5 platform tension (read at different
+    # points: the tension varies by < 2e-3 along the line, the tolerance is 1e-3). |θ − θ*| as for the Ritz model.
+    # The energy budget (with the remesh term) is exact only for the continuum (docs/ritz.md §4); measured 6.4e-7
     # of |E| (the short Ritz segment leaves less to the transport error than ritz:3's 2.5e-5): tolerance 1e-5.
     scene = deployment_scene()
     model = jt.Hybrid.for_scene(scene, 3, 8)
