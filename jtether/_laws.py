@@ -37,6 +37,12 @@ class AbstractTensionLaw(eqx.Module):
     def damped(self) -> bool:
         """Whether the law dissipates energy (False: a conservative law)."""
 
+    @property
+    def damps_while_slack(self) -> bool:
+        """Whether the damping force EAαε̇ acts at ε < 0 too, where there is no stiffness (then a slack mode
+        decays at the rate αΩ², faster than any taut one)."""
+        return False
+
 
 
 def _taut(strain):
@@ -109,6 +115,7 @@ class Dashpot(AbstractTensionLaw):
         return tension / EA
 
     damped = property(lambda self: True)
+    damps_while_slack = property(lambda self: True)
 
 
 class Smoothed(AbstractTensionLaw):
@@ -156,3 +163,4 @@ class Smoothed(AbstractTensionLaw):
         return self.eps0 + n - tau**2 / n
 
     damped = property(lambda self: True)
+    damps_while_slack = property(lambda self: True)

@@ -123,13 +123,18 @@ SOLVERS = {
 def max_rate(scene: Scene, model: AbstractTetherModel) -> float:
     """The largest |eigenvalue| [1/s] of the linearised axial dynamics, damping included: for a tension
     EA(ε + αε̇) the highest mode Ω = `max_frequency` has s² + αΩ²s + Ω² = 0, so |s| = Ω while αΩ ≤ 2 and
-    (αΩ² + √(α²Ω⁴ − 4Ω²))/2 ≈ αΩ² beyond. Stiffness-proportional damping makes this largest at Ω_max. The rigid
-    dumbbell has no axial mode: its `max_frequency` (2/T) is returned as is."""
+    (αΩ² + √(α²Ω⁴ − 4Ω²))/2 ≈ αΩ² beyond. Stiffness-proportional damping makes this largest at Ω_max. A law whose
+    damping acts while slack (`damps_while_slack`: dashpot, smoothed) has s² + αΩ²s = 0 on a slack mode, so
+    the rate is at least αΩ² (the light dashpot line of docs/benchmark.md, "The default model", blew up under
+    rk4 sized from the taut root). The rigid dumbbell has no axial mode: its `max_frequency` (2/T) is returned
+    as is."""
     omega = float(model.max_frequency(scene))
-    alpha = float(getattr(scene.tether.law, "alpha", 0.0))
-    if isinstance(model, RigidDumbbell) or alpha * omega <= 2.0:
+    law = scene.tether.law
+    alpha = float(getattr(law, "alpha", 0.0))
+    if isinstance(model, RigidDumbbell):
         return omega
-    return 0.5 * (alpha * omega**2 + omega * math.sqrt((alpha * omega) ** 2 - 4.0))
+    taut = omega if alpha * omega <= 2.0 else 0.5 * (alpha * omega**2 + omega * math.sqrt((alpha * omega) ** 2 - 4.0))
+    return max(taut, alpha * omega**2) if law.damps_while_slack else taut
 
 
 def stiffness_ratio(scene: Scene, model: AbstractTetherModel) -> float:
