@@ -354,25 +354,23 @@ def configs(quick):
 
 
 def reference(scene, model, t1, fixed_length):
-    """The converged run of `model`: primary jtether Dopri8 at 1e-12 (Kvaerno5 at 1e-10 for stiff scenes, stiffness
-    ratio > 3e4, and for deploying beads); cross-check by scipy Radau at 1e-11 (fixed-length bead models) or the other jtether
-    family at 1e-11. Returns the primary plus the cross-check difference as its error estimate."""
+    """The converged run of `model`: primary jtether Dopri8 at rtol = atol = 1e-12 (Kvaerno5 at 1e-10 for stiff
+    fixed-length scenes, stiffness ratio > 3e4); cross-check by scipy Radau at 1e-10 (fixed-length bead models),
+    jtether Kvaerno5 at 1e-13 (deploying beads: there its error falls only in proportion to rtol, on S3 against
+    the numpy peer 6e-5 of L at 1e-9, 6e-8 at 1e-12, 4e-9 at 1e-13; docs/benchmark.md) or Kvaerno5 at 1e-10 (the
+    rest). Returns the primary plus the cross-check difference as its error estimate."""
     spec = jt.model_from_spec(model)
     stiff = fixed_length and jt.stiffness_ratio(scene, spec) > 3e4
     primary = ("kvaerno5", 1e-10) if stiff else ("dopri8", 1e-12)
-    if not fixed_length:
-        primary = ("kvaerno5", 1e-9) if model.startswith("bead") else ("dopri8", 1e-12)
     a = run_jtether(scene, model, primary[0], primary[1], t1, repeats=1, max_steps=4_000_000)
     ref = dict(end=np.asarray(a["end"]), tension=a["tension"], length=a["length"], nodes=a["nodes"], primary=a)
     if fixed_length and model.startswith("bead:"):
         b = run_scipy(scene, int(model.split(":")[1]), "Radau", 1e-10, t1, 1, max_seconds=150)
         check = "scipy Radau rtol 1e-10 (analytic Jacobian)"
     else:
-        other = ("kvaerno5", 1e-10)
-        if not fixed_length and model.startswith("bead"):
-            other = ("tsit5", 1e-9)
-        b = run_jtether(scene, model, other[0], other[1], t1, repeats=1, max_steps=4_000_000)
-        check = f"jtether {other[0]} at {other[1]:g}"
+        tol = 1e-13 if not fixed_length and model.startswith("bead") else 1e-10
+        b = run_jtether(scene, model, "kvaerno5", tol, t1, repeats=1, max_steps=4_000_000)
+        check = f"jtether kvaerno5 at {tol:g}"
     if b.get("end") is not None:
         ref["error_estimate"] = rel_err(b["end"], ref["end"], ref["length"])
     else:
@@ -380,6 +378,32 @@ def reference(scene, model, t1, fixed_length):
     ref["check"] = check
     ref["check_run"] = b
     return ref
+
+
+def reference_record(ref):
+    """A reference as the JSON keeps it: arrays as lists; the runs' node arrays dropped (the reference keeps its
+    own, which the MoorDyn rows are compared with)."""
+    for run in (ref["primary"], ref["check_run"]):
+        run.pop("nodes", None)
+    return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in ref.items()}
+
+
+def reference_scores(references):
+    """Per model, what its rows are scored against: the reference's end position, platform tension and length."""
+    return {m: dict(end=np.asarray(r["end"]), tension=r["tension"], length=r["length"]) for m, r in references.items()}
+
+
+def score(row, refs, finest):
+    """A row's errors: `error` and `tension_error` against its own model's reference (the finest model's if its
+    model has none), `error_total` against the finest model's."""
+    end = row.get("end")
+    if end is None:
+        return row
+    own = refs.get(row["model"], finest)
+    row["error"] = rel_err(end, own["end"], own["length"])
+    row["error_total"] = rel_err(end, finest["end"], finest["length"])
+    row["tension_error"] = tension_err(row["tension"], own)
+    return row
 
 
 # ------------------------------------------------------------------------------------------------ main
@@ -392,29 +416,20 @@ def bench_scene(name, cfg, repeats):
     log(name, "references")
     for model in cfg["models"]:
         ref = reference(scene, model, t1, fixed)
-        out["references"][model] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in ref.items()}
+        out["references"][model] = reference_record(ref)
         log(f"  ref {model}: est. error {ref['error_estimate']}, {ref['check']}")
-    refs = {m: dict(end=np.asarray(r["end"]), tension=r["tension"], length=r["length"])
-            for m, r in out["references"].items()}
+    refs = reference_scores(out["references"])
     finest = refs[cfg["finest"]]
 
-    def score(row):
-        model = row["model"]
-        end = row.get("end")
-        if end is None:
-            return row
-        own = refs.get(model, finest)
-        row["error"] = rel_err(end, own["end"], own["length"])
-        row["error_total"] = rel_err(end, finest["end"], finest["length"])
-        row["tension_error"] = tension_err(row["tension"], own)
-        return row
+    def score_row(row):
+        return score(row, refs, finest)
 
     for model in cfg["models"]:
         for solver in cfg["solvers"]:
             for tol in cfg["tols"]:
                 if "skip" in cfg and cfg["skip"](model, solver, tol):
                     continue
-                row = score(run_jtether(scene, model, solver, tol, t1, repeats))
+                row = score_row(run_jtether(scene, model, solver, tol, t1, repeats))
                 out["runs"].append(row)
                 log(f"  {model:18s} {solver:9s} {tol:.0e}: run {row['run_seconds']:.3g} s, "
                     f"compile {row['compile_seconds'] or 0:.1f} s, steps {row['steps']} ({row['rejected']} rej), "
@@ -422,7 +437,7 @@ def bench_scene(name, cfg, repeats):
     if fixed:
         for model in cfg["models"]:
             for factor in cfg.get("rk4_factors", (1, 2, 4)):
-                row = score(run_jtether_rk4(scene, model, factor, t1, repeats))
+                row = score_row(run_jtether_rk4(scene, model, factor, t1, repeats))
                 out["runs"].append(row)
                 log(f"  {model:18s} rk4 ×{factor} ({row['substeps']} substeps, h={row['h']:.3g}): run "
                     f"{row['run_seconds']:.3g} s, compile {row['compile_seconds'] or 0:.1f} s, "
@@ -431,7 +446,7 @@ def bench_scene(name, cfg, repeats):
         n = cfg["peer_n"]
         for method in cfg["scipy"]:
             for tol in cfg["scipy_tols"]:
-                row = score(run_scipy_deploying(scene, n, method, tol, t1, repeats, max_seconds=cfg["scipy_cap"]))
+                row = score_row(run_scipy_deploying(scene, n, method, tol, t1, repeats, max_seconds=cfg["scipy_cap"]))
                 out["runs"].append(row)
                 log(f"  scipy {method:7s} {tol:.0e}: run {row['run_seconds']} s, err {row.get('error')}, "
                     f"{row.get('inserted')} ins / {row.get('removed')} rem, {row.get('result')}")
@@ -439,7 +454,7 @@ def bench_scene(name, cfg, repeats):
         n = cfg["peer_n"]
         for method in cfg["scipy"]:
             for tol in cfg["scipy_tols"]:
-                row = score(run_scipy(scene, n, method, tol, t1, repeats, max_seconds=45))
+                row = score_row(run_scipy(scene, n, method, tol, t1, repeats, max_seconds=45))
                 out["runs"].append(row)
                 log(f"  scipy {method:7s} {tol:.0e}: run {row['run_seconds']} s, err {row.get('error')}, "
                     f"{row.get('result')}")
@@ -453,7 +468,7 @@ def bench_scene(name, cfg, repeats):
                              run_seconds_all=[seconds], repeats=1, end=peer.split(y)[0][0].tolist(),
                              tension=float(peer.tensions(y)[-1])))
         for row in rows:
-            out["runs"].append(score(row))
+            out["runs"].append(score_row(row))
             log(f"  rk4 h={row['h']:.3g}: run {row['run_seconds']:.3g} s, err {row['error']:.2e}")
     if "moordyn" in cfg:
         n = cfg["peer_n"]
@@ -464,7 +479,7 @@ def bench_scene(name, cfg, repeats):
         rows = moordyn_runs(scene, n, t1, [dt_stable] + md["dts"], md["schemes"], repeats)
         ref = refs[f"bead:{n}"]
         for row in rows:
-            score(row)
+            score_row(row)
             if row["run_seconds"] is not None:
                 # MoorDyn rows come back in jtether's order and frame: every node against the jtether reference
                 nodes, ref_nodes = np.asarray(row["nodes"]), np.asarray(out["references"][f"bead:{n}"]["nodes"])
@@ -558,8 +573,7 @@ def main():
         t = time.time()
         scene_out = bench_scene(name, cfgs[name], args.repeats)
         scene_out["wall_seconds"] = time.time() - t
-        for r in scene_out["runs"] + [ref.get("primary", {}) for ref in scene_out["references"].values()] + \
-                [ref.get("check_run", {}) for ref in scene_out["references"].values()]:
+        for r in scene_out["runs"]:
             r.pop("nodes", None)
         results["scenes"][name] = scene_out
         results["wall_seconds"] = time.time() - start
