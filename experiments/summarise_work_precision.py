@@ -67,6 +67,11 @@ def main():
     for name, s in data["scenes"].items():
         runs = s["runs"]
         print(f"#### {name}: {s['title']}\n")
+        for rs in s.get("rescorings", []):
+            print(f"Errors re-scored {rs['when']} by `{rs['script']}` against {rs['reference']} (cross-check "
+                  f"{rs['check']}: {rs['error_estimate']:.2g} of L; the reference before, "
+                  f"{rs['old_reference']['description']}, is {rs['old_reference_vs_new']:.2g} of L from it); run "
+                  "times as measured in the run.\n")
         peer_models = {r["model"] for r in runs if r["kind"] != "jtether"}
         if peer_models:
             model = sorted(peer_models)[0]
