@@ -62,6 +62,11 @@ from ._scene import (  # noqa: E402
     StraightLine as StraightLine,
     Tether as Tether,
 )
+from ._default_model import (  # noqa: E402
+    default_model as default_model,
+    model_error_estimate as model_error_estimate,
+    slack_reason as slack_reason,
+)
 from ._scene_file import (  # noqa: E402
     RunSettings as RunSettings,
     SceneFile as SceneFile,

@@ -34,6 +34,7 @@ from ._scene_file import SceneFile, dump_scene
 from ._solvers import SubsteppedLeapfrog, SubsteppedRK4
 from ._simulate import (_CAPACITY_EXCEEDED, _LENGTH_LIMIT, _OUT_OF_ATTEMPTS, _compiled_call, _diffrax_message,
                         _resolve_solver, _solve, _solve_remeshing, model_from_spec)
+from ._default_model import default_model
 from ._uncertainty import Uncertainty, as_key, resolve, sample, set_parameters
 from ._validation import check_real
 
@@ -209,6 +210,9 @@ def _key_data(key) -> list[int]:
 def _plan(scene, model, *, t1, t0, n_saves, solver, rtol, atol, dt0, max_steps, capacity, max_remesh):
     """The solve function, its arguments after the scene, the static extras, and the settings, as `simulate`
     builds them; every check runs here, before anything compiles."""
+    if isinstance(model, str) and model == "auto":
+        # From the nominal scene, at the default accuracy of `simulate`.
+        model = default_model(scene, t1, t0=t0)
     model = model_from_spec(model, scene) if isinstance(model, str) else model
     if not isinstance(model, AbstractTetherModel):
         raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
@@ -384,7 +388,8 @@ def monte_carlo(
     **Arguments:**
 
     - `scene`: a `Scene` or a `SceneFile` (whose `[uncertainty]` is used when `uncertainty` is None).
-    - `model`: a model or spec ('bead:N', 'dumbbell', 'dumbbell:elastic'); a fixed-length `Bead` becomes a
+    - `model`: a model or spec ('bead:N', 'dumbbell', 'dumbbell:elastic', or 'auto': `default_model` of the
+      nominal scene at accuracy 1e-6); a fixed-length `Bead` becomes a
       `DeployingBead` sized for the *nominal* scene when it deploys (pass `capacity` if samples deploy further).
     - `uncertainty`: the distributions (`Uncertainty`); `n`: the number of samples; `key`: a PRNG key or int seed.
     - `t1`: end time [s]; `solver`: a diffrax solver or name ('auto' picks it from the nominal scene).

@@ -42,7 +42,7 @@ _SCHEMA: dict[str, dict[str | None, tuple[set[str], set[str]]]] = {
         "tension_law": ({"a", "b", "target_length", "inertia", "radius", "stored_length", "min_length"},
                         {"initial_rate", "mass", "c", "d"}),
     },
-    "run": {None: (set(), {"t1", "orbits", "n_saves", "model", "solver", "rtol", "atol", "max_steps"})},
+    "run": {None: (set(), {"t1", "orbits", "n_saves", "model", "accuracy", "solver", "rtol", "atol", "max_steps"})},
 }
 _REQUIRED_SECTIONS = {"field", "tether", "end_body"}
 # [uncertainty] maps scene paths to distributions, so it has no fixed keys: _uncertainty.parse_uncertainty checks it.
@@ -57,7 +57,8 @@ class RunSettings:
 
     t1: float | None = None
     n_saves: int = 401
-    model: str = "bead:10"
+    model: str = "auto"
+    accuracy: float = 1e-6
     solver: str = "auto"
     rtol: float = 1e-8
     atol: float = 1e-8
@@ -246,7 +247,7 @@ def _parse_run(table, field) -> RunSettings:
             if not isinstance(table[key], str):
                 raise ValueError(f"run.{key} must be a string; got {table[key]!r}")
             kwargs[key] = table[key]
-    for key in ("rtol", "atol"):
+    for key in ("rtol", "atol", "accuracy"):
         if key in table:
             kwargs[key] = _number(f"run.{key}", table[key], low=0.0, low_open=True, high=1.0)
     if "max_steps" in table:

@@ -12,6 +12,7 @@ import numpy as np
 import optimistix as optx
 
 from ._controllers import AbstractLengthDynamics
+from ._default_model import default_model, model_error_estimate
 from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, Hybrid, RigidDumbbell, Ritz
 from ._models._base import scales
 from ._scene import Scene
@@ -471,9 +472,10 @@ def _compiled_call(fn, args):
 
 def simulate(
     scene: Scene | SceneFile,
-    model: AbstractTetherModel | str = "bead:10",
+    model: AbstractTetherModel | str = "auto",
     *,
     t1: float,
+    accuracy: float = 1e-6,
     t0: float = 0.0,
     ts=None,
     n_saves: int = 401,
@@ -493,7 +495,10 @@ def simulate(
     **Arguments:**
 
     - `scene`: a `Scene` (or a parsed `SceneFile`).
-    - `model`: a model instance or spec ('bead:N', 'ritz:m', 'hybrid:m,N', 'dumbbell', 'dumbbell:elastic').
+    - `model`: a model instance or spec ('bead:N', 'ritz:m', 'hybrid:m,N', 'dumbbell', 'dumbbell:elastic'), or
+      'auto': `default_model(scene, t1, accuracy, t0)`, the cheapest of the dumbbells and bead:N whose estimated
+      lumping error at t1 (`model_error_estimate`, with a 1.5 margin) is at most `accuracy`, a relative end-body
+      error (docs/benchmark.md, "The default model").
     - `t1`, `t0`: end and start times [s]; `ts`: save times (default `n_saves` equally spaced).
     - `solver`: a diffrax solver, a name ('rk4', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3', 'kvaerno5') or
       None/'auto' for the automatic choice (`default_solver`: rk4, Tsit5, Dopri8 or Kvaerno5 from the scene, the
@@ -522,6 +527,9 @@ def simulate(
     scene = scene_file.scene if scene_file else scene
     if not isinstance(scene, Scene):
         raise ValueError(f"scene must be a jtether.Scene or SceneFile; got {type(scene).__name__}")
+    automatic = isinstance(model, str) and model == "auto"
+    if automatic:
+        model = default_model(scene, t1, accuracy, t0)
     model = model_from_spec(model, scene) if isinstance(model, str) else model
     if not isinstance(model, AbstractTetherModel):
         raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
@@ -587,6 +595,9 @@ def simulate(
                     atol=float(atol) if concrete else None, t0=float(t0) if concrete else None,
                     t1=float(t1) if concrete else None, n_saves=int(ts.shape[0]), max_steps=max_steps,
                     dt0=dt0 if dt0 is None or concrete else None)
+    if automatic:
+        settings.update(model_rule="auto", accuracy=float(accuracy),
+                        model_error_estimate=model_error_estimate(scene, model, t1, t0))
 
     if not concrete:
         out = fn(*args, throw, *extra)

@@ -26,6 +26,13 @@ def _solver_note(requested, settings) -> str:
     return f" ({'; '.join(notes)})" if notes else ""
 
 
+def _model_note(settings) -> str:
+    if settings.get("model_rule") != "auto":
+        return ""
+    return (f" (auto: estimated lumping error {settings['model_error_estimate']:.1g} for accuracy "
+            f"{settings['accuracy']:g})")
+
+
 def _run(args) -> int:
     scene_file = _scene(args.scene)
     run = scene_file.run
@@ -36,6 +43,7 @@ def _run(args) -> int:
         scene_file,
         args.model or run.model,
         t1=t1,
+        accuracy=args.accuracy or run.accuracy,
         n_saves=args.n_saves or run.n_saves,
         solver=args.solver or run.solver,
         rtol=args.rtol or run.rtol,
@@ -53,7 +61,7 @@ def _run(args) -> int:
     budget = (budget_series[-1] - budget_series[0]) / max(abs(energy[0]), 1e-300)
     lines = [
         f"scene     {scene_file.name or args.scene}",
-        f"model     {s['model']}, solver {s['solver']}{_solver_note(args.solver or run.solver, s)}, rtol {s['rtol']:g}, "
+        f"model     {s['model']}{_model_note(s)}, solver {s['solver']}{_solver_note(args.solver or run.solver, s)}, rtol {s['rtol']:g}, "
         f"atol {s['atol']:g}",
         f"steps     {st['num_steps']} ({st['num_accepted_steps']} accepted, {st['num_rejected_steps']} rejected)",
         f"time      run {st['run_seconds']:.3f} s, compile {st['compile_seconds']:.2f} s, simulated {s['t1']:.6g} s",
@@ -123,7 +131,11 @@ def main(argv=None) -> int:
     run.add_argument("scene", nargs="?", help="TOML scene file (see docs/scenes.md)")
     run.add_argument("-o", "--output", default="run.npz", help="result file (.npz), default run.npz")
     run.add_argument("--plot", default="run.png", help="figure (.png), default run.png; '' for none")
-    run.add_argument("--model", help="'bead:N', 'ritz:m', 'hybrid:m,N', 'dumbbell' or 'dumbbell:elastic' (overrides run.model)")
+    run.add_argument("--model", help="'auto' (the cheapest model whose estimated lumping error meets --accuracy: "
+                     "docs/benchmark.md, 'The default model'), 'bead:N', 'ritz:m', 'hybrid:m,N', 'dumbbell' or "
+                     "'dumbbell:elastic' (overrides run.model)")
+    run.add_argument("--accuracy", type=float, help="relative end-body error that --model auto is chosen for "
+                     "(overrides run.accuracy; default 1e-6)")
     run.add_argument("--solver", help="'auto' (rk4, Tsit5 or Kvaerno5 from the scene: docs/benchmark.md, 'The "
                      "automatic choice'), 'rk4' (fixed step at the stability limit), 'leapfrog' (likewise, "
                      "second order, one force evaluation a step), 'tsit5', 'dopri5', 'dopri8', "

@@ -1,0 +1,234 @@
+"""The default model of a scene: the cheapest model whose estimated discretisation (lumping) error meets the
+accuracy asked. The estimates are fits to `experiments/model_resolution.py` (docs/benchmark.md, "The default
+model"); each is a relative end-body error at t1, as a fraction of the longest deployed length."""
+
+import math
+import warnings
+
+import numpy as np
+
+from ._fields import FreeSpace, HillFrame, UniformGravity
+from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, RigidDumbbell
+from ._models._base import scales
+from ._scene import Equilibrium, Scene, StraightLine
+from ._validation import check_real, is_concrete
+
+# Each estimate is a relative end-body error at t1 (a fraction of the longest deployed length), a sum of terms
+# fitted to `experiments/model_resolution.py` so that every measured point lies at or below it; μ = ρL/M, ε =
+# static platform tension/EA, N the bead count. Bead terms are divided by N² (fixed length) or N (variable).
+#
+# Libration in orbit (S1-soft, S1-stiff; θ0 0–30°, 0.5–3 orbits, μ 0.04–0.4, EA 2e4–2e6 N): a straight line is an
+# exact libration of the continuum, so the error comes from stretch coupling, ∝ ε: factor·(a + b·x) with x =
+# amplitude × (run time / slow time), factor ε (rigid dumbbell), μ·ε (elastic dumbbell), μ·ε/N² (beads).
+RIGID_LIBRATION = (0.95, 0.75)
+ELASTIC_LIBRATION = (0.28, 0.23)
+BEAD_LIBRATION = (0.14, 0.10)
+# Axial ringing of a start off the static strain (S4b and variants: 1e-3 and zero initial strain, 5 and 10 s,
+# μ 0.1–1): c·μ·Δε·x_ax, Δε the initial strain's distance from the mean static strain and x_ax the ringing's
+# accumulated phase, U·exp(−ζU) with U = Ω₁·(run time), capped at its maximum 1/(eζ), ζ = αΩ₁/2.
+ELASTIC_RINGING = 0.02
+BEAD_RINGING = 0.05
+# Swinging in uniform gravity (S4a and variants: released at 45° and 90°, 2.5 and 5 s; equilibrium starts at
+# 20° and 60°): a swinging line bows, so the error is ∝ μ and the amplitude A [rad]: beads μ·A·(a + b·τ)/N²,
+# dumbbells μ·A·c·τ², τ = run time / √(L/g).
+BEAD_SWING = (0.05, 0.055)
+DUMBBELL_SWING = 0.047
+# Variable length (S2, S3; bead:2–32): insertions and removals make the chain first order in ℓ: c·μ/N with
+# μ = ρL_max/M.
+BEAD_VARIABLE = 1.3
+# The direction the static line hangs in: +z (down) on the ground, ±z (the local vertical) in orbit.
+VERTICAL = np.array([0.0, 0.0, 1.0])
+# An amplitude for slack starts where the rule has no measurement (in orbit or free space): S4a's 90°.
+UNKNOWN_AMPLITUDE = math.pi / 2
+# The estimates are multiplied by this margin before they are compared with the accuracy asked.
+SAFETY = 1.5
+MAX_BEADS_FIXED = 64
+MAX_BEADS_VARIABLE = 32
+MIN_BEADS = 2
+# An equilibrium start stays taut while the rigid dumbbell's least tension over its libration is above this
+# fraction of the static one (in orbit 3cos²A of 3, on the ground cos A of 1, for amplitude A).
+TAUT_MARGIN = 0.2
+
+
+def _static_tensions(scene: Scene) -> tuple[float, float]:
+    """(platform, mean) static tension [N] of the continuum along the vertical: T(s) = 3ω²[ML + ρ(L² − s²)/2]
+    in orbit (mean 3ω²L(M + ρL/3)), g(M + ρ(L − s)) on the ground (mean g(M + ρL/2)), 0 in free space."""
+    L, rho, M = float(scene.tether.length), float(scene.tether.density), float(scene.end_body.mass)
+    field = scene.field
+    if isinstance(field, HillFrame):
+        k = 3.0 * float(field.mean_motion) ** 2 * L
+        return k * (M + rho * L / 2.0), k * (M + rho * L / 3.0)
+    if isinstance(field, UniformGravity):
+        g = float(field.g)
+        return g * (M + rho * L), g * (M + rho * L / 2.0)
+    return 0.0, 0.0
+
+
+def _ringing_phase(scene: Scene, span: float) -> float:
+    """x_ax: the first axial mode's accumulated phase U = Ω₁·span times its decay exp(−ζU), at most 1/(eζ);
+    Ω₁ ≈ √(EA/(L(M + ρL/3))) (Rayleigh), ζ = αΩ₁/2."""
+    L, rho, M = float(scene.tether.length), float(scene.tether.density), float(scene.end_body.mass)
+    omega = math.sqrt(float(scene.tether.EA) / (L * (M + rho * L / 3.0)))
+    zeta = 0.5 * float(getattr(scene.tether.law, "alpha", 0.0)) * omega
+    u = omega * span
+    if zeta <= 0.0:
+        return u
+    return u * math.exp(-zeta * u) if zeta * u <= 1.0 else 1.0 / (math.e * zeta)
+
+
+def _amplitude(scene: Scene) -> float:
+    """Swing or libration amplitude [rad]: the start's angle from the vertical plus its angular rates times the
+    slow time (a straight line moving at v contributes |v|/L per unit rate)."""
+    ic = scene.initial
+    _, slow = scales(scene)
+    slow = float(slow)
+    if isinstance(ic, Equilibrium):
+        return math.hypot(float(ic.theta), float(ic.phi)) + slow * math.hypot(float(ic.theta_rate), float(ic.phi_rate))
+    if isinstance(ic, StraightLine):
+        direction = np.asarray(ic.direction, float)
+        cosine = direction @ VERTICAL / np.linalg.norm(direction)
+        if isinstance(scene.field, HillFrame):
+            cosine = abs(cosine)  # either end of the local vertical is an equilibrium in orbit
+        angle = math.acos(min(1.0, max(-1.0, cosine)))
+        return angle + slow * float(np.linalg.norm(np.asarray(ic.velocity, float))) / float(scene.tether.length)
+    return UNKNOWN_AMPLITUDE
+
+
+def _slack(scene: Scene) -> tuple[str, str | None]:
+    """(class, reason): 'taut' (reason None), 'slack' where the line can go slack in a way the fits cover (a swing
+    in uniform gravity, S4a; an under-stretched straight start dropping into its static stretch, S4b at zero
+    strain), or 'uncalibrated' where it can go slack in a way no fit covers (an over-stretched start recoiling
+    through zero strain, which sends snap loads along the line; slack in orbit or free space; explicit starts)."""
+    if scene.variable_length:
+        return "variable", "the length changes: pay-out can outrun the tension (S2 ends slack)"
+    field, ic = scene.field, scene.initial
+    if isinstance(field, FreeSpace):
+        return "uncalibrated", "free space: nothing holds the line taut"
+    ground = isinstance(field, UniformGravity)
+    amplitude = _amplitude(scene)
+    if isinstance(ic, Equilibrium):
+        cosine = math.cos(min(amplitude, math.pi / 2))
+        least = cosine if ground else cosine**2
+        if least > TAUT_MARGIN:
+            return "taut", None
+        return ("slack" if ground else "uncalibrated",
+                f"a libration of amplitude {math.degrees(amplitude):.0f} deg brings the rigid dumbbell's tension to "
+                f"{least:.2f} of the static one")
+    if isinstance(ic, StraightLine):
+        if amplitude >= math.radians(1.0):
+            return ("slack" if ground else "uncalibrated",
+                    "the start is not a line at rest along the vertical: its swing can slacken the line")
+        # An axial oscillation about the mean static strain with amplitude |ε0 − ε̄| stays taut while it stays
+        # below the least static strain (at the end body).
+        platform, mean = _static_tensions(scene)
+        EA, strain = float(scene.tether.EA), float(ic.strain)
+        least = float(scene.end_body.mass) / (float(scene.end_body.mass) + float(scene.tether.density) * float(
+            scene.tether.length)) * platform / EA
+        swing = abs(strain - mean / EA)
+        if swing <= (1.0 - TAUT_MARGIN) * least:
+            return "taut", None
+        if strain < mean / EA:
+            return "slack", (f"the start's strain {strain:g} is far enough below the static {mean / EA:.2g} for "
+                             "the line to slacken as it drops into its stretch")
+        return "uncalibrated", (f"the start's strain {strain:g} is far enough above the static {mean / EA:.2g} "
+                                "for the line to recoil through zero strain")
+    return "uncalibrated", "an explicit initial state, which the rule does not analyse"
+
+
+def slack_reason(scene: Scene) -> str | None:
+    """Why segments of this scene's tether may go slack, or None where the rule predicts they stay taut: a fixed
+    length in orbit or on the ground started from equilibrium, with the rigid dumbbell's least tension over
+    its libration or swing above `TAUT_MARGIN` of the static one; or from a straight line at rest along the
+    vertical whose axial oscillation about the static strain stays below (1 − `TAUT_MARGIN`) of its least
+    static strain."""
+    return _slack(scene)[1]
+
+
+def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: float, t0: float = 0.0) -> float:
+    """The estimated relative end-body error at `t1` of `model` (a model or a spec: 'bead:N', 'dumbbell',
+    'dumbbell:elastic') against the continuum, as a fraction of the longest deployed length: the fits at the top
+    of this module, without the `SAFETY` margin (docs/benchmark.md, "The default model"). Raises ValueError for
+    Ritz and hybrid models, for dumbbells where the line can go slack or the length changes, and where the line
+    can go slack in a way no fit covers (`slack_reason` says why)."""
+    from ._simulate import model_from_spec
+
+    if not is_concrete((scene, t0, t1)):
+        raise ValueError("model_error_estimate reads the scene's values, which are traced here")
+    model = model_from_spec(model, scene) if isinstance(model, str) else model
+    L, rho, M = float(scene.tether.length), float(scene.tether.density), float(scene.end_body.mass)
+    beads = model.n_segments if isinstance(model, (Bead, DeployingBead)) else None
+    kind, reason = _slack(scene)
+    if kind == "variable":
+        if beads is None:
+            raise ValueError(f"no error estimate for {model.spec} under a changing length; the rule covers bead:N")
+        _, longest = scene.deployer.length_range(L)
+        return BEAD_VARIABLE * rho * longest / M / beads
+    if beads is None and not isinstance(model, (RigidDumbbell, ElasticDumbbell)):
+        raise ValueError(f"no error estimate for {model.spec}; the rule covers 'dumbbell', 'dumbbell:elastic' and "
+                         "'bead:N'")
+    if kind == "uncalibrated":
+        raise ValueError(f"no calibrated error estimate for this scene: {reason}")
+    if kind == "slack" and beads is None:
+        raise ValueError(f"no error estimate for {model.spec} where the line can go slack ({reason})")
+    mu = rho * L / M
+    platform, mean = _static_tensions(scene)
+    EA = float(scene.tether.EA)
+    strain = platform / EA
+    ic = scene.initial
+    mismatch = abs(mean / EA - float(ic.strain)) if isinstance(ic, StraightLine) else 0.0
+    span = float(t1) - float(t0)
+    ringing = mismatch * _ringing_phase(scene, span)
+    _, slow = scales(scene)
+    tau = span / float(slow)
+    amplitude = _amplitude(scene)
+    if isinstance(scene.field, UniformGravity):
+        if beads is not None:
+            swing = amplitude * (BEAD_SWING[0] + BEAD_SWING[1] * tau)
+            return mu * (BEAD_LIBRATION[0] * strain + BEAD_RINGING * ringing + swing) / beads**2
+        swing = mu * amplitude * DUMBBELL_SWING * tau**2
+        if isinstance(model, RigidDumbbell):
+            return RIGID_LIBRATION[0] * strain + swing
+        return mu * (ELASTIC_LIBRATION[0] * strain + ELASTIC_RINGING * ringing) + swing
+    x = amplitude * tau
+    if isinstance(model, RigidDumbbell):
+        return strain * (RIGID_LIBRATION[0] + RIGID_LIBRATION[1] * x)
+    if isinstance(model, ElasticDumbbell):
+        return mu * (strain * (ELASTIC_LIBRATION[0] + ELASTIC_LIBRATION[1] * x) + ELASTIC_RINGING * ringing)
+    return mu * (strain * (BEAD_LIBRATION[0] + BEAD_LIBRATION[1] * x) + BEAD_RINGING * ringing) / beads**2
+
+
+def default_model(scene: Scene, t1: float, accuracy: float = 1e-6, t0: float = 0.0) -> AbstractTetherModel:
+    """The model `simulate(scene, model="auto", accuracy=...)` uses: the cheapest of the rigid dumbbell, the
+    elastic dumbbell and bead:N (N = 2 … 64; 32 under a changing length, beads of L_max/N) whose
+    `model_error_estimate` times `SAFETY` is at most `accuracy` (a relative end-body error at t1). Where the
+    line can go slack (`slack_reason`) or the length changes, only beads. Where no bead count within the cap
+    reaches the accuracy, or the scene is one no fit covers, the cap is used and a warning says why."""
+    if not is_concrete((scene, t0, t1, accuracy)):
+        raise ValueError("model='auto' reads the scene's values, which are traced here: under jax.grad/jit/vmap "
+                         "pass the model (jt.default_model(scene, t1, accuracy) outside gives the same choice)")
+    check_real("accuracy", accuracy, low=0.0, low_open=True, high=1.0)
+    check_real("t1", t1, low=float(t0), low_open=True)
+    kind, reason = _slack(scene)
+    cap, order = (MAX_BEADS_VARIABLE, 1) if kind == "variable" else (MAX_BEADS_FIXED, 2)
+    if kind == "uncalibrated":
+        warnings.warn(f"model='auto': no calibrated error estimate for this scene ({reason}); using bead:{cap}. "
+                      "Check convergence against bead:N at other N (docs/benchmark.md, 'The default model')",
+                      stacklevel=3)
+        return Bead(cap)
+    if kind == "taut":
+        for model in (RigidDumbbell(), ElasticDumbbell()):
+            try:
+                model.check_scene(scene)
+            except ValueError:
+                continue  # e.g. the rigid dumbbell under a free platform or an initial strain
+            if SAFETY * model_error_estimate(scene, model, t1, t0) <= accuracy:
+                return model
+    # bead:N's estimate is c/N^order: solve for N.
+    c = model_error_estimate(scene, Bead(1), t1, t0)
+    n = max(MIN_BEADS, math.ceil((SAFETY * c / accuracy) ** (1.0 / order) - 1e-9))
+    if n > cap:
+        warnings.warn(f"model='auto': no bead count up to {cap} reaches the accuracy {accuracy:g} asked on this "
+                      f"scene; using bead:{cap}, estimated error {c / cap**order:.2g} (docs/benchmark.md, 'The "
+                      "default model')", stacklevel=3)
+        n = cap
+    return Bead(n)

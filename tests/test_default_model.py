@@ -1,0 +1,145 @@
+"""The default model rule (`jt.default_model`, docs/benchmark.md "The default model") and `max_rate`'s slack mode.
+
+The rule's estimates are fits to experiments/model_resolution.py. These tests check its logic without solving
+(the slack classes, minimality of the choice, the refusals and warnings), and, on a scene used in no fit, that
+the model `simulate(model="auto")` picks meets the accuracy asked, with an estimate that bounds the measured
+error and is not loose by more than 2×.
+"""
+
+import math
+import warnings
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import numpy as np
+import pytest
+from jax.flatten_util import ravel_pytree
+
+import jtether as jt
+from jtether import _default_model as rule
+
+SCENES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
+
+
+def scene_file(name):
+    return jt.load_scene(SCENES / f"{name}.toml")
+
+
+def hanging(strain):
+    """A 200 m line hanging at rest, straight, at `strain` (static mean 4.3e-4, least 3.9e-4)."""
+    return jt.Scene(field=jt.UniformGravity(),
+                    tether=jt.Tether(length=200.0, density=0.02, EA=5e5, law=jt.KelvinVoigt(alpha=5e-3)),
+                    end_body=jt.EndBody(mass=20.0), initial=jt.StraightLine(direction=(0, 0, 1.0), strain=strain))
+
+
+def test_slack_classes():
+    """Taut: equilibrium starts below the libration bound; a straight start at rest along the vertical whose
+    axial oscillation stays above zero strain. Slack otherwise, with the reason."""
+    assert jt.slack_reason(scene_file("s1_soft").scene) is None
+    assert jt.slack_reason(scene_file("s4b_hang").scene) is None
+    assert "swing" in jt.slack_reason(scene_file("s4a_swing").scene)
+    assert "length changes" in jt.slack_reason(scene_file("s2_deploy").scene)
+    assert jt.slack_reason(hanging(4.3e-4)) is None
+    assert "recoil" in jt.slack_reason(hanging(2e-3))
+    assert "drops into its stretch" in jt.slack_reason(hanging(0.0))
+    # In orbit the rigid dumbbell's least tension over a libration of amplitude A is 3cos²A of the static 3.
+    orbit = scene_file("s1_soft").scene
+    wide = eqx.tree_at(lambda s: s.initial, orbit, jt.Equilibrium(theta=math.radians(70.0)))
+    assert jt.slack_reason(wide) is not None
+    assert jt.slack_reason(eqx.tree_at(lambda s: s.initial, orbit, jt.Equilibrium(theta=math.radians(60.0)))) is None
+
+
+@pytest.mark.parametrize("name", ["s1_soft", "s1_stiff", "s4b_hang"])
+def test_choice_is_the_cheapest_that_meets_the_accuracy(name):
+    """The chosen model's estimate (times the margin) meets the accuracy, and every cheaper candidate's does
+    not: the rigid dumbbell, then the elastic one, then bead:N with fewer beads."""
+    sf = scene_file(name)
+    scene, t1 = sf.scene, float(sf.run.t1)
+    cheaper = [jt.RigidDumbbell(), jt.ElasticDumbbell()]
+    for accuracy in (1e-3, 1e-4, 1e-5, 1e-6):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # none of these is beyond the bead cap
+            model = jt.default_model(scene, t1, accuracy)
+        assert rule.SAFETY * jt.model_error_estimate(scene, model, t1) <= accuracy
+        if isinstance(model, jt.Bead):
+            if model.n_segments > rule.MIN_BEADS:
+                assert rule.SAFETY * jt.model_error_estimate(scene, jt.Bead(model.n_segments - 1), t1) > accuracy
+            tried = cheaper
+        else:
+            tried = cheaper[: [type(m) for m in cheaper].index(type(model))]
+        for candidate in tried:
+            try:
+                candidate.check_scene(scene)
+            except ValueError:
+                continue
+            assert rule.SAFETY * jt.model_error_estimate(scene, candidate, t1) > accuracy
+
+
+def test_beyond_the_fits_the_rule_warns_and_takes_the_cap():
+    sa, s2 = scene_file("s4a_swing"), scene_file("s2_deploy")
+    with pytest.warns(UserWarning, match="no bead count up to 64"):
+        assert jt.default_model(sa.scene, 5.0, 1e-6).spec == "bead:64"
+    with pytest.warns(UserWarning, match="no bead count up to 32"):
+        assert jt.default_model(s2.scene, 6000.0, 1e-6).spec == "bead:32"
+    with pytest.warns(UserWarning, match="no calibrated error estimate.*recoil"):
+        assert jt.default_model(hanging(2e-3), 8.0, 1e-3).spec == "bead:64"
+    with pytest.raises(ValueError, match="no error estimate for dumbbell:elastic where the line can go slack"):
+        jt.model_error_estimate(sa.scene, "dumbbell:elastic", 5.0)
+    with pytest.raises(ValueError, match="no error estimate for ritz:3"):
+        jt.model_error_estimate(scene_file("s1_soft").scene, "ritz:3", 100.0)
+
+
+@pytest.mark.parametrize("accuracy", [0.0, -1e-6, float("nan"), 2.0])
+def test_bad_accuracy_is_refused_before_compiling(accuracy):
+    scene = scene_file("s1_soft").scene
+    with pytest.raises(ValueError, match="accuracy"):
+        jt.simulate(scene, t1=10.0, accuracy=accuracy)
+
+
+def test_scene_file_accuracy():
+    text = (SCENES / "s1_soft.toml").read_text()
+    assert jt.parse_scene(text.replace("[run]", "[run]\naccuracy = 1e-4")).run.accuracy == 1e-4
+    with pytest.raises(ValueError, match="run.accuracy"):
+        jt.parse_scene(text.replace("[run]", "[run]\naccuracy = 0.0"))
+
+
+def test_auto_model_meets_the_accuracy_on_a_held_out_scene():
+    """A scene in no fit (5 km at 800 km, ρL/M = 1, out-of-plane start, 2 orbits; H1 of model_resolution.py):
+    simulate(model='auto', accuracy=1e-5) picks bead:2; its end body at t1 is within 1e-5 of L of the continuum
+    (Richardson from bead:4 and bead:8, whose own error is O(1e-9)); the estimate is above the measured error and
+    within 2× of it (measured there: 1.22×)."""
+    scene = jt.Scene(field=jt.HillFrame.from_altitude(800e3),
+                     tether=jt.Tether(length=5000.0, density=2e-3, EA=5e4, law=jt.KelvinVoigt(alpha=0.2)),
+                     end_body=jt.EndBody(mass=10.0),
+                     initial=jt.Equilibrium(theta=math.radians(20.0), phi=math.radians(10.0)))
+    t1, accuracy = 2 * 2 * math.pi / float(scene.field.mean_motion), 1e-5
+    auto = jt.simulate(scene, t1=t1, n_saves=2, accuracy=accuracy)
+    assert auto.settings["model"] == "bead:2" and auto.settings["model_rule"] == "auto"
+    ends = {n: np.asarray(jt.simulate(scene, f"bead:{n}", t1=t1, n_saves=2, solver="dopri8", rtol=1e-11,
+                                      atol=1e-11).end_position[-1]) for n in (4, 8)}
+    continuum = ends[8] + (ends[8] - ends[4]) / 3.0
+    error = float(np.linalg.norm(np.asarray(auto.end_position[-1]) - continuum) / 5000.0)
+    estimate = auto.settings["model_error_estimate"]
+    assert error <= accuracy
+    assert error <= estimate <= 2.0 * error
+
+
+def test_max_rate_bounds_the_slack_mode_of_a_dashpot():
+    """A dashpot law damps a slack segment without stiffness, so its mode decays at α·λ(K/m), above the taut
+    root when αΩ > 1; `max_rate` must bound it (rk4's step is sized from it). Jacobian of bead:4 with every
+    segment compressed 1 %, αΩ_max = 1.5."""
+    base = scene_file("s4a_swing").scene
+    model = jt.Bead(4)
+    omega = model.max_frequency(base)
+    scene = eqx.tree_at(lambda s: s.tether.law, base, jt.Dashpot(alpha=1.5 / omega))
+    nodes = np.zeros((5, 3))
+    nodes[:, 2] = np.linspace(99.0, 0.0, 5)  # end body first, platform last: 99 m of a 100 m line
+    state = eqx.tree_at(lambda s: s.initial, scene, jt.ExplicitNodes(positions=nodes, velocities=np.zeros((5, 3))))
+    flat, unravel = ravel_pytree(model.initial_state(state))
+    # The state is scaled, the time is not: the Jacobian's eigenvalues are rates in 1/s.
+    jac = jax.jacfwd(lambda y: ravel_pytree(model.vector_field(0.0, unravel(y), state))[0])(flat)
+    fastest = float(np.max(np.abs(np.linalg.eigvals(np.asarray(jac)))))
+    assert fastest <= jt.max_rate(scene, model) * (1 + 1e-9)
+    # α·λ_max(K/m) = (1.5/Ω)(2 + √2)k/m ≈ 1.28Ω here; the taut root is Ω (αΩ ≤ 2): the slack mode binds.
+    assert fastest > 1.2 * omega
