@@ -13,9 +13,10 @@ each model's end-body error at t1 is measured against it as a fraction of the lo
 - `held_out`: three scenes used in no fit; for each accuracy asked, the model `jt.default_model` picks, its
   estimate and its measured error (the rule's claim: measured ≤ accuracy).
 
-    PYTHONPATH=. python experiments/model_resolution.py [--parts canonical,calibration,held_out]
+    PYTHONPATH=. python experiments/model_resolution.py [--parts canonical,calibration,held_out] [--table]
 
-Writes experiments/results/model_resolution.json atomically, part by part, and prints the tables.
+Writes experiments/results/model_resolution.json atomically, part by part, and prints the tables (`--table`:
+only prints them, from the JSON).
 """
 
 import argparse
@@ -182,12 +183,49 @@ def write_json_atomic(path, data):
     os.replace(tmp, path)
 
 
+def tables(data):
+    """Markdown for docs/benchmark.md: per scene, each model's measured error and the estimate's ratio to it;
+    then the held-out choices."""
+    lines = []
+    for part in ("canonical", "calibration"):
+        if part not in data:
+            continue
+        lines += [f"\n{part} scenes: measured end-body error (estimate ÷ measured)\n",
+                  "| scene | order | rigid | elastic | bead:2 | bead:4 | bead:8 | bead:16 | bead:32 | bead:64 |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for label, sc in data[part]["scenes"].items():
+            rows = {r["model"]: r for r in sc["rows"] if "error" in r}
+            cells = []
+            for m in ("dumbbell", "dumbbell:elastic", "bead:2", "bead:4", "bead:8", "bead:16", "bead:32", "bead:64"):
+                r = rows.get(m)
+                if r is None:
+                    cells.append("—")
+                else:
+                    ratio = "" if r["estimate"] is None else f" ({r['estimate'] / r['error']:.2g})"
+                    cells.append(f"{r['error']:.1e}{ratio}")
+            order = "—" if sc["observed_order"] is None else f"{sc['observed_order']:.2f}"
+            lines.append(f"| {label} | {order} | " + " | ".join(cells) + " |")
+    if "held_out" in data:
+        lines += ["\nheld-out scenes: what `default_model` picks, its estimate and its measured error\n",
+                  "| scene | accuracy | model | estimate | measured | met |", "|---|---|---|---|---|---|"]
+        for label, sc in data["held_out"]["scenes"].items():
+            for c in sc["choices"]:
+                est = "declined" if c["estimate"] is None else f"{c['estimate']:.1e}"
+                lines.append(f"| {label} | {c['accuracy']:g} | {c['model']} | {est} | {c['error']:.1e} | "
+                             f"{'yes' if c['met'] else '**no**'} |")
+    return "\n".join(lines)
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--parts", default="canonical,calibration,held_out")
+    p.add_argument("--table", action="store_true", help="only print the tables, from the JSON as it is")
     a = p.parse_args()
     path = RESULTS / "model_resolution.json"
     data = json.loads(path.read_text()) if path.exists() else {}
+    if a.table:
+        print(tables(data))
+        return
     data.update(description=__doc__.split("\n\n")[0], machine=dict(cores=os.cpu_count(), jax=jt.__version__))
     for part in a.parts.split(","):
         started = time.perf_counter()
@@ -195,6 +233,7 @@ def main():
                           finished=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))
         data[part]["wall_seconds"] = time.perf_counter() - started
         write_json_atomic(path, data)
+    print(tables(data))
 
 
 if __name__ == "__main__":
