@@ -14,10 +14,9 @@ from ._scene import Equilibrium, Scene, StraightLine
 from ._validation import check_real, is_concrete
 
 # Each estimate is a relative end-body error at t1 (a fraction of the longest deployed length), a sum of terms
-# fitted to `experiments/model_resolution.py` so that every measured point lies at or below it; μ = ρL/M, ε =
-# static platform tension/EA, N the bead count. Bead terms are divided by N² (fixed length) or N (variable).
-# The fits bound the calibration data to within 4 % (worst: S4a at μ = 0.1, measured 1.04× the estimate); the
-# `SAFETY` margin covers that.
+# fitted as upper envelopes to `experiments/model_resolution.py`; μ = ρL/M, ε = static platform tension/EA, N the
+# bead count. Bead terms are divided by N² (fixed length) or N (variable). The fits bound the calibration data to
+# within 4 % (worst: S4a at μ = 0.1, measured 1.04× the estimate); the `SAFETY` margin covers that.
 #
 # Libration in orbit (S1-soft, S1-stiff; θ0 0–30°, 0.5–3 orbits, μ 0.04–0.4, EA 2e4–2e6 N): a straight line is an
 # exact libration of the continuum, so the error comes from stretch coupling, ∝ ε: factor·(a + b·x) with x =
