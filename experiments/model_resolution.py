@@ -10,10 +10,12 @@ each model's end-body error at t1 is measured against it as a fraction of the lo
 - `canonical`: the benchmark scenes S1–S4 (examples/scenes);
 - `calibration`: variants of S1-soft, S4a and S4b (amplitude, duration, mass ratio, initial strain, release
   angle), to which the constants of jtether/_default_model.py were fitted;
-- `held_out`: three scenes used in no fit; for each accuracy asked, the model `jt.default_model` picks, its
-  estimate and its measured error (the rule's claim: measured ≤ accuracy).
+- `held_out`: four scenes used in no fit; for each accuracy asked, the model `jt.default_model` picks, its
+  estimate and its measured error (the rule's claim: measured ≤ accuracy);
+- `cost`: on the canonical scenes, what `simulate(model="auto", accuracy=a)` picks with the automatic solver,
+  its measured error and its run time (needs `canonical`).
 
-    PYTHONPATH=. python experiments/model_resolution.py [--parts canonical,calibration,held_out] [--table]
+    PYTHONPATH=. python experiments/model_resolution.py [--parts canonical,calibration,held_out,cost] [--table]
 
 Writes experiments/results/model_resolution.json atomically, part by part, and prints the tables (`--table`:
 only prints them, from the JSON).
@@ -176,6 +178,38 @@ def held_out():
     return out
 
 
+def cost(data):
+    """On the canonical scenes, what `simulate(model="auto", accuracy=a)` costs and delivers, with the solver
+    also automatic at rtol = min(1e-8, a/100) (so the solver's share of the error is small): run time (median of
+    3 after a warm-up; 1 run where a run takes over 3 s) and the end-body error against the canonical part's
+    extrapolated continuum."""
+    out = {}
+    for name in ("s1_soft", "s1_stiff", "s4b_hang", "s4a_swing", "s2_deploy", "s3_retrieve"):
+        sf = jt.load_scene(SCENES / f"{name}.toml")
+        ref = data["canonical"]["scenes"][name]
+        scene, t1 = sf.scene, float(sf.run.t1)
+        rows = []
+        for accuracy in (1e-3, 1e-4, 1e-6):
+            rtol = min(1e-8, accuracy / 100)
+            kw = dict(t1=t1, n_saves=2, accuracy=accuracy, rtol=rtol, atol=rtol, max_steps=4_000_000)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                tr = jt.simulate(scene, **kw)
+            times = [tr.stats["run_seconds"]]
+            for _ in range(3 if times[0] < 3.0 else 0):
+                times.append(jt.simulate(scene, **kw).stats["run_seconds"])
+            error = float(np.linalg.norm(np.asarray(tr.end_position[-1]) - np.asarray(ref["extrapolated_end"]))
+                          / ref["error_scale"])
+            rows.append(dict(accuracy=accuracy, rtol=rtol, model=tr.settings["model"], solver=tr.settings["solver"],
+                             estimate=tr.settings["model_error_estimate"], error=error,
+                             run_seconds=float(np.median(times[1:] if len(times) > 1 else times)),
+                             compile_seconds=tr.stats["compile_seconds"], warnings=[str(w.message) for w in caught]))
+            log(f"  {name} accuracy {accuracy:g}: {rows[-1]['model']} {rows[-1]['solver']} rtol {rtol:g}: error "
+                f"{error:.2e}, {rows[-1]['run_seconds']:.3g} s")
+        out[name] = dict(title=sf.name, rows=rows)
+    return out
+
+
 def write_json_atomic(path, data):
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     with os.fdopen(fd, "w") as f:
@@ -205,6 +239,15 @@ def tables(data):
                     cells.append(f"{r['error']:.1e}{ratio}")
             order = "—" if sc["observed_order"] is None else f"{sc['observed_order']:.2f}"
             lines.append(f"| {label} | {order} | " + " | ".join(cells) + " |")
+    if "cost" in data:
+        lines += ["\n`simulate(model=\"auto\", accuracy=a)` with the automatic solver at rtol = min(1e-8, a/100): "
+                  "what it picks, its measured error and run time\n",
+                  "| scene | accuracy | model | solver | error | run |", "|---|---|---|---|---|---|"]
+        for name, sc in data["cost"]["scenes"].items():
+            for r in sc["rows"]:
+                met = "" if r["error"] <= r["accuracy"] else " (**not met**: beyond the bead cap, warned)"
+                lines.append(f"| {name} | {r['accuracy']:g} | {r['model']} | {r['solver']} | {r['error']:.1e}{met} | "
+                             f"{r['run_seconds']:.3g} s |")
     if "held_out" in data:
         lines += ["\nheld-out scenes: what `default_model` picks, its estimate and its measured error\n",
                   "| scene | accuracy | model | estimate | measured | met |", "|---|---|---|---|---|---|"]
@@ -218,7 +261,7 @@ def tables(data):
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("--parts", default="canonical,calibration,held_out")
+    p.add_argument("--parts", default="canonical,calibration,held_out,cost")
     p.add_argument("--table", action="store_true", help="only print the tables, from the JSON as it is")
     a = p.parse_args()
     path = RESULTS / "model_resolution.json"
@@ -229,7 +272,7 @@ def main():
     data.update(description=__doc__.split("\n\n")[0], machine=dict(cores=os.cpu_count(), jax=jt.__version__))
     for part in a.parts.split(","):
         started = time.perf_counter()
-        data[part] = dict(scenes=globals()[part](), wall_seconds=None,
+        data[part] = dict(scenes=cost(data) if part == "cost" else globals()[part](), wall_seconds=None,
                           finished=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))
         data[part]["wall_seconds"] = time.perf_counter() - started
         write_json_atomic(path, data)

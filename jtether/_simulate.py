@@ -129,13 +129,22 @@ def max_rate(scene: Scene, model: AbstractTetherModel) -> float:
     the rate is at least αΩ² (the light dashpot line of docs/benchmark.md, "The default model", blew up under
     rk4 sized from the taut root). The rigid dumbbell has no axial mode: its `max_frequency` (2/T) is returned
     as is."""
-    omega = float(model.max_frequency(scene))
+    taut = _taut_rate(scene, model)
     law = scene.tether.law
-    alpha = float(getattr(law, "alpha", 0.0))
-    if isinstance(model, RigidDumbbell):
+    if isinstance(model, RigidDumbbell) or not law.damps_while_slack:
+        return taut
+    return max(taut, float(law.alpha) * float(model.max_frequency(scene)) ** 2)
+
+
+def _taut_rate(scene, model):
+    """`max_rate` of the taut chain alone: the top mode's fast root (its damping factor, this over Ω_max, is what
+    the automatic solver choice reads: the slack mode of a dashpot is a pure decay that rk4 only needs to keep
+    stable)."""
+    omega = float(model.max_frequency(scene))
+    alpha = float(getattr(scene.tether.law, "alpha", 0.0))
+    if isinstance(model, RigidDumbbell) or alpha * omega <= 2.0:
         return omega
-    taut = omega if alpha * omega <= 2.0 else 0.5 * (alpha * omega**2 + omega * math.sqrt((alpha * omega) ** 2 - 4.0))
-    return max(taut, alpha * omega**2) if law.damps_while_slack else taut
+    return 0.5 * (alpha * omega**2 + omega * math.sqrt((alpha * omega) ** 2 - 4.0))
 
 
 def stiffness_ratio(scene: Scene, model: AbstractTetherModel) -> float:
@@ -204,7 +213,8 @@ def default_solver(scene: Scene, model: AbstractTetherModel, ts=None, rtol: floa
                    sweep: bool = False) -> tuple[str, dfx.AbstractSolver]:
     """The solver `simulate(..., solver="auto")` uses, as (name, solver), from the scene's values, the save
     times `ts` (those of the run, from t0 to t1; None if unknown) and `rtol`. With Ω_max = `max_frequency`,
-    rate = `max_rate` (damping-aware), damping factor = rate/Ω_max, h_stable = `stable_substep(rate)` and
+    rate = `max_rate` (damping-aware), damping factor = (the taut top mode's rate)/Ω_max (a dashpot's slack mode,
+    a pure decay, bounds the step but is not read as damping), h_stable = `stable_substep(rate)` and
     h_accurate the RK4 step whose slow-mode error over the run is rtol (`SLOW_FREQUENCY_FACTOR`):
 
     - **variable length** (a deployer, or a remeshing model): Kvaerno5 (Newton) if the run is stability-bound
@@ -227,8 +237,7 @@ def default_solver(scene: Scene, model: AbstractTetherModel, ts=None, rtol: floa
 
 
 def _auto_name(scene, model, ts, rtol, sweep):
-    rate = max_rate(scene, model)
-    damping = rate / float(model.max_frequency(scene))
+    damping = _taut_rate(scene, model) / float(model.max_frequency(scene))
     times = _rk4_ts(ts)
     # Without usable save times the span is unknown: the accuracy bound is then not applied.
     h_stable, h_accurate = _rk4_substeps(scene, model, times, rtol)
