@@ -44,7 +44,9 @@ UNKNOWN_AMPLITUDE = math.pi / 2
 # The estimates are multiplied by this margin before they are compared with the accuracy asked.
 SAFETY = 1.5
 MAX_BEADS_FIXED = 64
-MAX_BEADS_VARIABLE = 32
+# Under a changing length the cap is lower: on S2, bead:16 runs in 2.0 s (Tsit5, 54 k steps) while bead:32 (its
+# short exit segment damped at 10× its frequency: Kvaerno5) ran over 8 min, for an error only 2× smaller.
+MAX_BEADS_VARIABLE = 16
 MIN_BEADS = 2
 # An equilibrium start stays taut while the rigid dumbbell's least tension over its libration is above this
 # fraction of the static one (in orbit 3cos²A of 3, on the ground cos A of 1, for amplitude A).
@@ -200,7 +202,7 @@ def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: flo
 
 def default_model(scene: Scene, t1: float, accuracy: float = 1e-6, t0: float = 0.0) -> AbstractTetherModel:
     """The model `simulate(scene, model="auto", accuracy=...)` uses: the cheapest of the rigid dumbbell, the
-    elastic dumbbell and bead:N (N = 2 … 64; 32 under a changing length, beads of L_max/N) whose
+    elastic dumbbell and bead:N (N = 2 … 64; 16 under a changing length, beads of L_max/N) whose
     `model_error_estimate` times `SAFETY` is at most `accuracy` (a relative end-body error at t1). Where the
     line can go slack (`slack_reason`) or the length changes, only beads. Where no bead count within the cap
     reaches the accuracy, or the scene is one no fit covers, the cap is used and a warning says why."""

@@ -80,8 +80,8 @@ def test_beyond_the_fits_the_rule_warns_and_takes_the_cap():
     sa, s2 = scene_file("s4a_swing"), scene_file("s2_deploy")
     with pytest.warns(UserWarning, match="no bead count up to 64"):
         assert jt.default_model(sa.scene, 5.0, 1e-6).spec == "bead:64"
-    with pytest.warns(UserWarning, match="no bead count up to 32"):
-        assert jt.default_model(s2.scene, 6000.0, 1e-6).spec == "bead:32"
+    with pytest.warns(UserWarning, match="no bead count up to 16"):
+        assert jt.default_model(s2.scene, 6000.0, 1e-6).spec == "bead:16"
     with pytest.warns(UserWarning, match="no calibrated error estimate.*recoil"):
         assert jt.default_model(hanging(2e-3), 8.0, 1e-3).spec == "bead:64"
     with pytest.raises(ValueError, match="no error estimate for dumbbell:elastic where the line can go slack"):
