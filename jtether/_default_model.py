@@ -39,8 +39,6 @@ DUMBBELL_SWING = 0.047
 BEAD_VARIABLE = 1.3
 # The direction the static line hangs in: +z (down) on the ground, ±z (the local vertical) in orbit.
 VERTICAL = np.array([0.0, 0.0, 1.0])
-# An amplitude for slack starts where the rule has no measurement (in orbit or free space): S4a's 90°.
-UNKNOWN_AMPLITUDE = math.pi / 2
 # The estimates are multiplied by this margin before they are compared with the accuracy asked.
 SAFETY = 1.5
 MAX_BEADS_FIXED = 64
@@ -94,22 +92,23 @@ def _amplitude(scene: Scene) -> float:
             cosine = abs(cosine)  # either end of the local vertical is an equilibrium in orbit
         angle = math.acos(min(1.0, max(-1.0, cosine)))
         return angle + slow * float(np.linalg.norm(np.asarray(ic.velocity, float))) / float(scene.tether.length)
-    return UNKNOWN_AMPLITUDE
+    raise TypeError(f"no amplitude for an initial condition of type {type(ic).__name__}")
 
 
 def _slack(scene: Scene) -> tuple[str, str | None]:
-    """(class, reason): 'taut' (reason None), 'slack' where the line can go slack in a way the fits cover (a swing
-    in uniform gravity, S4a; an under-stretched straight start dropping into its static stretch, S4b at zero
-    strain), or 'uncalibrated' where it can go slack in a way no fit covers (an over-stretched start recoiling
-    through zero strain, which sends snap loads along the line; slack in orbit or free space; explicit starts)."""
+    """(class, reason): 'variable' (a changing length); 'taut' (reason None); 'slack' where the line can go slack
+    in a way the fits cover (a swing in uniform gravity, S4a; an under-stretched straight start dropping into its
+    static stretch, S4b at zero strain); or 'uncalibrated' where it can go slack in a way no fit covers (an
+    over-stretched start recoiling through zero strain, which sends snap loads along the line; slack in orbit or
+    free space; explicit starts)."""
     if scene.variable_length:
         return "variable", "the length changes: pay-out can outrun the tension (S2 ends slack)"
     field, ic = scene.field, scene.initial
     if isinstance(field, FreeSpace):
         return "uncalibrated", "free space: nothing holds the line taut"
     ground = isinstance(field, UniformGravity)
-    amplitude = _amplitude(scene)
     if isinstance(ic, Equilibrium):
+        amplitude = _amplitude(scene)
         cosine = math.cos(min(amplitude, math.pi / 2))
         least = cosine if ground else cosine**2
         if least > TAUT_MARGIN:
@@ -118,7 +117,7 @@ def _slack(scene: Scene) -> tuple[str, str | None]:
                 f"a libration of amplitude {math.degrees(amplitude):.0f} deg brings the rigid dumbbell's tension to "
                 f"{least:.2f} of the static one")
     if isinstance(ic, StraightLine):
-        if amplitude >= math.radians(1.0):
+        if _amplitude(scene) >= math.radians(1.0):
             return ("slack" if ground else "uncalibrated",
                     "the start is not a line at rest along the vertical: its swing can slacken the line")
         # An axial oscillation about the mean static strain with amplitude |ε0 − ε̄| stays taut while it stays
