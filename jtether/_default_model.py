@@ -41,6 +41,8 @@ BEAD_VARIABLE = 1.3
 VERTICAL = np.array([0.0, 0.0, 1.0])
 # The estimates are multiplied by this margin before they are compared with the accuracy asked.
 SAFETY = 1.5
+# The accuracy of `simulate(model="auto")`, scene files and Monte Carlo when none is given.
+DEFAULT_ACCURACY = 1e-6
 MAX_BEADS_FIXED = 64
 # Under a changing length the cap is lower: on S2, bead:16 runs in 2.0 s (Tsit5, 54 k steps) while bead:32 (its
 # short exit segment damped at 10× its frequency: Kvaerno5) ran over 8 min, for an error only 2× smaller.
@@ -199,7 +201,8 @@ def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: flo
     return mu * (strain * (BEAD_LIBRATION[0] + BEAD_LIBRATION[1] * x) + BEAD_RINGING * ringing) / beads**2
 
 
-def default_model(scene: Scene, t1: float, accuracy: float = 1e-6, t0: float = 0.0) -> AbstractTetherModel:
+def default_model(scene: Scene, t1: float, accuracy: float = DEFAULT_ACCURACY,
+                  t0: float = 0.0) -> AbstractTetherModel:
     """The model `simulate(scene, model="auto", accuracy=...)` uses: the cheapest of the rigid dumbbell, the
     elastic dumbbell and bead:N (N = 2 … 64; 16 under a changing length, beads of L_max/N) whose
     `model_error_estimate` times `SAFETY` is at most `accuracy` (a relative end-body error at t1). Where the

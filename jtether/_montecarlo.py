@@ -34,7 +34,7 @@ from ._scene_file import SceneFile, dump_scene
 from ._solvers import SubsteppedLeapfrog, SubsteppedRK4
 from ._simulate import (_CAPACITY_EXCEEDED, _LENGTH_LIMIT, _OUT_OF_ATTEMPTS, _compiled_call, _diffrax_message,
                         _resolve_solver, _solve, _solve_remeshing, model_from_spec)
-from ._default_model import default_model
+from ._default_model import DEFAULT_ACCURACY, default_model
 from ._uncertainty import Uncertainty, as_key, resolve, sample, set_parameters
 from ._validation import check_real
 
@@ -211,8 +211,7 @@ def _plan(scene, model, *, t1, t0, n_saves, solver, rtol, atol, dt0, max_steps, 
     """The solve function, its arguments after the scene, the static extras, and the settings, as `simulate`
     builds them; every check runs here, before anything compiles."""
     if isinstance(model, str) and model == "auto":
-        # From the nominal scene, at the default accuracy of `simulate`.
-        model = default_model(scene, t1, t0=t0)
+        model = default_model(scene, t1, DEFAULT_ACCURACY, t0)  # from the nominal scene
     model = model_from_spec(model, scene) if isinstance(model, str) else model
     if not isinstance(model, AbstractTetherModel):
         raise ValueError(f"model must be a tether model or a spec string; got {model!r}")

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ._default_model import DEFAULT_ACCURACY
 from ._fields import FreeSpace, HillFrame, UniformGravity
 from ._laws import Dashpot, Hooke, KelvinVoigt, Smoothed
 from ._controllers import BrakeTorque, LinearRateController, Reel, TensionLaw
@@ -58,7 +59,7 @@ class RunSettings:
     t1: float | None = None
     n_saves: int = 401
     model: str = "auto"
-    accuracy: float = 1e-6
+    accuracy: float = DEFAULT_ACCURACY
     solver: str = "auto"
     rtol: float = 1e-8
     atol: float = 1e-8

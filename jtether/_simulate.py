@@ -12,7 +12,7 @@ import numpy as np
 import optimistix as optx
 
 from ._controllers import AbstractLengthDynamics
-from ._default_model import default_model, model_error_estimate
+from ._default_model import DEFAULT_ACCURACY, default_model, model_error_estimate
 from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, Hybrid, RigidDumbbell, Ritz
 from ._models._base import scales
 from ._scene import Scene
@@ -484,7 +484,7 @@ def simulate(
     model: AbstractTetherModel | str = "auto",
     *,
     t1: float,
-    accuracy: float = 1e-6,
+    accuracy: float = DEFAULT_ACCURACY,
     t0: float = 0.0,
     ts=None,
     n_saves: int = 401,
