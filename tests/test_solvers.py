@@ -107,8 +107,11 @@ def test_leapfrog_step_bound():
 
 
 def substep_spectral_radius(scene, model, h):
-    """Spectral radius of the linearised one-substep map (y, carried rate) ↦ (y', rate') of the solver itself, at the
-    scene's initial state."""
+    """(spectral radius, its round-off bound) of the linearised one-substep map (y, carried rate) ↦ (y', rate') of
+    the solver itself, at the scene's initial state. The line starts at rest and straight, so its lateral and
+    rigid modes have zero frequency: the map has eigenvalue 1 in Jordan blocks, whose computed eigenvalues move by
+    up to √(u·‖J‖) (u the unit round-off; a 2×2 block's perturbation), which differs between LAPACK kernels
+    (1 + 1.6e-9 on an AMD EPYC, < 1 + 1e-9 on Intel). A growing mode must exceed that bound."""
     import diffrax as dfx
     import jax
     import jax.flatten_util
@@ -122,13 +125,16 @@ def substep_spectral_radius(scene, model, h):
         y1, _, _, g1, _ = solver.step(term, 0.0, h, y, scene, g, False)
         return jax.flatten_util.ravel_pytree((y1, g1))[0]
 
-    return float(np.max(np.abs(np.linalg.eigvals(np.asarray(jax.jacfwd(step)(z0))))))
+    jac = np.asarray(jax.jacfwd(step)(z0))
+    roundoff = math.sqrt(np.finfo(float).eps * np.linalg.norm(jac, 2))
+    return float(np.max(np.abs(np.linalg.eigvals(jac)))), roundoff
 
 
 def test_leapfrog_stable_at_its_default_step_and_not_past_the_bound():
     # 2 s of the released line (every axial mode excited) at the default step matches Dopri8 at 1e-13 to the
     # method's error (second order: |x_h − x_ref| ≈ (4/3)|x_h − x_h/2|, allowed 2× that). The linearised step map
-    # of the chain is bounded (ρ ≤ 1 + 1e-9: this point has no growing physical mode) at the default step and
+    # of the chain is bounded (ρ ≤ 1 + the round-off of its defective unit eigenvalues, ~1e-6 here: this point has
+    # no growing physical mode) at the default step and
     # unstable (ρ > 1) at 1.1 × the bound of the chain's *actual* top eigenvalue λ (ω = |λ| = 74 s⁻¹,
     # c = −2 Re λ; `max_frequency`'s 80 s⁻¹ is an upper estimate, which is why the default has extra margin here).
     import jax
@@ -150,9 +156,10 @@ def test_leapfrog_stable_at_its_default_step_and_not_past_the_bound():
     top = lam[np.argmax(np.abs(lam))]
     h_top = jt.leapfrog_substep(abs(top), -2.0 * top.real / abs(top), safety=1.0)
     assert h < h_top
-    assert substep_spectral_radius(KV_LINE, m, 2.0 / k) <= 1.0 + 1e-9
-    assert substep_spectral_radius(KV_LINE, m, 0.99 * h_top) <= 1.0 + 1e-9
-    assert substep_spectral_radius(KV_LINE, m, 1.1 * h_top) > 1.01
+    for step in (2.0 / k, 0.99 * h_top):
+        radius, roundoff = substep_spectral_radius(KV_LINE, m, step)
+        assert radius <= 1.0 + roundoff, (step, radius, roundoff)
+    assert substep_spectral_radius(KV_LINE, m, 1.1 * h_top)[0] > 1.01
 
 
 def test_leapfrog_agrees_with_tsit5_in_orbit():
