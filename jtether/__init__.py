@@ -36,17 +36,9 @@ from ._laws import (  # noqa: E402
     KelvinVoigt as KelvinVoigt,
     Smoothed as Smoothed,
 )
-from ._models import (  # noqa: E402
-    AbstractChain as AbstractChain,
-    AbstractTetherModel as AbstractTetherModel,
-    Bead as Bead,
-    DeployingBead as DeployingBead,
-    ElasticDumbbell as ElasticDumbbell,
-    Hybrid as Hybrid,
-    Nodes as Nodes,
-    RigidDumbbell as RigidDumbbell,
-    Ritz as Ritz,
-)
+# Every model class, the model interface, `Nodes`, `model_from_spec` and `registered_models` (a new model is
+# re-exported here by its registration in `_models/__init__.py`).
+from ._models import *  # noqa: E402, F403
 from ._montecarlo import (  # noqa: E402
     MonteCarloResult as MonteCarloResult,
     monte_carlo as monte_carlo,
@@ -62,11 +54,17 @@ from ._scene import (  # noqa: E402
     StraightLine as StraightLine,
     Tether as Tether,
 )
+from ._choice import (  # noqa: E402
+    default_solver as default_solver,
+    max_rate as max_rate,
+    stiffness_ratio as stiffness_ratio,
+)
 from ._default_model import (  # noqa: E402
     default_model as default_model,
     model_error_estimate as model_error_estimate,
     slack_reason as slack_reason,
 )
+from ._results import RESULTS as RESULTS, SimulationError as SimulationError  # noqa: E402
 from ._scene_file import (  # noqa: E402
     RunSettings as RunSettings,
     SceneFile as SceneFile,
@@ -74,17 +72,14 @@ from ._scene_file import (  # noqa: E402
     load_scene as load_scene,
     parse_scene as parse_scene,
 )
-from ._simulate import (  # noqa: E402
-    SimulationError as SimulationError,
-    default_solver as default_solver,
-    max_rate as max_rate,
-    model_from_spec as model_from_spec,
-    simulate as simulate,
-    stiffness_ratio as stiffness_ratio,
+from ._simulate import simulate as simulate  # noqa: E402
+from ._solvers import (  # noqa: E402
+    SubsteppedLeapfrog as SubsteppedLeapfrog,
+    SubsteppedRK4 as SubsteppedRK4,
+    leapfrog_amplification as leapfrog_amplification,
+    leapfrog_substep as leapfrog_substep,
+    stable_substep as stable_substep,
 )
-from ._solvers import SubsteppedRK4 as SubsteppedRK4, stable_substep as stable_substep  # noqa: E402
-from ._solvers import (SubsteppedLeapfrog as SubsteppedLeapfrog, leapfrog_amplification as leapfrog_amplification,  # noqa: E402
-                       leapfrog_substep as leapfrog_substep)
 from ._trajectory import Trajectory as Trajectory  # noqa: E402
 from ._uncertainty import (  # noqa: E402
     AbstractDistribution as AbstractDistribution,

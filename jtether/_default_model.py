@@ -7,8 +7,9 @@ import warnings
 
 import numpy as np
 
+from ._defaults import ACCURACY
 from ._fields import FreeSpace, HillFrame, UniformGravity
-from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, RigidDumbbell
+from ._models import AbstractTetherModel, model_from_spec
 from ._models._base import scales
 from ._scene import Equilibrium, Scene, StraightLine
 from ._validation import check_real, is_concrete
@@ -41,8 +42,6 @@ BEAD_VARIABLE = 1.3
 VERTICAL = np.array([0.0, 0.0, 1.0])
 # The estimates are multiplied by this margin before they are compared with the accuracy asked.
 SAFETY = 1.5
-# The accuracy of `simulate(model="auto")`, scene files and Monte Carlo when none is given.
-DEFAULT_ACCURACY = 1e-6
 MAX_BEADS_FIXED = 64
 # Under a changing length the cap is lower: on S2, bead:16 runs in 2.0 s (Tsit5, 54 k steps) while bead:32 (its
 # short exit segment damped at 10× its frequency: Kvaerno5) ran over 8 min, for an error only 2× smaller.
@@ -151,25 +150,26 @@ def slack_reason(scene: Scene) -> str | None:
 def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: float, t0: float = 0.0) -> float:
     """The estimated relative end-body error at `t1` of `model` (a model or a spec: 'bead:N', 'dumbbell',
     'dumbbell:elastic') against the continuum, as a fraction of the longest deployed length: the fits at the top
-    of this module, without the `SAFETY` margin (docs/benchmark.md, "The default model"). Raises ValueError for
-    Ritz and hybrid models, for dumbbells where the line can go slack or the length changes, and where the line
+    of this module, without the `SAFETY` margin (docs/benchmark.md, "The default model"). The fit is chosen by
+    the model's `lumping` (a rigid link, an elastic link or N beads). Raises ValueError for models with no
+    `lumping` (Ritz, hybrid), for the links where the line can go slack or the length changes, and where the line
     can go slack in a way no fit covers (`slack_reason` says why)."""
-    from ._simulate import model_from_spec
-
     if not is_concrete((scene, t0, t1)):
         raise ValueError("model_error_estimate reads the scene's values, which are traced here")
     model = model_from_spec(model, scene) if isinstance(model, str) else model
     L, rho, M = float(scene.tether.length), float(scene.tether.density), float(scene.end_body.mass)
-    beads = model.n_segments if isinstance(model, (Bead, DeployingBead)) else None
+    lumping = model.lumping
+    beads = lumping.segments if lumping is not None and lumping.kind == "beads" else None
     kind, reason = _slack(scene)
     if kind == "variable":
         if beads is None:
             raise ValueError(f"no error estimate for {model.spec} under a changing length; the rule covers bead:N")
         _, longest = scene.deployer.length_range(L)
         return BEAD_VARIABLE * rho * longest / M / beads
-    if beads is None and not isinstance(model, (RigidDumbbell, ElasticDumbbell)):
+    if lumping is None:
         raise ValueError(f"no error estimate for {model.spec}; the rule covers 'dumbbell', 'dumbbell:elastic' and "
                          "'bead:N'")
+    rigid = lumping.kind == "rigid"
     if kind == "uncalibrated":
         raise ValueError(f"no calibrated error estimate for this scene: {reason}")
     if kind == "slack" and beads is None:
@@ -190,18 +190,18 @@ def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: flo
             swing = amplitude * (BEAD_SWING[0] + BEAD_SWING[1] * tau)
             return mu * (BEAD_LIBRATION[0] * strain + BEAD_RINGING * ringing + swing) / beads**2
         swing = mu * amplitude * DUMBBELL_SWING * tau**2
-        if isinstance(model, RigidDumbbell):
+        if rigid:
             return RIGID_LIBRATION[0] * strain + swing
         return mu * (ELASTIC_LIBRATION[0] * strain + ELASTIC_RINGING * ringing) + swing
     x = amplitude * tau
-    if isinstance(model, RigidDumbbell):
+    if rigid:
         return strain * (RIGID_LIBRATION[0] + RIGID_LIBRATION[1] * x)
-    if isinstance(model, ElasticDumbbell):
+    if beads is None:
         return mu * (strain * (ELASTIC_LIBRATION[0] + ELASTIC_LIBRATION[1] * x) + ELASTIC_RINGING * ringing)
     return mu * (strain * (BEAD_LIBRATION[0] + BEAD_LIBRATION[1] * x) + BEAD_RINGING * ringing) / beads**2
 
 
-def default_model(scene: Scene, t1: float, accuracy: float = DEFAULT_ACCURACY,
+def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY,
                   t0: float = 0.0) -> AbstractTetherModel:
     """The model `simulate(scene, model="auto", accuracy=...)` uses: the cheapest of the rigid dumbbell, the
     elastic dumbbell and bead:N (N = 2 … 64; 16 under a changing length, beads of L_max/N) whose
@@ -219,9 +219,9 @@ def default_model(scene: Scene, t1: float, accuracy: float = DEFAULT_ACCURACY,
         warnings.warn(f"model='auto': no calibrated error estimate for this scene ({reason}); using bead:{cap}. "
                       "Check convergence against bead:N at other N (docs/benchmark.md, 'The default model')",
                       stacklevel=3)
-        return Bead(cap)
+        return model_from_spec(f"bead:{cap}")
     if kind == "taut":
-        for model in (RigidDumbbell(), ElasticDumbbell()):
+        for model in (model_from_spec("dumbbell"), model_from_spec("dumbbell:elastic")):
             try:
                 model.check_scene(scene)
             except ValueError:
@@ -229,11 +229,11 @@ def default_model(scene: Scene, t1: float, accuracy: float = DEFAULT_ACCURACY,
             if SAFETY * model_error_estimate(scene, model, t1, t0) <= accuracy:
                 return model
     # bead:N's estimate is c/N^order: solve for N.
-    c = model_error_estimate(scene, Bead(1), t1, t0)
+    c = model_error_estimate(scene, model_from_spec("bead:1"), t1, t0)
     n = max(MIN_BEADS, math.ceil((SAFETY * c / accuracy) ** (1.0 / order) - 1e-9))
     if n > cap:
         warnings.warn(f"model='auto': no bead count up to {cap} reaches the accuracy {accuracy:g} asked on this "
                       f"scene; using bead:{cap}, estimated error {c / cap**order:.2g} (docs/benchmark.md, 'The "
                       "default model')", stacklevel=3)
         n = cap
-    return Bead(n)
+    return model_from_spec(f"bead:{n}")

@@ -1,7 +1,7 @@
 """Tension laws N(ε, ε̇) of a tether element: ε = ℓ/ℓ0 − 1 is the strain, ε̇ its rate [1/s], EA [N].
 
 Every law splits into an elastic part N_el(ε), which has a potential ∫N_el dε, and a dissipative part
-N − N_el, whose power (N − N_el)·ℓ̇ leaves the system (REFERENCES §2).
+N − N_el, whose power (N − N_el)·ℓ̇ leaves the system (docs/references.md §2).
 """
 
 import abc

@@ -28,21 +28,24 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from ._models import AbstractTetherModel, Bead, DeployingBead, ElasticDumbbell, Hybrid
+from . import _defaults, _results
+from ._models import AbstractTetherModel
+from ._prepare import prepare
+from ._results import RESULTS
 from ._scene import Scene
 from ._scene_file import SceneFile, dump_scene
-from ._solvers import SubsteppedLeapfrog, SubsteppedRK4
-from ._simulate import (_CAPACITY_EXCEEDED, _LENGTH_LIMIT, _OUT_OF_ATTEMPTS, _compiled_call, _diffrax_message,
-                        _resolve_solver, _solve, _solve_remeshing, model_from_spec)
-from ._default_model import DEFAULT_ACCURACY, default_model
+from ._solve import compiled_call
 from ._uncertainty import Uncertainty, as_key, resolve, sample, set_parameters
-from ._validation import check_real
 
 BATCH_MODES = ("map", "vmap", "loop")
 DEFAULT_BATCH = "vmap"
 DEFAULT_BATCH_SIZE = 8  # for batch='map': the best lax.map batch size on the bead chain
 
 STATUSES = ("ok", "solver_failure", "capacity_exceeded", "out_of_remesh_attempts", "nan", "length_limit")
+# The status of each of jtether's own results; every other unsuccessful result is a 'solver_failure'.
+_STATUS_OF = ((RESULTS.capacity_exceeded, "capacity_exceeded"), (RESULTS.remesh_attempts_exhausted,
+              "out_of_remesh_attempts"), (RESULTS.state_not_finite, "nan"), (RESULTS.length_limit_reached,
+                                                                            "length_limit"))
 SUMMARIES = {
     "theta_final": "in-plane libration θ at t1 [rad]",
     "phi_final": "out-of-plane libration φ at t1 [rad]",
@@ -79,18 +82,21 @@ def _summaries(scene: Scene, out: dict) -> dict[str, jax.Array]:
         deployment_time=deployment_time,
         budget_error=(budget[-1] - budget[0]) / jnp.maximum(jnp.abs(out["energy"][0]), 1e-300),
     )
-    code = jnp.where(out["failure"] != 0, out["failure"], out["result"]._value)
+    result = out["result"]
     finite = jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(budget)) & jnp.all(
         jnp.where(segment, jnp.isfinite(nodes.tensions), True))
-    status = jnp.select([code > 0, code == _CAPACITY_EXCEEDED, code == _OUT_OF_ATTEMPTS, code == _LENGTH_LIMIT,
-                         ~finite, code == 0], [1, 2, 3, 5, 4, 0], 1)
+    result = RESULTS.where((result == RESULTS.successful) & ~finite, RESULTS.state_not_finite, result)
+    status = jnp.where(result == RESULTS.successful, STATUSES.index("ok"), STATUSES.index("solver_failure"))
+    for item, name in _STATUS_OF:
+        status = jnp.where(result == item, STATUSES.index(name), status)
     ok = status == 0
     summaries = {k: jnp.where(ok, v, jnp.nan) for k, v in summaries.items()}
-    return dict(summaries=summaries, status=status, code=code, theta=jnp.where(jnp.isfinite(theta), theta, jnp.nan))
+    return dict(summaries=summaries, status=status, code=_results.code(result),
+                theta=jnp.where(jnp.isfinite(theta), theta, jnp.nan))
 
 
 def _run_one(fn, scene, args, extra, values):
-    """One sample: the scene with `values` set, solved by `fn` (`_solve` or `_solve_remeshing`) with throw=False."""
+    """One sample: the scene with `values` set, solved by `fn` (`solve` or `solve_remeshing`) with throw=False."""
     scene = set_parameters(scene, values)
     return _summaries(scene, fn(scene, *args, False, *extra))
 
@@ -124,8 +130,8 @@ class MonteCarloResult:
     - `values`: the sampled parameters, path -> (n,) in their SI units.
     - `summaries`: name -> (n,), see `SUMMARIES` (NaN for a failed sample).
     - `t` (n_saves,) [s] and `theta` (n, n_saves) [rad]: the libration history of every sample.
-    - `status`: (n,) one of `STATUSES`; `code`: the raw failure code (a diffrax result, or −1 capacity exceeded,
-      −2 out of remesh attempts, −3 length limit); `reasons`: the failure in words ('' for ok).
+    - `status`: (n,) one of `STATUSES`; `code`: the integer code of the run's result (`jtether.RESULTS`, which
+      extends diffrax's); `reasons`: the failure in words ('' for ok).
     - `settings`: how the sweep was run (scene and uncertainty text, key, model, solver, tolerances, batching);
       `stats`: wall times (not part of the result's identity).
     """
@@ -181,11 +187,7 @@ def _reason(status: str, code: int, settings: dict) -> str:
                 "larger capacity")
     if status == "out_of_remesh_attempts":
         return f"more than max_remesh = {settings.get('max_remesh')} insertions, removals and kinks"
-    if status == "nan":
-        return "the state became non-finite (NaN or inf)"
-    if status == "length_limit":
-        return "the deployed length reached the end of the deployer's range (min_length, max_length or stored tether)"
-    return _diffrax_message(code)
+    return _results.message(code)
 
 
 def _atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") -> None:
@@ -205,64 +207,6 @@ def _key_data(key) -> list[int]:
     key = as_key(key)
     raw = jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
     return [int(x) for x in np.asarray(raw).ravel()]
-
-
-def _plan(scene, model, *, t1, t0, n_saves, solver, rtol, atol, dt0, max_steps, capacity, max_remesh):
-    """The solve function, its arguments after the scene, the static extras, and the settings, as `simulate`
-    builds them; every check runs here, before anything compiles."""
-    if isinstance(model, str) and model == "auto":
-        model = default_model(scene, t1, DEFAULT_ACCURACY, t0)  # from the nominal scene
-    model = model_from_spec(model, scene) if isinstance(model, str) else model
-    if not isinstance(model, AbstractTetherModel):
-        raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
-    if scene.variable_length and isinstance(model, Bead):
-        model = DeployingBead.for_scene(scene, model.n_segments, capacity)
-    elif scene.variable_length and isinstance(model, ElasticDumbbell):
-        model = DeployingBead.elastic_dumbbell(scene)
-    model.check_scene(scene)
-    check_real("t1", t1, low=float(t0), low_open=True)
-    check_real("rtol", rtol, low=0.0, low_open=True, high=1.0)
-    check_real("atol", atol, low=0.0, low_open=True, high=1.0)
-    for name, value, low in (("max_steps", max_steps, 1), ("n_saves", n_saves, 2)):
-        if not isinstance(value, int) or isinstance(value, bool) or value < low:
-            raise ValueError(f"{name} must be an integer ≥ {low}; got {value!r}")
-    t0_, t1_ = jnp.asarray(t0, float), jnp.asarray(t1, float)
-    ts = jnp.linspace(t0_, t1_, n_saves)
-    if solver == "rk4":
-        # Its step is sized from the nominal scene's highest frequency: a stiffer sample would be unstable.
-        raise ValueError("solver='rk4' sizes its fixed step from one scene; a sweep needs a step stable for its "
-                         "stiffest sample: pass jt.SubsteppedRK4(substeps) sized for it (substeps ≥ save interval / "
-                         "jt.stable_substep(max frequency of the stiffest sample)), or an adaptive solver")
-    if solver == "leapfrog":
-        raise ValueError("solver='leapfrog' sizes its fixed step from one scene; a sweep needs a step stable for its "
-                         "stiffest sample: pass jt.SubsteppedLeapfrog(model.drift, substeps) sized for it "
-                         "(substeps ≥ save interval / jt.leapfrog_substep(Ω, αΩ) of the stiffest sample), or an "
-                         "adaptive solver")
-    # sweep=True: 'auto' never picks rk4 here (its step would be sized for the nominal scene only).
-    solver_name, solver = _resolve_solver(solver, scene, model, ts, rtol, sweep=True, t0=t0_, t1=t1_)
-    remeshing = isinstance(model, DeployingBead) or (isinstance(model, Hybrid) and scene.variable_length)
-    if isinstance(solver, SubsteppedRK4) and (remeshing or scene.variable_length):
-        raise ValueError("the fixed-step 'rk4' solver is for fixed-length and dumbbell runs without bead "
-                         "insertions; use an adaptive solver for variable length")
-    if isinstance(solver, SubsteppedLeapfrog):
-        from ._simulate import _leapfrog_refusal
-
-        reason = _leapfrog_refusal(scene, model)
-        if reason:
-            raise ValueError(reason)
-    controller = dfx.PIDController(rtol=jnp.asarray(rtol, float), atol=jnp.asarray(atol, float))
-    args = (model, solver, controller, t0_, t1_, ts, dt0, max_steps, dfx.NoProgressMeter(),
-            dfx.RecursiveCheckpointAdjoint())
-    settings = dict(model=model.spec, solver=solver_name, rtol=float(rtol), atol=float(atol), t0=float(t0),
-                    t1=float(t1), n_saves=n_saves, max_steps=max_steps, dt0=dt0)
-    if remeshing:
-        max_remesh = 4 * model.capacity + 16 if max_remesh is None else max_remesh
-        if not isinstance(max_remesh, int) or max_remesh < 0:
-            raise ValueError(f"max_remesh must be an integer ≥ 0; got {max_remesh!r}")
-        n_kinks = int(scene.deployer.kink_times(scene.tether.length).shape[0])
-        settings.update(capacity=model.capacity, max_remesh=max_remesh)
-        return _solve_remeshing, args, (n_saves + max_remesh + n_kinks + 2,), settings
-    return _solve, args, (), settings
 
 
 def _global_value(a: jax.Array):
@@ -292,13 +236,14 @@ def run_samples(
     batch_size: int = DEFAULT_BATCH_SIZE,
     devices: Sequence[jax.Device] | None = None,
     t0: float = 0.0,
-    n_saves: int = 101,
-    rtol: float = 1e-8,
-    atol: float = 1e-8,
+    n_saves: int = _defaults.N_SAVES,
+    rtol: float = _defaults.RTOL,
+    atol: float = _defaults.ATOL,
     dt0: float | None = None,
-    max_steps: int = 100_000,
+    max_steps: int = _defaults.MAX_STEPS,
     capacity: int | None = None,
     max_remesh: int | None = None,
+    accuracy: float = _defaults.ACCURACY,
 ) -> MonteCarloResult:
     """Run `scene` once for each row of `values` (scene path -> (n,) array of parameter values, SI units), in
     memory; the engine of `monte_carlo`, also useful for a chosen design of experiments. Arguments as
@@ -317,17 +262,17 @@ def run_samples(
         raise ValueError(f"batch must be one of {BATCH_MODES}; got {batch!r}")
     if not isinstance(batch_size, int) or isinstance(batch_size, bool) or batch_size < 1:
         raise ValueError(f"batch_size must be an integer ≥ 1; got {batch_size!r}")
-    fn, args, extra, settings = _plan(scene, model, t1=t1, t0=t0, n_saves=n_saves, solver=solver, rtol=rtol,
-                                      atol=atol, dt0=dt0, max_steps=max_steps, capacity=capacity,
-                                      max_remesh=max_remesh)
-    settings.update(batch=batch, batch_size=batch_size)
+    plan = prepare(scene, model, t1=t1, t0=t0, n_saves=n_saves, solver=solver, rtol=rtol, atol=atol, dt0=dt0,
+                   max_steps=max_steps, capacity=capacity, max_remesh=max_remesh, accuracy=accuracy, sweep=True)
+    fn, args, extra = plan.fn, plan.args, plan.extra
+    settings = dict(plan.settings, batch=batch, batch_size=batch_size)
     n = next(iter(sizes.values()))[0]
     start = time.perf_counter()
     compile_seconds = 0.0
     if batch == "loop":
         outs = []
         for i in range(n):
-            out, c, _ = _compiled_call(_run_one, (fn, scene, args, extra, {p: v[i] for p, v in values.items()}))
+            out, c, _ = compiled_call(_run_one, (fn, scene, args, extra, {p: v[i] for p, v in values.items()}))
             outs.append(out)
             compile_seconds += c
         out = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *outs)
@@ -335,17 +280,20 @@ def run_samples(
         mesh = _mesh(devices)
         pad = 0 if mesh is None else -n % mesh.size
         padded = {p: jnp.concatenate([v, jnp.repeat(v[-1:], pad)]) for p, v in values.items()}
-        out, compile_seconds, _ = _compiled_call(_run_batch, (fn, batch, batch_size, mesh, scene, args, extra,
-                                                              padded))
+        out, compile_seconds, _ = compiled_call(_run_batch, (fn, batch, batch_size, mesh, scene, args, extra,
+                                                             padded))
         out = jax.tree_util.tree_map(lambda a: _global_value(a)[:n], out)
     run_seconds = time.perf_counter() - start - compile_seconds
     return MonteCarloResult(
         values={p: np.asarray(v) for p, v in values.items()},
         summaries={k: np.asarray(v) for k, v in out["summaries"].items()},
-        t=np.asarray(args[5]), theta=np.asarray(out["theta"]),
+        t=np.asarray(plan.ts), theta=np.asarray(out["theta"]),
         status=np.asarray(STATUSES)[np.asarray(out["status"])], code=np.asarray(out["code"]),
         settings=settings, stats=dict(compile_seconds=compile_seconds, run_seconds=run_seconds),
     )
+
+
+_RUN_OPTIONS = {"t0", "n_saves", "rtol", "atol", "dt0", "max_steps", "capacity", "max_remesh", "accuracy"}
 
 
 def _chunk_path(out_dir: Path, index: int) -> Path:
@@ -387,9 +335,9 @@ def monte_carlo(
     **Arguments:**
 
     - `scene`: a `Scene` or a `SceneFile` (whose `[uncertainty]` is used when `uncertainty` is None).
-    - `model`: a model or spec ('bead:N', 'dumbbell', 'dumbbell:elastic', or 'auto': `default_model` of the
-      nominal scene at accuracy 1e-6); a fixed-length `Bead` becomes a
-      `DeployingBead` sized for the *nominal* scene when it deploys (pass `capacity` if samples deploy further).
+    - `model`: a model or spec (as `simulate`'s, or 'auto': `default_model` of the nominal scene at `accuracy`);
+      a model sized from the scene (a bead chain under a changing length) is sized for the *nominal* scene (pass
+      `capacity` if samples deploy further).
     - `uncertainty`: the distributions (`Uncertainty`); `n`: the number of samples; `key`: a PRNG key or int seed.
     - `t1`: end time [s]; `solver`: a diffrax solver or name ('auto' picks it from the nominal scene).
     - `batch`: 'vmap' (one lockstep batch a chunk; the default, measured fastest here, see the module
@@ -402,8 +350,8 @@ def monte_carlo(
     - `devices`: the devices to shard the samples over (default: all of `jax.devices()`); with more than one,
       each chunk is split over a `Mesh` of them along the sample axis (`shard_map`). 'loop' uses one device.
     - `progress`: a tqdm bar over the chunks.
-    - `run_options`: `t0`, `n_saves` (default 101), `rtol`, `atol` (1e-8), `dt0`, `max_steps` (100 000),
-      `capacity`, `max_remesh`, as in `simulate`.
+    - `run_options`: `t0`, `n_saves`, `rtol`, `atol`, `dt0`, `max_steps`, `capacity`, `max_remesh`,
+      `accuracy`, as in `simulate` (with its defaults).
 
     A sample whose solve fails (max_steps, step-size collapse, capacity exceeded, non-finite state) gets its
     status and reason in the result and NaN summaries; it does not stop or spoil the others.
@@ -423,13 +371,12 @@ def monte_carlo(
         raise ValueError(f"chunk_size must be an integer ≥ 1; got {chunk_size!r}")
     values = sample(key, uncertainty, n)
     scene_text = scene_file.text if scene_file else dump_scene(base)
+    unknown = sorted(set(run_options) - _RUN_OPTIONS)
+    if unknown:
+        raise ValueError(f"unknown run option(s) {', '.join(unknown)}; accepted: {', '.join(sorted(_RUN_OPTIONS))}")
     # Validate everything (and fix the settings) before the first compile.
-    *_, plan_settings = _plan(base, model, t1=t1, solver=solver, t0=run_options.get("t0", 0.0),
-                              n_saves=run_options.get("n_saves", 101), rtol=run_options.get("rtol", 1e-8),
-                              atol=run_options.get("atol", 1e-8), dt0=run_options.get("dt0"),
-                              max_steps=run_options.get("max_steps", 100_000),
-                              capacity=run_options.get("capacity"), max_remesh=run_options.get("max_remesh"))
-    settings = dict(plan_settings, batch=batch, batch_size=batch_size, n=n, chunk_size=chunk_size,
+    plan = prepare(base, model, t1=t1, solver=solver, sweep=True, **run_options)
+    settings = dict(plan.settings, batch=batch, batch_size=batch_size, n=n, chunk_size=chunk_size,
                     key=_key_data(key), scene_toml=scene_text, uncertainty_toml=uncertainty.to_toml())
     out_dir = Path(out_dir) if out_dir is not None else None
     if out_dir is not None:

@@ -9,7 +9,7 @@ from ._controllers import AbstractLengthDynamics
 from ._custom_types import Array, Float, Scalar
 from ._deployers import AbstractDeployer, AbstractProfile, Exponential, FixedLength, UniformRate
 from ._fields import AbstractField, HillFrame
-from ._laws import AbstractTensionLaw
+from ._laws import AbstractTensionLaw, Hooke
 from ._validation import check_nonnegative, check_positive, check_real, is_concrete
 
 
@@ -21,13 +21,14 @@ class Tether(eqx.Module):
     - `length`: unstretched deployed length L [m], > 0.
     - `density`: linear density ρ [kg/m], ≥ 0 (0: a massless tether).
     - `EA`: axial stiffness [N], > 0.
-    - `law`: the tension law (`Hooke`, `KelvinVoigt`, `Dashpot`, `Smoothed`).
+    - `law`: the tension law (`Hooke`, `KelvinVoigt`, `Dashpot`, `Smoothed`); default `Hooke()`, as in scene
+      files.
     """
 
     length: Scalar = eqx.field(converter=jnp.asarray)
     density: Scalar = eqx.field(converter=jnp.asarray)
     EA: Scalar = eqx.field(converter=jnp.asarray)
-    law: AbstractTensionLaw
+    law: AbstractTensionLaw = eqx.field(default_factory=Hooke)
 
     def __check_init__(self):
         check_positive("tether.length", self.length)

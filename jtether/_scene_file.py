@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from ._default_model import DEFAULT_ACCURACY
+from . import _defaults
 from ._fields import FreeSpace, HillFrame, UniformGravity
 from ._laws import Dashpot, Hooke, KelvinVoigt, Smoothed
 from ._controllers import BrakeTorque, LinearRateController, Reel, TensionLaw
@@ -57,13 +57,13 @@ class RunSettings:
     """How to run a scene, as a scene file's optional `[run]` section gives it (the CLI overrides each)."""
 
     t1: float | None = None
-    n_saves: int = 401
+    n_saves: int = _defaults.N_SAVES
     model: str = "auto"
-    accuracy: float = DEFAULT_ACCURACY
+    accuracy: float = _defaults.ACCURACY
     solver: str = "auto"
-    rtol: float = 1e-8
-    atol: float = 1e-8
-    max_steps: int = 1_000_000
+    rtol: float = _defaults.RTOL
+    atol: float = _defaults.ATOL
+    max_steps: int = _defaults.MAX_STEPS
 
 
 @dataclasses.dataclass(frozen=True)

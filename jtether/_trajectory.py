@@ -16,13 +16,14 @@ from ._custom_types import Array, Bool, Float
 class Trajectory(eqx.Module):
     """A simulated run, saved at times `t`.
 
-    - `positions`, `velocities`: nodes [m], [m/s], shape (times, capacity, 3), row 0 the end body, the last active
-      row the platform.
-    - `active`: (times, capacity) which rows hold nodes.
-    - `tensions`: (times, capacity − 1) segment tensions [N].
-    - `tension_platform`: tension [N] of the segment at the platform (deployer).
+    - `positions`, `velocities`: nodes [m], [m/s], shape (times, capacity + 1, 3), row 0 the end body, the last
+      active row the platform (`capacity`: the model's segments).
+    - `active`: (times, capacity + 1) which rows hold nodes.
+    - `tensions`: (times, capacity) segment tensions [N].
+    - `tension_platform`, `tension_end_body`: the tether's tension [N] at the platform (deployer exit) and at the
+      end body, as the model has them (a continuum model's tension at its ends, not a segment's mean).
     - `length`: unstretched deployed length [m].
-    - `energy`: Jacobi energy [J] (REFERENCES §2); `dissipated`: energy [J] lost to tether damping since t0;
+    - `energy`: Jacobi energy [J] (docs/references.md §2); `dissipated`: energy [J] lost to tether damping since t0;
       `deployer_work`: work [J] done by the deployer since t0; `remesh_energy`: the sum of the energy jumps [J] at
       bead insertions and removals (a discretisation error, reported rather than hidden). The budget
       `energy + dissipated − deployer_work − remesh_energy` is conserved.
@@ -32,11 +33,12 @@ class Trajectory(eqx.Module):
     """
 
     t: Float[Array, " times"]
-    positions: Float[Array, "times cap 3"]
-    velocities: Float[Array, "times cap 3"]
-    active: Bool[Array, "times cap"]
-    tensions: Float[Array, "times cap-1"]
+    positions: Float[Array, "times rows 3"]
+    velocities: Float[Array, "times rows 3"]
+    active: Bool[Array, "times rows"]
+    tensions: Float[Array, "times rows-1"]
     tension_platform: Float[Array, " times"]
+    tension_end_body: Float[Array, " times"]
     length: Float[Array, " times"]
     energy: Float[Array, " times"]
     dissipated: Float[Array, " times"]
@@ -78,8 +80,8 @@ class Trajectory(eqx.Module):
         d = self.relative_end
         return jnp.arcsin(d[:, 1] / jnp.linalg.norm(d, axis=-1))
 
-    _ARRAYS = ("t", "positions", "velocities", "active", "tensions", "tension_platform", "length", "energy",
-               "dissipated", "deployer_work", "remesh_energy", "tether_mass")
+    _ARRAYS = ("t", "positions", "velocities", "active", "tensions", "tension_platform", "tension_end_body", "length",
+               "energy", "dissipated", "deployer_work", "remesh_energy", "tether_mass")
 
     @property
     def budget(self) -> Float[Array, " times"]:

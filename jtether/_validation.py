@@ -35,3 +35,9 @@ def check_positive(name: str, value) -> None:
 
 def check_nonnegative(name: str, value) -> None:
     check_real(name, value, low=0.0)
+
+
+def check_integer(name: str, value, *, low: int) -> None:
+    """Raise `ValueError` naming `name` unless `value` is an integer (not a bool) ≥ `low`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name} must be an integer ≥ {low}; got {value!r}")

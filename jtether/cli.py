@@ -6,9 +6,19 @@ from importlib.resources import files
 
 import numpy as np
 
+from ._models import registered_models
 from ._montecarlo import BATCH_MODES, DEFAULT_BATCH, DEFAULT_BATCH_SIZE, monte_carlo
+from ._results import SimulationError
 from ._scene_file import SceneFile, load_scene, parse_scene
-from ._simulate import SimulationError, simulate
+from ._simulate import simulate
+
+
+def _model_help(overrides: str) -> str:
+    """--model's help, from the model registry."""
+    families = "; ".join(f"{' or '.join(repr(u) for u in entry.usages)}: {entry.summary}"
+                         for entry in registered_models())
+    return (f"'auto' (the cheapest model whose estimated lumping error meets --accuracy: docs/benchmark.md, 'The "
+            f"default model'); {families} (overrides {overrides})")
 
 
 def _scene(path) -> SceneFile:
@@ -94,6 +104,7 @@ def _mc(args) -> int:
         scene_file, args.model or run.model, None, args.n, args.seed, t1=t1, solver=args.solver or run.solver,
         batch=args.batch, batch_size=args.batch_size, chunk_size=args.chunk_size, out_dir=out,
         n_saves=run.n_saves, rtol=run.rtol, atol=run.atol, max_steps=run.max_steps,
+        accuracy=args.accuracy if args.accuracy is not None else run.accuracy,
         progress=not args.quiet and sys.stderr.isatty(),
     )
     from .plotting import plot_fan, plot_histograms
@@ -131,9 +142,7 @@ def main(argv=None) -> int:
     run.add_argument("scene", nargs="?", help="TOML scene file (see docs/scenes.md)")
     run.add_argument("-o", "--output", default="run.npz", help="result file (.npz), default run.npz")
     run.add_argument("--plot", default="run.png", help="figure (.png), default run.png; '' for none")
-    run.add_argument("--model", help="'auto' (the cheapest model whose estimated lumping error meets --accuracy: "
-                     "docs/benchmark.md, 'The default model'), 'bead:N', 'ritz:m', 'hybrid:m,N', 'dumbbell' or "
-                     "'dumbbell:elastic' (overrides run.model)")
+    run.add_argument("--model", help=_model_help("run.model"))
     run.add_argument("--accuracy", type=float, help="relative end-body error that --model auto is chosen for "
                      "(overrides run.accuracy; default 1e-6)")
     run.add_argument("--solver", help="'auto' (rk4, Tsit5 or Kvaerno5 from the scene: docs/benchmark.md, 'The "
@@ -154,7 +163,9 @@ def main(argv=None) -> int:
     mc.add_argument("--batch", choices=BATCH_MODES, default=DEFAULT_BATCH, help=f"default {DEFAULT_BATCH}")
     mc.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE, help=f"default {DEFAULT_BATCH_SIZE}")
     mc.add_argument("--chunk-size", type=int, default=64, help="samples a chunk file, default 64")
-    mc.add_argument("--model", help="overrides run.model")
+    mc.add_argument("--model", help=_model_help("run.model"))
+    mc.add_argument("--accuracy", type=float, help="relative end-body error that --model auto is chosen for on "
+                    "the nominal scene (overrides run.accuracy; default 1e-6)")
     mc.add_argument("--solver", help="overrides run.solver")
     mc.add_argument("--t1", type=float, help="end time [s] (overrides run.t1 / run.orbits)")
     mc.add_argument("-q", "--quiet", action="store_true", help="no progress bar")

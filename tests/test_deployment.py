@@ -126,12 +126,12 @@ def test_deployment_from_one_segment_at_speed():
 
 
 def test_variable_length_runs_reuse_their_compile():
-    from jtether import _simulate
+    from jtether import _solve
 
     scene = jt.Scene(jt.HillFrame(OMEGA), tether(100.0), jt.EndBody(100.0), deployer=jt.UniformRate(0.5, 300.0))
     first = jt.simulate(scene, "bead:3", t1=200.0, n_saves=5)
-    cached = len(_simulate._COMPILED)
+    cached = len(_solve._COMPILED)
     other = jt.Scene(jt.HillFrame(OMEGA), tether(100.0), jt.EndBody(80.0), deployer=jt.UniformRate(0.6, 300.0))
     second = jt.simulate(other, "bead:3", t1=200.0, n_saves=5)
-    assert len(_simulate._COMPILED) == cached and second.stats["compile_seconds"] == 0.0
+    assert len(_solve._COMPILED) == cached and second.stats["compile_seconds"] == 0.0
     assert first.stats["inserted"] >= 0 and not np.allclose(first.positions, second.positions)

@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 
 import jtether as jt
-from jtether import _simulate
+from jtether import _choice, _solve
 from conftest import OMEGA, libration_scene
 
 
 def test_repeated_calls_do_not_recompile():
     first = jt.simulate(libration_scene(theta_deg=2.0), "bead:3", t1=500.0, n_saves=11)
-    cached = len(_simulate._COMPILED)
+    cached = len(_solve._COMPILED)
     # New values of every physical parameter, same shapes: served by the same executable.
     other = libration_scene(theta_deg=4.0, EA=2e4, mass=50.0, density=2e-4, length=800.0, alpha=3.0)
     second = jt.simulate(other, "bead:3", t1=700.0, n_saves=11, rtol=1e-7, atol=1e-9)
-    assert len(_simulate._COMPILED) == cached
+    assert len(_solve._COMPILED) == cached
     assert second.stats["compile_seconds"] == 0.0 and first.stats["run_seconds"] > 0
     assert not np.allclose(first.positions, second.positions)
 
@@ -51,7 +51,7 @@ def test_solver_failure_says_where_and_why():
 
 def test_default_solver_follows_stiffness():
     stiff = libration_scene()
-    assert jt.stiffness_ratio(stiff, jt.Bead(5)) > _simulate.STIFFNESS_RATIO_IMPLICIT
+    assert jt.stiffness_ratio(stiff, jt.Bead(5)) > _choice.STIFFNESS_RATIO_IMPLICIT
     assert jt.default_solver(stiff, jt.Bead(5))[0] == "kvaerno5"
     assert jt.default_solver(stiff, jt.RigidDumbbell())[0] == "tsit5"
 

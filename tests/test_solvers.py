@@ -94,10 +94,10 @@ def test_leapfrog_step_bound():
     traj = jt.simulate(KV_LINE, m, t1=5.0, solver="leapfrog", n_saves=2, rtol=1e-3)
     assert traj.settings["solver"] == "leapfrog" and traj.stats["num_steps"] == 1
     assert traj.settings["substeps"] == math.ceil(5.0 / jt.leapfrog_substep(omega, 0.6))
-    from jtether._simulate import _leapfrog_substeps
+    from jtether._choice import _leapfrog_substeps
 
     h_stable, h_accurate = _leapfrog_substeps(KV_LINE, m, np.array([0.0, 5.0]), 1e-8)
-    from jtether._simulate import SLOW_FREQUENCY_FACTOR, scales
+    from jtether._choice import SLOW_FREQUENCY_FACTOR, scales
 
     omega_slow = SLOW_FREQUENCY_FACTOR / float(scales(KV_LINE)[1])
     assert math.isclose((h_accurate * omega_slow) ** 2 / 24.0 * omega_slow * 5.0, 1e-8, rel_tol=1e-9)
@@ -266,7 +266,7 @@ def test_auto_picks_kvaerno5_for_heavy_damping():
 
 def test_rk4_step_is_damping_aware():
     # Past critical damping of the top mode the fast real root |s| ≈ αΩ² bounds RK4: 'rk4' takes that step.
-    from jtether._simulate import _resolve_solver
+    from jtether._choice import resolve_solver as _resolve_solver
 
     scene, model = libration_scene(theta_deg=1.0), jt.Bead(5)
     _, solver = _resolve_solver("rk4", scene, model, np.linspace(0.0, 1.0, 2))
@@ -295,7 +295,7 @@ def test_auto_without_usable_save_times_or_in_a_sweep():
     s4, t1_s4 = benchmark_scene("s4a_swing")
     assert auto(s4, "bead:20", t1_s4, sweep=True)[0] == "tsit5"
     # Save times that do not start at t0: simulate's 'auto' does not pick rk4 (which steps from save to save).
-    from jtether._simulate import _resolve_solver
+    from jtether._choice import resolve_solver as _resolve_solver
 
     assert _resolve_solver("auto", LINE, jt.Bead(4), np.linspace(0.0, T1, 11), 1e-6, t0=0.0, t1=T1)[0] == "rk4"
     assert _resolve_solver("auto", LINE, jt.Bead(4), np.array([0.5, T1]), 1e-6, t0=0.0, t1=T1)[0] == "tsit5"
@@ -303,10 +303,10 @@ def test_auto_without_usable_save_times_or_in_a_sweep():
 
 def test_auto_in_monte_carlo_never_picks_rk4():
     # The sweep's 'auto' is decided on the nominal scene with sweep=True (checked before anything compiles).
-    from jtether._montecarlo import _plan
+    from jtether._prepare import prepare
 
     for name, expected in (("s1_stiff", "kvaerno5"), ("s4a_swing", "tsit5")):
         scene, t1 = benchmark_scene(name)
-        *_, settings = _plan(scene, "bead:10", t1=t1, t0=0.0, n_saves=101, solver="auto", rtol=1e-7, atol=1e-7,
-                             dt0=None, max_steps=1000, capacity=None, max_remesh=None)
+        settings = prepare(scene, "bead:10", t1=t1, n_saves=101, solver="auto", rtol=1e-7, atol=1e-7,
+                           max_steps=1000, sweep=True).settings
         assert settings["solver"] == expected, (name, settings["solver"])

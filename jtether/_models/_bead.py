@@ -3,7 +3,11 @@
 import equinox as eqx
 import jax.numpy as jnp
 
+from .._validation import is_concrete
+from ._base import Lumping
 from ._chain import AbstractChain
+from ._deploying_bead import DeployingBead
+from ._registry import integer_argument, register
 
 
 class Bead(AbstractChain):
@@ -28,6 +32,20 @@ class Bead(AbstractChain):
     def spec(self):
         return f"bead:{self.n_segments}"
 
+    @property
+    def lumping(self):
+        return Lumping("beads", self.n_segments)
+
+    def sized_for(self, scene, capacity=None):
+        """Under a changing length, beads of L_max/N inserted and removed at the deployer (`DeployingBead`)."""
+        if not scene.variable_length:
+            return self
+        if not is_concrete(scene):
+            raise ValueError("under jax.grad/jit/vmap a variable-length bead model needs its padded sizes fixed "
+                             "outside the transformation: pass model=jt.DeployingBead.for_scene(scene, n_segments) "
+                             "built from concrete values")
+        return DeployingBead.for_scene(scene, self.n_segments, capacity)
+
     def node_masses(self, scene):
         ell = scene.tether.length / self.n_segments
         half = 0.5 * scene.tether.density * ell
@@ -43,3 +61,7 @@ class Bead(AbstractChain):
                 "beads would "
                 "be massless); use the dumbbell model for a massless tether"
             )
+
+
+register("bead", "bead:N", "N equal lumped-mass segments (beads of L_max/N inserted and removed under a changing "
+         "length)", lambda argument, scene: Bead(integer_argument("bead:N", argument, "N")))

@@ -10,7 +10,7 @@ import numpy as np
 import optimistix as optx
 
 from .._scene import Equilibrium, ExplicitNodes, Scene, StraightLine
-from ._base import AbstractTetherModel, Nodes, scales
+from ._base import AbstractTetherModel, Nodes
 
 
 def _safe_norm(d):
@@ -54,7 +54,11 @@ class AbstractChain(AbstractTetherModel):
 
     @property
     def capacity(self):
-        return self.n_segments + 1
+        return self.n_segments
+
+    @property
+    def has_drift(self):
+        return True
 
     def segment_lengths(self, scene: Scene) -> jax.Array:
         return jnp.full(self.n_segments, scene.tether.length / self.n_segments)
@@ -66,9 +70,9 @@ class AbstractChain(AbstractTetherModel):
         ic = scene.initial
         if isinstance(ic, ExplicitNodes):
             rows = ic.positions.shape[0]
-            if rows != self.capacity:
+            if rows != self.n_segments + 1:
                 raise ValueError(
-                    f"initial.positions has {rows} rows but model {self.spec} has {self.capacity} nodes "
+                    f"initial.positions has {rows} rows but model {self.spec} has {self.n_segments + 1} nodes "
                     f"(end body, beads, platform)"
                 )
             if scene.platform.fixed and (np.any(np.asarray(ic.positions[-1]) != 0)
@@ -79,10 +83,6 @@ class AbstractChain(AbstractTetherModel):
     def _n_free(self, scene):
         return self.n_segments if scene.platform.fixed else self.n_segments + 1
 
-    def _energy_scale(self, scene):
-        length, time = scales(scene)
-        return scene.end_body.mass * (length / time) ** 2
-
     def _full_nodes(self, r, v, scene):
         if scene.platform.fixed:
             zero = jnp.zeros((1, 3))
@@ -90,7 +90,7 @@ class AbstractChain(AbstractTetherModel):
         return r, v
 
     def _unscale(self, y, scene):
-        length, time = scales(scene)
+        length, time = self.scales(scene)
         q, p = y[0], y[1]
         return self._full_nodes(q * length, p * (length / time), scene)
 
@@ -100,7 +100,7 @@ class AbstractChain(AbstractTetherModel):
         return tangent, strain, strain_rate, tether.law.tension(strain, strain_rate, tether.EA)
 
     def vector_field(self, t, y, scene):
-        length, time = scales(scene)
+        length, time = self.scales(scene)
         r, v = self._unscale(y, scene)
         tangent, strain, strain_rate, tension = self._tensions(r, v, scene)
         link_force = tension[:, None] * tangent  # on the node nearer the end body; minus it on the other
@@ -116,18 +116,18 @@ class AbstractChain(AbstractTetherModel):
         ell0 = self.segment_lengths(scene)
         damping = tension - law.elastic_tension(strain, scene.tether.EA)
         power = jnp.sum(damping * ell0 * strain_rate)
-        return dq, dp, power / self._energy_scale(scene)
+        return dq, dp, power / self.energy_scale(scene)
 
     def drift(self, rest, scene):
         """dq/dt from the rest of the state `rest = (p, [w])`: the hook of `SubsteppedLeapfrog` (the first
         output of `vector_field`, which depends on p alone and linearly)."""
-        _, time = scales(scene)
+        _, time = self.scales(scene)
         return rest[0] / time
 
     def observe(self, t, y, scene):
         r, v = self._unscale(y, scene)
         *_, tension = self._tensions(r, v, scene)
-        return Nodes(r, v, jnp.ones(self.capacity, bool), tension)
+        return Nodes(r, v, jnp.ones(self.n_segments + 1, bool), tension)
 
     def energy(self, t, y, scene):
         r, v = self._unscale(y, scene)
@@ -142,7 +142,7 @@ class AbstractChain(AbstractTetherModel):
     def dissipated(self, t, y, scene):
         if not scene.tether.law.damped:
             return jnp.asarray(0.0)
-        return y[2] * self._energy_scale(scene)
+        return y[2] * self.energy_scale(scene)
 
     def max_frequency(self, scene):
         masses = np.asarray(self.node_masses(scene))[: self._n_free(scene)]
@@ -155,7 +155,7 @@ class AbstractChain(AbstractTetherModel):
         return vertical_equilibrium(scene, self.node_masses(scene), self.segment_lengths(scene))
 
     def initial_state(self, scene):
-        length, time = scales(scene)
+        length, time = self.scales(scene)
         r, v = initial_nodes(scene, self.node_masses(scene), self.segment_lengths(scene))
         n_free = self._n_free(scene)
         state = (r[:n_free] / length, v[:n_free] * (time / length))

@@ -7,9 +7,10 @@ import math
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._controllers import AbstractLengthDynamics, DeployerReading
+from .._controllers import DeployerReading
 from .._scene import Scene
-from ._base import AbstractTetherModel, Nodes
+from . import _length_state as length_state
+from ._base import AbstractTetherModel, Lumping, Nodes, scales_at
 from ._chain import initial_nodes, segment_state
 
 
@@ -108,6 +109,13 @@ class DeployingBead(AbstractTetherModel):
         """The most active segments the padded arrays hold (the remeshing solve's capacity check)."""
         return self.capacity
 
+    @property
+    def lumping(self):
+        return Lumping("elastic") if self.massless else Lumping("beads", self.n_segments)
+
+    def remeshes(self, scene):
+        return True
+
     def check_scene(self, scene):
         if not scene.variable_length:
             raise ValueError("DeployingBead needs a scene with a deployer that changes the length; use Bead for "
@@ -119,27 +127,12 @@ class DeployingBead(AbstractTetherModel):
     # -- helpers -------------------------------------------------------------------------------------------------
 
     def scales(self, scene):
-        length = self.segment_length * self.n_segments
-        time = scene.field.time_scale(jnp.asarray(length))
-        if time is None:
-            mass = scene.end_body.mass + scene.tether.density * length
-            time = jnp.sqrt(mass * length / scene.tether.EA)
-        return length, time
-
-    def _energy_scale(self, scene):
-        length, time = self.scales(scene)
-        return scene.end_body.mass * (length / time) ** 2
-
-    @staticmethod
-    def _dynamic(scene):
-        return isinstance(scene.deployer, AbstractLengthDynamics)
+        """The longest deployed length L_max = n_segments·ℓ and its slow time."""
+        return scales_at(scene, self.segment_length * self.n_segments)
 
     def length_rates(self, t, y, scene):
         """(L [m], L̇ [m/s]): from the profile, or from the state under length dynamics."""
-        if self._dynamic(scene):
-            length, time = self.scales(scene)
-            return y[3][0] * length, y[3][1] * (length / time)
-        length, rate, _ = scene.deployer.rates(t, scene.tether.length)
+        length, rate, _ = length_state.kinematics(t, y, scene, *self.scales(scene))
         return length, rate
 
     def eta(self, t, y, n_active, scene):
@@ -190,19 +183,14 @@ class DeployingBead(AbstractTetherModel):
         r, v = initial_nodes(scene, jnp.concatenate([masses[:n], jnp.full(1, jnp.inf)]), ell0)
         # Tether paying out at L̇(0) slides out of the deployer: every node moves at L̇ ∂r/∂σ (σ the natural
         # distance from the exit), which for the straight initial line is L̇ r/σ.
-        if self._dynamic(scene):
-            rate0 = scene.deployer.initial_rate
-        else:
-            _, rate0, _ = scene.deployer.rates(jnp.asarray(0.0), length0)
+        _, rate0 = length_state.initial_rates(scene)
         sigma = jnp.cumsum(ell0[::-1])[::-1]
         v = v.at[:n].add(rate0 * r[:n] / sigma[:, None])
         length, time = self.scales(scene)
         pad = ((0, self.capacity - n), (0, 0))
         q = jnp.pad(r[:n] / length, pad)
         p = jnp.pad(v[:n] * (time / length), pad)
-        y0 = (q, p, jnp.zeros(2))
-        if self._dynamic(scene):
-            y0 = y0 + (jnp.stack([length0 / length, rate0 * time / length]),)
+        y0 = (q, p, jnp.zeros(2)) + length_state.initial_entry(scene, length, time)
         return y0, n
 
     def vector_field(self, t, y, args):
@@ -229,14 +217,12 @@ class DeployingBead(AbstractTetherModel):
         eps, n_last = strain[last_row], tension[last_row]
         strain_term = law.elastic_energy(eps, EA) - n_last * (1.0 + eps)
         deployer_power = mass_rate * kinetic_potential + rate * strain_term
-        dy = (dq, dp, jnp.stack([dissipation, deployer_power]) / self._energy_scale(scene))
-        if not self._dynamic(scene):
+        dy = (dq, dp, jnp.stack([dissipation, deployer_power]) / self.energy_scale(scene))
+        if not length_state.has_length_dynamics(scene):
             return dy
         reading = DeployerReading(t, eta + (n_active - 1) * self.segment_length, rate, r[0], v[0], accel[0], n_last,
                                   eps)
-        alpha, beta = scene.deployer.length_acceleration(reading, scene)
-        length_accel = alpha + beta * n_last
-        return dy + (jnp.stack([rate, length_accel * time]) / length,)
+        return dy + length_state.derivative(rate, length_state.acceleration(reading, scene), length, time)
 
     def observe(self, t, y, args):
         scene, n_active = args
@@ -254,10 +240,10 @@ class DeployingBead(AbstractTetherModel):
         return jnp.sum(jnp.where(active, node, 0.0)) + jnp.sum(jnp.where(seg_active, strain_energy, 0.0))
 
     def dissipated(self, t, y, args):
-        return y[2][0] * self._energy_scale(args[0])
+        return y[2][0] * self.energy_scale(args[0])
 
     def deployer_work(self, t, y, args):
-        return y[2][1] * self._energy_scale(args[0])
+        return y[2][1] * self.energy_scale(args[0])
 
     def deployed_length(self, t, y, args):
         return self.length_rates(t, y, args[0])[0]
@@ -290,10 +276,9 @@ class DeployingBead(AbstractTetherModel):
         insert = eta - self.insert_above * self.segment_length
         remove = jnp.where(n_active >= 2, eta - self.remove_below * self.segment_length, 1.0)
         limit = jnp.asarray(1.0)
-        if self._dynamic(scene):
-            low, high = scene.deployer.length_limits(scene.tether.length)
+        if length_state.has_length_dynamics(scene):
             length = eta + (n_active - 1) * self.segment_length
-            limit = jnp.minimum(length - low, high - length) / self.segment_length
+            limit = length_state.limit_margin(length, self.length_limits(scene)) / self.segment_length
         return insert, remove, limit
 
     def insert(self, t, y, n_active, scene):

@@ -3,10 +3,14 @@ The tether's mass is neglected; only the end body moves."""
 
 import jax.numpy as jnp
 
-from .._controllers import AbstractLengthDynamics, DeployerReading
+from .._controllers import DeployerReading
 from .._scene import Equilibrium, ExplicitNodes, StraightLine
-from ._base import AbstractTetherModel, Nodes, scales
+from .._validation import is_concrete
+from . import _length_state as length_state
+from ._base import AbstractTetherModel, Lumping, Nodes
 from ._chain import AbstractChain, direction
+from ._deploying_bead import DeployingBead
+from ._registry import register
 
 
 class ElasticDumbbell(AbstractChain):
@@ -19,6 +23,20 @@ class ElasticDumbbell(AbstractChain):
     @property
     def spec(self):
         return "dumbbell:elastic"
+
+    @property
+    def lumping(self):
+        return Lumping("elastic")
+
+    def sized_for(self, scene, capacity=None):
+        """Under a changing length, the same massless link in the padded form of `DeployingBead`."""
+        if not scene.variable_length:
+            return self
+        if not is_concrete(scene):
+            raise ValueError("under jax.grad/jit/vmap the variable-length elastic dumbbell needs its sizes fixed "
+                             "outside the transformation: pass model=jt.DeployingBead.elastic_dumbbell(scene) built "
+                             "from concrete values")
+        return DeployingBead.elastic_dumbbell(scene)
 
     def node_masses(self, scene):
         platform_mass = scene.platform.mass if not scene.platform.fixed else jnp.inf
@@ -36,7 +54,7 @@ class RigidDumbbell(AbstractTetherModel):
 
     With a prescribed length L(t) the end body is r = L e and the left-hand sides gain 2(L̇/L) cos φ θ̇ and
     2(L̇/L) φ̇, the tension gains −mL̈, and the link does work −T L̇ (accumulated as a fifth state component). In
-    the Hill frame these are REFERENCES §3 (checked in the tests). Singular at φ = ±90°.
+    the Hill frame these are docs/references.md §3 (checked in the tests). Singular at φ = ±90°.
 
     Under a deployer with length dynamics, (L, L̇T)/L₀ is a sixth component and L̈ = α + β T from the deployer
     with T = m(f·e + L(φ̇² + cos²φ θ̇²) − L̈), so L̈ = (α + β m g_r)/(1 + β m), g_r = T/m at L̈ = 0.
@@ -48,7 +66,15 @@ class RigidDumbbell(AbstractTetherModel):
 
     @property
     def capacity(self):
-        return 2
+        return 1
+
+    @property
+    def has_axial_modes(self):
+        return False
+
+    @property
+    def lumping(self):
+        return Lumping("rigid")
 
     def check_scene(self, scene):
         if not scene.platform.fixed:
@@ -65,38 +91,29 @@ class RigidDumbbell(AbstractTetherModel):
         if isinstance(ic, StraightLine) and float(ic.strain) != 0.0:
             raise ValueError("the rigid dumbbell cannot stretch: initial.strain must be 0")
 
-    def _length(self, t, y, scene):
-        """(L, L̇) [m, m/s]."""
-        if isinstance(scene.deployer, AbstractLengthDynamics):
-            length, time = scales(scene)
-            return y[5][0] * length, y[5][1] * (length / time)
-        if scene.variable_length:
-            return scene.deployer.rates(t, scene.tether.length)[:2]
-        return scene.tether.length, jnp.asarray(0.0)
+    def _lengths(self, t, y, scene):
+        """(L, L̇, L̈) [m, m/s, m/s²]; L̈ is 0 under length dynamics (see `_length_acceleration`)."""
+        return length_state.kinematics(t, y, scene, *self.scales(scene))
 
-    def _length_acceleration(self, t, kinematics, scene):
+    def _length_acceleration(self, t, y, kinematics, scene):
         """L̈ [m/s²] (see the class docstring for length dynamics)."""
-        if not isinstance(scene.deployer, AbstractLengthDynamics):
-            return scene.deployer.rates(t, scene.tether.length)[2] if scene.variable_length else jnp.asarray(0.0)
+        if not length_state.has_length_dynamics(scene):
+            return self._lengths(t, y, scene)[2]
         theta, phi, theta_rate, phi_rate, e, _, _, r, v, f, length, rate = kinematics
         radial = jnp.dot(f, e) + length * (phi_rate**2 + jnp.cos(phi) ** 2 * theta_rate**2)
         mass = scene.end_body.mass
         reading = DeployerReading(t, length, rate, r, v, f - radial * e, mass * radial, jnp.asarray(0.0))
-        alpha, beta = scene.deployer.length_acceleration(reading, scene)
+        alpha, beta = length_state.acceleration_law(reading, scene)
         return (alpha + beta * mass * radial) / (1.0 + beta * mass)
 
     def initial_state(self, scene):
         angles = self._initial_angles(scene)
         if not scene.variable_length:
             return angles
-        y0 = angles + (jnp.asarray(0.0),)
-        if isinstance(scene.deployer, AbstractLengthDynamics):
-            length, time = scales(scene)
-            y0 = y0 + (jnp.stack([scene.tether.length / length, scene.deployer.initial_rate * time / length]),)
-        return y0
+        return angles + (jnp.asarray(0.0),) + length_state.initial_entry(scene, *self.scales(scene))
 
     def _initial_angles(self, scene):
-        _, time = scales(scene)
+        _, time = self.scales(scene)
         ic = scene.initial
         length = scene.tether.length
         if isinstance(ic, Equilibrium):
@@ -115,18 +132,18 @@ class RigidDumbbell(AbstractTetherModel):
         return theta, phi, theta_rate * time, phi_rate * time
 
     def _kinematics(self, t, y, scene):
-        _, time = scales(scene)
+        _, time = self.scales(scene)
         theta, phi = y[0], y[1]
         theta_rate, phi_rate = y[2] / time, y[3] / time
         e, de_dtheta, de_dphi = direction(theta, phi)
-        length, rate = self._length(t, y, scene)
+        length, rate, _ = self._lengths(t, y, scene)
         r = length * e
         v = rate * e + length * (theta_rate * de_dtheta + phi_rate * de_dphi)
         f = scene.field.acceleration(r[None], v[None])[0]
         return theta, phi, theta_rate, phi_rate, e, de_dtheta, de_dphi, r, v, f, length, rate
 
     def vector_field(self, t, y, scene):
-        _, time = scales(scene)
+        scale, time = self.scales(scene)
         kinematics = self._kinematics(t, y, scene)
         theta, phi, theta_rate, phi_rate, e, de_dtheta, de_dphi, r, v, f, length, rate = kinematics
         cos_phi, sin_phi = jnp.cos(phi), jnp.sin(phi)
@@ -137,17 +154,12 @@ class RigidDumbbell(AbstractTetherModel):
         derivative = (y[2] / time, y[3] / time, theta_acc * time, phi_acc * time)
         if not scene.variable_length:
             return derivative
-        accel = self._length_acceleration(t, kinematics, scene)
+        accel = self._length_acceleration(t, y, kinematics, scene)
         work_rate = -self._tension(t, kinematics, accel, scene) * rate
-        derivative = derivative + (work_rate / self._energy_scale(scene),)
-        if isinstance(scene.deployer, AbstractLengthDynamics):
-            scale, _ = scales(scene)
-            derivative = derivative + (jnp.stack([rate, accel * time]) / scale,)
+        derivative = derivative + (work_rate / self.energy_scale(scene),)
+        if length_state.has_length_dynamics(scene):
+            derivative = derivative + length_state.derivative(rate, accel, scale, time)
         return derivative
-
-    def _energy_scale(self, scene):
-        length, time = scales(scene)
-        return scene.end_body.mass * (length / time) ** 2
 
     def _tension(self, t, kinematics, accel, scene):
         theta, phi, theta_rate, phi_rate, e, *_, f, length, _ = kinematics
@@ -158,7 +170,7 @@ class RigidDumbbell(AbstractTetherModel):
     def observe(self, t, y, scene):
         kinematics = self._kinematics(t, y, scene)
         r, v = kinematics[7], kinematics[8]
-        tension = self._tension(t, kinematics, self._length_acceleration(t, kinematics, scene), scene)
+        tension = self._tension(t, kinematics, self._length_acceleration(t, y, kinematics, scene), scene)
         zero = jnp.zeros((1, 3))
         return Nodes(jnp.concatenate([r[None], zero]), jnp.concatenate([v[None], zero]), jnp.ones(2, bool),
                      tension[None])
@@ -172,11 +184,23 @@ class RigidDumbbell(AbstractTetherModel):
         return jnp.asarray(0.0)
 
     def deployer_work(self, t, y, scene):
-        return y[4] * self._energy_scale(scene) if scene.variable_length else jnp.asarray(0.0)
+        return y[4] * self.energy_scale(scene) if scene.variable_length else jnp.asarray(0.0)
 
     def deployed_length(self, t, y, scene):
-        return self._length(t, y, scene)[0]
+        return self._lengths(t, y, scene)[0]
 
     def max_frequency(self, scene):
-        _, time = scales(scene)
+        _, time = self.scales(scene)
         return float(2.0 / time)
+
+
+def _dumbbell(argument, scene):
+    if argument in ("", "rigid"):
+        return RigidDumbbell()
+    if argument == "elastic":
+        return ElasticDumbbell()
+    raise ValueError(f"model 'dumbbell' takes no argument, 'rigid' or 'elastic'; got 'dumbbell:{argument}'")
+
+
+register("dumbbell", ("dumbbell", "dumbbell:elastic"), "a massless link from the platform to the end body: rigid, or "
+         "elastic under the tension law", _dumbbell)

@@ -10,11 +10,14 @@ import numpy as np
 import optimistix as optx
 from numpy.polynomial import legendre
 
-from .._controllers import AbstractLengthDynamics, DeployerReading
+from .._controllers import DeployerReading
 from .._deployers import AbstractProfile
 from .._scene import Equilibrium, Scene
-from ._base import AbstractTetherModel, Nodes
+from .._validation import is_concrete
+from . import _length_state as length_state
+from ._base import AbstractTetherModel, Nodes, scales_at
 from ._chain import direction, segment_state
+from ._registry import register
 from ._ritz import Ritz
 
 
@@ -130,6 +133,9 @@ class Hybrid(AbstractTetherModel):
         """The most beads the padded arrays hold (the remeshing solve's capacity check)."""
         return self.capacity_beads
 
+    def remeshes(self, scene):
+        return scene.variable_length
+
     def check_scene(self, scene):
         self.ritz.check_scene(scene)
         if float(scene.tether.density) <= 0:
@@ -143,22 +149,18 @@ class Hybrid(AbstractTetherModel):
         low, high = scene.deployer.length_limits(scene.tether.length)
         return jnp.maximum(low, (1.0 + self.remove_below) * self.segment_length), high
 
+    def length_limit_reason(self, scene):
+        low = float(self.length_limits(scene)[0])
+        if low > scene.deployer.length_range(float(scene.tether.length))[0]:
+            return (f"the deployed length fell to {low:g} m, the shortest {self.spec} represents: the end body and a "
+                    "Ritz segment of remove_below·ℓ (use more segments, or ritz:m or bead:N)")
+        return super().length_limit_reason(scene)
+
     # -- helpers -------------------------------------------------------------------------------------------------
 
     def scales(self, scene):
-        time = scene.field.time_scale(jnp.asarray(self.max_length))
-        if time is None:
-            mass = scene.end_body.mass + scene.tether.density * self.max_length
-            time = jnp.sqrt(mass * self.max_length / scene.tether.EA)
-        return self.max_length, time
-
-    def _energy_scale(self, scene):
-        length, time = self.scales(scene)
-        return scene.end_body.mass * (length / time) ** 2
-
-    @staticmethod
-    def _dynamic(scene):
-        return isinstance(scene.deployer, AbstractLengthDynamics)
+        """The longest deployed length L_max and its slow time."""
+        return scales_at(scene, self.max_length)
 
     def _split(self, args):
         return args if isinstance(args, tuple) else (args, self.initial_active)
@@ -166,13 +168,7 @@ class Hybrid(AbstractTetherModel):
     def _lengths(self, t, y, n, scene):
         """(η, η̇, η̈) of the Ritz segment [m, m/s, m/s²]. Under length dynamics L and L̇ are states and η̈ is
         returned as 0: `vector_field` computes it from the deployer (only the transport acceleration reads it)."""
-        if self._dynamic(scene):
-            length, time = self.scales(scene)
-            total, rate, accel = y[5][0] * length, y[5][1] * (length / time), jnp.asarray(0.0)
-        elif scene.variable_length:
-            total, rate, accel = scene.deployer.rates(t, scene.tether.length)
-        else:
-            total, rate, accel = scene.tether.length, jnp.asarray(0.0), jnp.asarray(0.0)
+        total, rate, accel = length_state.kinematics(t, y, scene, *self.scales(scene))
         return total - n * self.segment_length, rate, accel
 
     def _unscale(self, y, scene):
@@ -220,15 +216,14 @@ class Hybrid(AbstractTetherModel):
         length, time = self.scales(scene)
         q, qd, rb, vb = self._unscale(y, scene)
         lengths = self._lengths(t, y, n, scene)
-        dynamic = self._dynamic(scene)
+        dynamic = length_state.has_length_dynamics(scene)
         if dynamic:
             # L̈ = α + βN(σ = 0); the deployer reads the end body (a bead: its acceleration does not involve L̈).
             exit = self.ritz.at(q, qd, lengths, scene, np.zeros(1))
             _, accel = self._forces(q, qd, rb, vb, n, lengths, scene)
             reading = DeployerReading(t, lengths[0] + n * self.segment_length, lengths[1], rb[0], vb[0], accel[0],
                                       exit["tension"][0], exit["strain"][0])
-            alpha, beta = scene.deployer.length_acceleration(reading, scene)
-            lengths = (lengths[0], lengths[1], alpha + beta * exit["tension"][0])
+            lengths = (lengths[0], lengths[1], length_state.acceleration(reading, scene))
         ritz_force, accel = self._forces(q, qd, rb, vb, n, lengths, scene)
         half_link = 0.5 * scene.tether.density * self.segment_length
         qdd = jnp.linalg.solve(self.ritz.mass_matrix(lengths[0], scene).at[0, 0].add(half_link
@@ -242,9 +237,9 @@ class Hybrid(AbstractTetherModel):
                        + self.ritz.segment_dissipation(q, qd, lengths, scene))
         deployer = self.ritz.exit_power(q, qd, lengths, scene) if scene.variable_length else jnp.asarray(0.0)
         dy = (y[1] / time, qdd * (time / length), jnp.where(active, y[3] / time, 0.0), accel * (time / length),
-              jnp.stack([dissipation, deployer]) / self._energy_scale(scene))
+              jnp.stack([dissipation, deployer]) / self.energy_scale(scene))
         if dynamic:
-            dy = dy + (jnp.stack([lengths[1], lengths[2] * time]) / length,)
+            dy = dy + length_state.derivative(lengths[1], lengths[2], length, time)
         return dy
 
     def observe(self, t, y, args):
@@ -282,11 +277,19 @@ class Hybrid(AbstractTetherModel):
                                   * scene.tether.law.elastic_energy(strain, scene.tether.EA), 0.0))
         return beads + links + self.ritz.segment_energy(q, qd, lengths, scene, half_link)
 
+    def end_tensions(self, t, y, args):
+        """N(σ = 0) of the Ritz segment at the deployer, and the tension of the end body's link."""
+        scene, n = self._split(args)
+        q, qd, rb, vb = self._unscale(y, scene)
+        exit = self.ritz.at(q, qd, self._lengths(t, y, n, scene), scene, np.zeros(1))
+        *_, link_tension, _ = self._links(q, qd, rb, vb, n, scene)
+        return exit["tension"][0], link_tension[0]
+
     def dissipated(self, t, y, args):
-        return y[4][0] * self._energy_scale(self._split(args)[0])
+        return y[4][0] * self.energy_scale(self._split(args)[0])
 
     def deployer_work(self, t, y, args):
-        return y[4][1] * self._energy_scale(self._split(args)[0])
+        return y[4][1] * self.energy_scale(self._split(args)[0])
 
     def deployed_length(self, t, y, args):
         scene, n = self._split(args)
@@ -354,16 +357,12 @@ class Hybrid(AbstractTetherModel):
         vb = jnp.zeros((self.capacity_beads, 3)).at[:n0].set(heights[:, None] * spin)
         # Tether paying out at L̇(0) slides out along the line: v = L̇ r/(natural distance from the exit).
         eta0 = scene.tether.length - n0 * ell
-        if self._dynamic(scene):
-            rate = scene.deployer.initial_rate
-        else:
-            _, rate, _ = self._lengths(jnp.asarray(0.0), None, n0, scene)
+        _, rate = length_state.initial_rates(scene)
         qd = qd + (rate / eta0) * q
         distance = eta0 + (n0 - jnp.arange(self.capacity_beads)) * ell
         vb = vb + jnp.where((jnp.arange(self.capacity_beads) < n0)[:, None], rate * rb / distance[:, None], 0.0)
         y0 = (q / length, qd * (time / length), rb / length, vb * (time / length), jnp.zeros(2))
-        if self._dynamic(scene):
-            y0 = y0 + (jnp.stack([scene.tether.length / length, rate * time / length]),)
+        y0 = y0 + length_state.initial_entry(scene, length, time)
         return (y0, n0) if scene.variable_length else y0
 
     # -- remeshing ------------------------------------------------------------------------------------------------
@@ -376,10 +375,9 @@ class Hybrid(AbstractTetherModel):
         insert = eta - self.insert_above * self.segment_length
         remove = jnp.where(n >= 2, eta - self.remove_below * self.segment_length, 1.0)
         limit = jnp.asarray(1.0)
-        if self._dynamic(scene):
-            low, high = self.length_limits(scene)
+        if length_state.has_length_dynamics(scene):
             total = eta + n * self.segment_length
-            limit = jnp.minimum(total - low, high - total) / self.segment_length
+            limit = length_state.limit_margin(total, self.length_limits(scene)) / self.segment_length
         return insert, remove, limit
 
     def insert(self, t, y, n, scene):
@@ -439,3 +437,19 @@ class Hybrid(AbstractTetherModel):
         qd_new = project(jnp.concatenate([old_v, link_v]) - transport, bead_v)
         rb, vb = rb.at[n - 1].set(0.0), vb.at[n - 1].set(0.0)
         return (q_new / length, qd_new * (time / length), rb / length, vb * (time / length)) + tuple(y[4:]), n - 1
+
+
+def _hybrid(argument, scene):
+    try:
+        order, n_segments = (int(x) for x in argument.split(","))
+    except ValueError:
+        raise ValueError(f"model 'hybrid:m,N' needs integers m ≥ 1 (Ritz order) and N ≥ 1 (segments); got "
+                         f"'hybrid:{argument}'") from None
+    if scene is None or not is_concrete(scene):
+        raise ValueError("model 'hybrid:m,N' is sized from the scene's values: pass a concrete scene (under jax "
+                         "transformations build jt.Hybrid.for_scene(scene, m, N) outside)")
+    return Hybrid.for_scene(scene, order, n_segments)
+
+
+register("hybrid", "hybrid:m,N", "a Ritz segment of order m at the deployer and beads of L_max/N beyond it",
+         _hybrid)

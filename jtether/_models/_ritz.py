@@ -22,8 +22,10 @@ from .._custom_types import Array, Float, Scalar
 from .._controllers import AbstractLengthDynamics, DeployerReading
 from .._deployers import AbstractProfile
 from .._scene import Equilibrium, ExplicitNodes, Scene
-from ._base import AbstractTetherModel, Nodes, scales
+from . import _length_state as length_state
+from ._base import AbstractTetherModel, Nodes
 from ._chain import _safe_norm, direction
+from ._registry import integer_argument, register
 
 
 def legendre_basis(order: int, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -140,16 +142,7 @@ class Ritz(AbstractTetherModel):
     def _lengths(self, t, y, scene):
         """ℓ, ℓ̇, ℓ̈ [m, m/s, m/s²] at time t. Under length dynamics ℓ, ℓ̇ are states and ℓ̈ (which only the
         transport acceleration reads) is returned as 0: `vector_field` computes it from the deployer."""
-        if isinstance(scene.deployer, AbstractLengthDynamics):
-            length, time = scales(scene)
-            return y[3][0] * length, y[3][1] * (length / time), jnp.asarray(0.0)
-        if scene.variable_length:
-            return scene.deployer.rates(t, scene.tether.length)
-        return scene.tether.length, jnp.asarray(0.0), jnp.asarray(0.0)
-
-    def _energy_scale(self, scene):
-        length, time = scales(scene)
-        return scene.end_body.mass * (length / time) ** 2
+        return length_state.kinematics(t, y, scene, *self.scales(scene))
 
     # -- one Ritz segment, in physical units (q, q̇ [m, m/s]; lengths = (ℓ, ℓ̇, ℓ̈) of the segment) --------------------
 
@@ -224,7 +217,7 @@ class Ritz(AbstractTetherModel):
     # -- the model interface --------------------------------------------------------------------------------------
 
     def _unscale(self, y, scene):
-        length, time = scales(scene)
+        length, time = self.scales(scene)
         return y[0] * length, y[1] * (length / time)
 
     def _accelerations(self, q, qd, lengths, scene):
@@ -232,10 +225,10 @@ class Ritz(AbstractTetherModel):
         return jnp.linalg.solve(self.mass_matrix(lengths[0], scene), force)
 
     def vector_field(self, t, y, scene):
-        length_scale, time = scales(scene)
+        length_scale, time = self.scales(scene)
         q, qd = self._unscale(y, scene)
         lengths = self._lengths(t, y, scene)
-        dynamic = isinstance(scene.deployer, AbstractLengthDynamics)
+        dynamic = length_state.has_length_dynamics(scene)
         if dynamic:
             # ℓ̈ = α + β N(σ = 0): the exit tension and the end body's acceleration at ℓ̈ = 0 (q̈ is affine in ℓ̈
             # through the transport term alone) are what the deployer reads.
@@ -243,15 +236,14 @@ class Ritz(AbstractTetherModel):
             reading = DeployerReading(t, lengths[0], lengths[1], q[0], qd[0],
                                       self._accelerations(q, qd, lengths, scene)[0], exit["tension"][0],
                                       exit["strain"][0])
-            alpha, beta = scene.deployer.length_acceleration(reading, scene)
-            lengths = (lengths[0], lengths[1], alpha + beta * exit["tension"][0])
+            lengths = (lengths[0], lengths[1], length_state.acceleration(reading, scene))
         qdd = self._accelerations(q, qd, lengths, scene)
         dissipation = self.segment_dissipation(q, qd, lengths, scene)
         deployer = self.exit_power(q, qd, lengths, scene) if scene.variable_length else jnp.asarray(0.0)
         dy = (y[1] / time, qdd * (time / length_scale),
-              jnp.stack([dissipation, deployer]) / self._energy_scale(scene))
+              jnp.stack([dissipation, deployer]) / self.energy_scale(scene))
         if dynamic:
-            dy = dy + (jnp.stack([lengths[1], lengths[2] * time]) / length_scale,)
+            dy = dy + length_state.derivative(lengths[1], lengths[2], length_scale, time)
         return dy
 
     def _sample_sigma(self):
@@ -265,15 +257,23 @@ class Ritz(AbstractTetherModel):
         mid = self.at(q, qd, lengths, scene, 1.0 - (np.arange(self.n_samples) + 0.5) / self.n_samples)
         return Nodes(r, nodes["v"], jnp.ones(self.n_samples + 1, bool), mid["tension"])
 
+    def end_tensions(self, t, y, scene):
+        """N(σ = 0) at the deployer and N(σ = 1) at the end body, from the curve itself."""
+        q, qd = self._unscale(y, scene)
+        # The tension reads ℓ and ℓ̇ only (ℓ̈ enters the transport acceleration), so `_lengths` serves under
+        # length dynamics too.
+        tension = self.at(q, qd, self._lengths(t, y, scene), scene, np.array([0.0, 1.0]))["tension"]
+        return tension[0], tension[1]
+
     def energy(self, t, y, scene):
         q, qd = self._unscale(y, scene)
         return self.segment_energy(q, qd, self._lengths(t, y, scene), scene, scene.end_body.mass)
 
     def dissipated(self, t, y, scene):
-        return y[2][0] * self._energy_scale(scene)
+        return y[2][0] * self.energy_scale(scene)
 
     def deployer_work(self, t, y, scene):
-        return y[2][1] * self._energy_scale(scene)
+        return y[2][1] * self.energy_scale(scene)
 
     def deployed_length(self, t, y, scene):
         return self._lengths(t, y, scene)[0]
@@ -293,7 +293,7 @@ class Ritz(AbstractTetherModel):
         """Coefficients [m] of the static equilibrium along the local vertical, z(σ) = Σ φ_i(σ) ζ_i, of this
         discretisation itself (the Galerkin equations with no motion), by Newton's method from the unstretched
         line ζ = (L0, 0, …)."""
-        length, _ = scales(scene)
+        length, _ = self.scales(scene)
         zero = jnp.zeros((self.order, 3))
         lengths = (length, jnp.asarray(0.0), jnp.asarray(0.0))
 
@@ -307,13 +307,9 @@ class Ritz(AbstractTetherModel):
         return sol.value * length
 
     def initial_state(self, scene):
-        length, time = scales(scene)
+        length, time = self.scales(scene)
         ic = scene.initial
-        dynamic = isinstance(scene.deployer, AbstractLengthDynamics)
-        if dynamic:
-            ell, rate = scene.tether.length, scene.deployer.initial_rate
-        else:
-            ell, rate, _ = self._lengths(jnp.asarray(0.0), None, scene)
+        ell, rate = length_state.initial_rates(scene)
         if isinstance(ic, Equilibrium):
             zeta = self.vertical_equilibrium(scene)
             e, de_dtheta, de_dphi = direction(ic.theta, ic.phi)
@@ -327,7 +323,8 @@ class Ritz(AbstractTetherModel):
             qd = jnp.linalg.solve(self.mass_matrix(ell, scene), moment)[:, None] * ic.velocity
         # A tether paying out at ℓ̇(0) slides out of the deployer: v = ℓ̇ r_s along the line, i.e. q̇ = (ℓ̇/ℓ) q.
         qd = qd + (rate / ell) * q
-        y0 = (q / length, qd * (time / length), jnp.zeros(2))
-        if dynamic:
-            y0 = y0 + (jnp.stack([ell / length, rate * time / length]),)
-        return y0
+        return (q / length, qd * (time / length), jnp.zeros(2)) + length_state.initial_entry(scene, length, time)
+
+
+register("ritz", "ritz:m", "m global shape functions (integrated Legendre) on the deployed length, fixed "
+         "platform", lambda argument, scene: Ritz(integer_argument("ritz:m", argument, "order m")))

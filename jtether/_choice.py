@@ -1,0 +1,248 @@
+"""The automatic solver choice and the fixed-step solvers' step sizes: which diffrax solver runs a scene with a
+model, from what the model declares (its highest rate, whether it remeshes, its drift split) and the scene's
+values. docs/benchmark.md, "The automatic choice", gives the measurements behind every threshold."""
+
+import math
+
+import diffrax as dfx
+import numpy as np
+import optimistix as optx
+
+from ._defaults import RTOL
+from ._models import AbstractTetherModel
+from ._models._base import scales
+from ._scene import Scene
+from ._solvers import SubsteppedLeapfrog, SubsteppedRK4, leapfrog_substep, stable_substep
+from ._validation import is_concrete
+
+
+# The automatic choice (`default_solver`; docs/benchmark.md "The automatic choice"). Each threshold names the
+# measurement behind it (experiments/results/work_precision.json and fixed_step.json, one run each on a shared
+# 2-core CPU, so factors of ~2 are noise).
+#
+# Heavy damping. For a tension EA(ε + αε̇) (`alpha` of KelvinVoigt, Dashpot and Smoothed) a mode of frequency Ω has
+# s² + αΩ²s + Ω² = 0: |s| = Ω while αΩ ≤ 2, and the fast real root ≈ αΩ² beyond, which then bounds an explicit
+# step (`max_rate`). Fixed length: rk4 only while the top mode is at most critically damped (damping factor
+# rate/Ω_max = 1); past that Kvaerno5. Two reasons. Accuracy: the overdamped mode's slow root Ω²/rate is then met
+# by rk4's stability step at h·s = 2.55/factor², not small, and it carries the viscous lag of the tension, which
+# the run must resolve: measured (elastic dumbbell of tests/test_simulate.py, αΩ = 2.8, factor 2.36, rtol 1e-10)
+# the platform tension was 1.3e-4 off at the stability step, 8e-6 at half of it (RK4's fourth order), against
+# 1e-6 for Kvaerno5. Cost: rk4's step shrinks as 1/factor, while its margin over Kvaerno5 was only 3.0× on
+# S1-stiff at ≤ 1e-6 (0.47 s against 1.41 s, fixed_step.json). (Exactly critical damping, αΩ = 2, puts both roots
+# at −Ω: as for light damping. The 1e-6 in the test absorbs round-off in αΩ = 2.)
+HEAVY_DAMPING_FIXED = 1.0
+# Variable length: Tsit5 beat Kvaerno5 by 6–20× on S2/S3 (bead:4 at matched error, work_precision.json), so
+# Kvaerno5 only past the low end of that range. (Earlier measurement: α = 1 s on light beads, a rate ~1e3 s⁻¹,
+# took Tsit5 2.6 M steps and failed, where Kvaerno5 completed: reported in the issue notes, not re-run here.)
+HEAVY_DAMPING_VARIABLE = 6.0
+# When rk4 cannot be used (a Monte Carlo sweep, save times that are traced or do not run from t0 to t1): the
+# stiffness ratio (max_rate × slow time) above which Kvaerno5 beats an explicit adaptive solver, and the tightest
+# rtol at which it still does. S1-stiff (ratio 5.6e4): Kvaerno5 0.16–0.95 s at rtol 1e-5–1e-7 against 4–6 s for
+# Tsit5/Dopri8, a tie at 1e-9 (3.5 s against 3.6 s); S1-soft (5.6e3): Tsit5 0.72 s against Kvaerno5 1.12 s at
+# 1e-7; S4 (1.3e3): Tsit5 10–100× faster than Kvaerno5.
+STIFFNESS_RATIO_IMPLICIT = 2.0e4
+IMPLICIT_MIN_RTOL = 1.0e-7
+# Explicit adaptive, stability-bound (the case above, below IMPLICIT_MIN_RTOL): Dopri8 at rtol ≤ this. S1-stiff
+# bead:4 at 1e-9: Dopri8 1.39 s against Tsit5 2.57 s (S1-soft bead:4: 0.27 s each). Where the step is set by
+# accuracy rather than stability Tsit5 was cheaper even at 1e-9 (dumbbell:elastic on S1-soft: 0.023 s against
+# Dopri8's 0.082 s; S1-stiff 0.057 s against 0.19 s), so that case keeps Tsit5, as does variable length (Dopri8
+# was not measured there).
+DOPRI8_RTOL = 1.0e-9
+# rk4 is used only where it is accurate at its stability-bound step: its phase error on a slow mode ω_s after a
+# span τ is ≈ ω_s τ (ω_s h)⁴/120 (classical RK4 on y' = iωy), which must not exceed rtol. ω_s = this factor over
+# the slow time scale T (libration in orbit is √3/T in plane and 2/T out of plane; a pendulum in uniform gravity
+# ~1.2/T). If the stability step is larger than the accuracy step, the scene is not stiff at that rtol and an
+# error-controlled explicit solver is chosen instead. Measured at the stability step: S4a 1.7e-8, S4b 5.1e-9,
+# S1-stiff 4.7e-14 of L (fixed_step.json), all at the default rtol 1e-8 or better.
+SLOW_FREQUENCY_FACTOR = 2.0
+
+
+def _newton_kvaerno(cls):
+    # diffrax's default VeryChord root finder misreads slow Newton convergence as divergence on tether chains
+    # and rejects many steps (measured: 526 steps against 69 on a 5-bead chain); a full Newton solve at the
+    # step-size controller's tolerances does not.
+    return cls(root_finder=dfx.with_stepsize_controller_tols(optx.Newton)())
+
+
+SOLVERS = {
+    "tsit5": dfx.Tsit5,
+    "dopri5": dfx.Dopri5,
+    "dopri8": dfx.Dopri8,
+    "kvaerno3": lambda: _newton_kvaerno(dfx.Kvaerno3),
+    "kvaerno5": lambda: _newton_kvaerno(dfx.Kvaerno5),
+}
+
+
+def max_rate(scene: Scene, model: AbstractTetherModel) -> float:
+    """The largest |eigenvalue| [1/s] of the linearised axial dynamics, damping included: for a tension
+    EA(ε + αε̇) the highest mode Ω = `max_frequency` has s² + αΩ²s + Ω² = 0, so |s| = Ω while αΩ ≤ 2 and
+    (αΩ² + √(α²Ω⁴ − 4Ω²))/2 ≈ αΩ² beyond. Stiffness-proportional damping makes this largest at Ω_max. A law whose
+    damping acts while slack (`damps_while_slack`: dashpot, smoothed) has s² + αΩ²s = 0 on a slack mode, so
+    the rate is at least αΩ² (the light dashpot line of docs/benchmark.md, "The default model", blew up under
+    rk4 sized from the taut root). The rigid dumbbell has no axial mode: its `max_frequency` (2/T) is returned
+    as is."""
+    taut = _taut_rate(scene, model)
+    law = scene.tether.law
+    if not model.has_axial_modes or not law.damps_while_slack:
+        return taut
+    return max(taut, float(law.alpha) * float(model.max_frequency(scene)) ** 2)
+
+
+def _taut_rate(scene, model):
+    """`max_rate` of the taut chain alone: the top mode's fast root (its damping factor, this over Ω_max, is what
+    the automatic solver choice reads: the slack mode of a dashpot is a pure decay that rk4 only needs to keep
+    stable)."""
+    omega = float(model.max_frequency(scene))
+    alpha = float(getattr(scene.tether.law, "alpha", 0.0))
+    if not model.has_axial_modes or alpha * omega <= 2.0:
+        return omega
+    return 0.5 * (alpha * omega**2 + omega * math.sqrt((alpha * omega) ** 2 - 4.0))
+
+
+def stiffness_ratio(scene: Scene, model: AbstractTetherModel) -> float:
+    """The fastest rate (`max_rate`: the highest natural frequency, or the damping rate where that is larger)
+    times the slow time scale (≈ 1/ω in orbit)."""
+    _, slow = scales(scene)
+    return max_rate(scene, model) * float(slow)
+
+
+def _rk4_substeps(scene, model, ts, rtol):
+    """(stability substep, accuracy substep) [s] of RK4 for this scene over the span of `ts` (see
+    `SLOW_FREQUENCY_FACTOR`): the first keeps every mode stable, the second the slow motion within rtol."""
+    h_stable = stable_substep(max_rate(scene, model))
+    _, slow = scales(scene)
+    omega_slow = SLOW_FREQUENCY_FACTOR / float(slow)
+    span = float(ts[-1] - ts[0]) if ts is not None and len(ts) > 1 else 0.0
+    if span <= 0.0:
+        return h_stable, math.inf
+    h_accurate = (120.0 * float(rtol) / (omega_slow * span)) ** 0.25 / omega_slow
+    return h_stable, h_accurate
+
+
+def _leapfrog_substeps(scene, model, ts, rtol):
+    """(stability substep, accuracy substep) [s] of `SubsteppedLeapfrog` (λ = 1) for this scene over the span of
+    `ts`: the first keeps the top axial mode (s² + αΩ²s + Ω² = 0, Ω = `max_frequency`) stable with the 0.9 margin
+    of `leapfrog_substep` (with stiffness-proportional damping c/Ω = αΩ grows with Ω, so the top mode binds); the
+    second bounds velocity Verlet's phase error on the slow mode, (hω_s)²/24 per radian, to rtol over the span
+    (the second-order analogue of `_rk4_substeps`'s (hω_s)⁴/120)."""
+    omega = float(model.max_frequency(scene))
+    alpha = float(getattr(scene.tether.law, "alpha", 0.0))
+    h_stable = leapfrog_substep(omega, alpha * omega)
+    _, slow = scales(scene)
+    omega_slow = SLOW_FREQUENCY_FACTOR / float(slow)
+    span = float(ts[-1] - ts[0]) if ts is not None and len(ts) > 1 else 0.0
+    if span <= 0.0:
+        return h_stable, math.inf
+    h_accurate = math.sqrt(24.0 * float(rtol) / (omega_slow * span)) / omega_slow
+    return h_stable, h_accurate
+
+
+def leapfrog_refusal(scene, model):
+    """Why `SubsteppedLeapfrog` cannot run this model on this scene, or None."""
+    if scene.variable_length or model.remeshes(scene):
+        return ("the fixed-step 'leapfrog' solver is for fixed-length runs without bead insertions; use an "
+                "adaptive solver for variable length")
+    if not model.has_drift:
+        return (f"the 'leapfrog' solver needs a state (q, *rest) with dq/dt a function of the rest alone (the "
+                f"model's `drift` hook); model {model.spec} has none (its state is not positions and velocities)")
+    return None
+
+
+def _rk4_ts(ts, t0=None, t1=None):
+    """The save times as a numpy array if rk4 can step on them (concrete, strictly increasing, from t0 to t1),
+    else None."""
+    if ts is None or not is_concrete((ts, t0, t1)):
+        return None
+    times = np.asarray(ts, float)
+    if times.ndim != 1 or len(times) < 2 or np.any(np.diff(times) <= 0):
+        return None
+    if (t0 is not None and times[0] != float(t0)) or (t1 is not None and times[-1] != float(t1)):
+        return None
+    return times
+
+
+def default_solver(scene: Scene, model: AbstractTetherModel, ts=None, rtol: float = RTOL, *,
+                   sweep: bool = False) -> tuple[str, dfx.AbstractSolver]:
+    """The solver `simulate(..., solver="auto")` uses, as (name, solver), from the scene's values, the save
+    times `ts` (those of the run, from t0 to t1; None if unknown) and `rtol`. With Ω_max = `max_frequency`,
+    rate = `max_rate` (damping-aware), damping factor = (the taut top mode's rate)/Ω_max (a dashpot's slack mode,
+    a pure decay, bounds the step but is not read as damping), h_stable = `stable_substep(rate)` and
+    h_accurate the RK4 step whose slow-mode error over the run is rtol (`SLOW_FREQUENCY_FACTOR`):
+
+    - **variable length** (a deployer, or a remeshing model): Kvaerno5 (Newton) if the run is stability-bound
+      (h_stable < h_accurate) and the damping factor exceeds `HEAVY_DAMPING_VARIABLE`, else Tsit5;
+    - **fixed length, not stability-bound** at this rtol (h_accurate ≤ h_stable: a scene whose fastest rate is
+      not far above its slow one): Tsit5;
+    - **fixed length, heavily damped** (damping factor > `HEAVY_DAMPING_FIXED` = 1: the top mode overdamped,
+      αΩ_max > 2): Kvaerno5 (Newton);
+    - **fixed length, stability-bound, lightly damped**: 'rk4' (`SubsteppedRK4` at h_stable, one diffrax step per
+      save interval), when `ts` is given and runs strictly from t0 to t1 and `sweep` is False (a Monte Carlo
+      sweep never gets rk4: its step is sized from the nominal scene); otherwise Kvaerno5 if the stiffness ratio
+      exceeds `STIFFNESS_RATIO_IMPLICIT` and rtol ≥ `IMPLICIT_MIN_RTOL`, else Dopri8 if rtol ≤ `DOPRI8_RTOL`,
+      else Tsit5.
+
+    The thresholds and the measurements behind them are in the module constants and docs/benchmark.md."""
+    name = _auto_name(scene, model, ts, rtol, sweep)
+    if name == "rk4":
+        return resolve_solver("rk4", scene, model, ts, rtol)
+    return name, SOLVERS[name]()
+
+
+def _auto_name(scene, model, ts, rtol, sweep):
+    damping = _taut_rate(scene, model) / float(model.max_frequency(scene))
+    times = _rk4_ts(ts)
+    # Without usable save times the span is unknown: the accuracy bound is then not applied.
+    h_stable, h_accurate = _rk4_substeps(scene, model, times, rtol)
+    stability_bound = h_stable < h_accurate
+    if scene.variable_length or model.remeshes(scene):
+        return "kvaerno5" if stability_bound and damping > HEAVY_DAMPING_VARIABLE else "tsit5"
+    if not stability_bound:
+        return "tsit5"
+    if damping > HEAVY_DAMPING_FIXED * (1.0 + 1e-6):
+        return "kvaerno5"
+    if not sweep and times is not None:
+        return "rk4"
+    if stiffness_ratio(scene, model) > STIFFNESS_RATIO_IMPLICIT and rtol >= IMPLICIT_MIN_RTOL:
+        return "kvaerno5"
+    return "dopri8" if rtol <= DOPRI8_RTOL else "tsit5"
+
+
+def resolve_solver(solver, scene, model, ts=None, rtol=RTOL, sweep=False, t0=None, t1=None):
+    """(name, solver) for `solver` as `simulate` takes it: a name, a diffrax solver, or None/'auto' for
+    `default_solver`; 'rk4' and 'leapfrog' are sized here from the scene and the save times `ts`."""
+    if solver == "rk4":
+        # Fixed step in as many substeps as each save interval needs: at the stability limit of the fastest rate
+        # (damping included), or shorter where the slow motion needs it for rtol (`_rk4_substeps`).
+        if not is_concrete((scene, ts, rtol)):
+            raise ValueError("solver='rk4' sizes its step from the scene's values, which are traced here: pass "
+                             "jt.SubsteppedRK4(substeps) built outside the transformation")
+        spacing = float(np.max(np.diff(np.asarray(ts)))) if ts is not None and len(ts) > 1 else 0.0
+        substeps = max(1, math.ceil(spacing / min(_rk4_substeps(scene, model, ts, rtol))))
+        return "rk4", SubsteppedRK4(substeps)
+    if solver == "leapfrog":
+        # As 'rk4': one diffrax step per save interval, at the leapfrog's stability limit of the top mode (damping
+        # included) or shorter where the slow motion needs it for rtol (`_leapfrog_substeps`).
+        if not is_concrete((scene, ts, rtol)):
+            raise ValueError("solver='leapfrog' sizes its step from the scene's values, which are traced here: pass "
+                             "jt.SubsteppedLeapfrog(model.drift, substeps) built outside the transformation")
+        reason = leapfrog_refusal(scene, model)
+        if reason:
+            raise ValueError(reason)
+        spacing = float(np.max(np.diff(np.asarray(ts)))) if ts is not None and len(ts) > 1 else 0.0
+        substeps = max(1, math.ceil(spacing / min(_leapfrog_substeps(scene, model, ts, rtol))))
+        return "leapfrog", SubsteppedLeapfrog(model.drift, substeps)
+    if solver is None or solver == "auto":
+        if not is_concrete((scene, rtol)):
+            raise ValueError("solver='auto' reads the scene's values, which are traced here: under jax.grad/jit/vmap "
+                             "pass the solver (jt.default_solver(scene, model, ts, rtol) outside the "
+                             "transformation gives the same choice)")
+        # Save times rk4 could not step on (traced, or not from t0 to t1) leave only the adaptive choices.
+        usable = ts if _rk4_ts(ts, t0, t1) is not None else None
+        return default_solver(scene, model, usable, float(rtol), sweep=sweep)
+    if isinstance(solver, str):
+        if solver not in SOLVERS:
+            raise ValueError(f"unknown solver {solver!r}; accepted: 'auto', 'rk4', 'leapfrog', {', '.join(map(repr, SOLVERS))}")
+        return solver, SOLVERS[solver]()
+    if isinstance(solver, dfx.AbstractSolver):
+        return type(solver).__name__, solver
+    raise ValueError(f"solver must be a name or a diffrax solver; got {solver!r}")

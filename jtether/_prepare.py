@@ -1,0 +1,107 @@
+"""The one pipeline from a scene to a solve, shared by `simulate` and Monte Carlo: validate the inputs, choose
+the model and the solver, size the model for the scene, and build the solve's arguments and settings. Every
+check runs here, before anything is compiled."""
+
+from typing import Any, Callable, NamedTuple
+
+import diffrax as dfx
+import jax.numpy as jnp
+import numpy as np
+
+from ._choice import leapfrog_refusal, resolve_solver
+from ._default_model import default_model, model_error_estimate
+from ._defaults import ACCURACY, ATOL, MAX_STEPS, N_SAVES, RTOL
+from ._models import AbstractTetherModel, model_from_spec
+from ._scene import Scene
+from ._solve import solve, solve_remeshing
+from ._solvers import SubsteppedLeapfrog, SubsteppedRK4
+from ._validation import check_integer, check_real, is_concrete
+
+
+class Plan(NamedTuple):
+    """A prepared run: `fn(scene, *args, throw, *extra)` solves it (`fn` is `solve` or `solve_remeshing`)."""
+
+    fn: Callable
+    args: tuple
+    extra: tuple
+    model: AbstractTetherModel
+    solver: dfx.AbstractSolver
+    ts: Any
+    settings: dict[str, Any]
+    concrete: bool
+
+
+def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0.0, ts=None, n_saves=N_SAVES,
+            solver=None, rtol=RTOL, atol=ATOL, dt0=None, max_steps=MAX_STEPS, capacity=None, max_remesh=None,
+            accuracy=ACCURACY, progress=False, adjoint=None, sweep=False) -> Plan:
+    """Arguments as `simulate`'s; `sweep`: the run is one of a Monte Carlo sweep, whose samples differ from the
+    nominal `scene` (so no fixed step sized from it, and the model rule reads the nominal scene)."""
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be a jtether.Scene or SceneFile; got {type(scene).__name__}")
+    automatic = isinstance(model, str) and model == "auto"
+    if automatic:
+        model = default_model(scene, t1, accuracy, t0)
+    elif isinstance(model, str):
+        model = model_from_spec(model, scene)
+    if not isinstance(model, AbstractTetherModel):
+        raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
+    model = model.sized_for(scene, capacity)
+    concrete = is_concrete((scene, t0, t1, ts))
+    check_integer("max_steps", max_steps, low=1)
+    if ts is None:
+        check_integer("n_saves", n_saves, low=2)
+    if capacity is not None and not model.remeshes(scene):
+        raise ValueError(f"capacity sizes the padded rows of a model that inserts and removes nodes; model "
+                         f"{model.spec} does not on this scene")
+    if concrete:
+        model.check_scene(scene)
+        check_real("t1", t1, low=float(t0), low_open=True)
+        check_real("rtol", rtol, low=0.0, low_open=True, high=1.0)
+        check_real("atol", atol, low=0.0, low_open=True, high=1.0)
+    t0, t1 = jnp.asarray(t0, float), jnp.asarray(t1, float)
+    ts = jnp.linspace(t0, t1, n_saves) if ts is None else jnp.asarray(ts, float)
+    if concrete:
+        check_real("ts", ts, low=float(t0), high=float(t1))
+        if np.any(np.diff(np.asarray(ts)) < 0):
+            raise ValueError("ts must be non-decreasing")
+    if sweep and solver in ("rk4", "leapfrog"):
+        raise ValueError(f"solver={solver!r} sizes its fixed step from one scene; a sweep needs a step stable for "
+                         "its stiffest sample: pass jt.SubsteppedRK4(substeps) or jt.SubsteppedLeapfrog(model.drift, "
+                         "substeps) sized for it (substeps ≥ save interval / the stable substep of the stiffest "
+                         "sample: jt.stable_substep, jt.leapfrog_substep), or an adaptive solver")
+    solver_name, solver = resolve_solver(solver, scene, model, ts, rtol, sweep=sweep, t0=t0, t1=t1)
+    fixed_step = isinstance(solver, (SubsteppedRK4, SubsteppedLeapfrog))
+    if fixed_step and concrete:
+        name = "rk4" if isinstance(solver, SubsteppedRK4) else "leapfrog"
+        if scene.variable_length or model.remeshes(scene):
+            raise ValueError(f"the fixed-step {name!r} solver is for fixed-length runs without node insertions; use "
+                             "an adaptive solver for variable length")
+        if name == "leapfrog" and (reason := leapfrog_refusal(scene, model)):
+            raise ValueError(reason)
+        times = np.asarray(ts)
+        if times[0] != float(t0) or times[-1] != float(t1) or np.any(np.diff(times) <= 0):
+            raise ValueError(f"the fixed-step {name!r} solver steps from save to save: ts must increase strictly "
+                             "from t0 to t1")
+    controller = dfx.PIDController(rtol=jnp.asarray(rtol, float), atol=jnp.asarray(atol, float))
+    meter = dfx.TqdmProgressMeter() if progress else dfx.NoProgressMeter()
+    adjoint = dfx.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    args = (model, solver, controller, t0, t1, ts, dt0, max_steps, meter, adjoint)
+    settings = dict(model=model.spec, solver=solver_name, rtol=float(rtol) if concrete else None,
+                    atol=float(atol) if concrete else None, t0=float(t0) if concrete else None,
+                    t1=float(t1) if concrete else None, n_saves=int(ts.shape[0]), max_steps=max_steps,
+                    dt0=dt0 if dt0 is None or concrete else None)
+    if automatic:
+        settings.update(model_rule="auto", accuracy=float(accuracy),
+                        model_error_estimate=model_error_estimate(scene, model, float(t1), float(t0)))
+    if fixed_step:
+        settings.update(substeps=solver.substeps)
+    if not model.remeshes(scene):
+        return Plan(solve, args, (), model, solver, ts, settings, concrete)
+    max_remesh = 4 * model.capacity + 16 if max_remesh is None else max_remesh
+    check_integer("max_remesh", max_remesh, low=0)
+    n_kinks = int(scene.deployer.kink_times(scene.tether.length).shape[0])
+    settings.update(capacity=model.capacity, max_remesh=max_remesh)
+    # The scan's length is a static int in the argument list (not a functools.partial, which would defeat the
+    # compile cache): n_saves + max_remesh + kinks + 2 solves.
+    extra = (int(ts.shape[0]) + max_remesh + n_kinks + 2,)
+    return Plan(solve_remeshing, args, extra, model, solver, ts, settings, concrete)

@@ -1,0 +1,189 @@
+"""The engine: diffrax solves of a model's vector field, the remeshing scan of variable-length models, the
+diagnostics every run records, and the cache of compiled solves. It takes a `Scene` and a model and reads the
+model only through its interface; `_prepare` builds its arguments."""
+
+import time as _time
+from typing import Any
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+
+from ._models._length_state import has_length_dynamics, limit_margin
+from ._results import RESULTS
+from ._solvers import SubsteppedLeapfrog, SubsteppedRK4
+
+
+def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress_meter, adjoint, throw):
+    """One diffrax solve from t0 to t1, saved at `ts`; under length dynamics it stops where the length leaves
+    the model's `length_limits`."""
+    y0 = model.initial_state(scene)
+    kinks = scene.deployer.kink_times(scene.tether.length) if scene.variable_length else jnp.zeros(0)
+    if isinstance(solver, (SubsteppedRK4, SubsteppedLeapfrog)):
+        # One diffrax step per save interval, so that saves fall on step boundaries (no interpolation).
+        controller, dt0 = dfx.StepTo(ts), None
+    elif kinks.shape[0]:
+        # Step exactly onto the kinks of the length profile rather than across them.
+        controller = dfx.ClipStepSizeController(controller, jump_ts=kinks)
+    saveat = dfx.SaveAt(subs=[dfx.SubSaveAt(ts=ts), dfx.SubSaveAt(t1=True)])
+    event = None
+    if has_length_dynamics(scene):
+        def margin(t, y, args, **_):
+            return limit_margin(model.deployed_length(t, y, args), model.length_limits(args))
+
+        event = dfx.Event(margin)
+    sol = dfx.diffeqsolve(
+        dfx.ODETerm(model.vector_field), solver, t0, t1, dt0, y0, args=scene, saveat=saveat,
+        stepsize_controller=controller, max_steps=max_steps, progress_meter=progress_meter, adjoint=adjoint,
+        throw=throw, event=event,
+    )
+    ts_saved, ys = sol.ts[0], sol.ys[0]
+    out = diagnostics(model, ts_saved, ys, scene)
+    result = RESULTS.promote(sol.result)
+    result = RESULTS.where(result == RESULTS.event_occurred, RESULTS.length_limit_reached, result)
+    out.update(t_reached=sol.ts[1][0], result=_nonfinite(result, out, throw), stats=sol.stats,
+               remesh_energy=jnp.zeros_like(ts_saved), inserted=jnp.asarray(0), removed=jnp.asarray(0))
+    return out
+
+
+def diagnostics(model, ts, ys, args):
+    """What a trajectory records at each saved time (`args`: the scene, or (scene, node counts) a save)."""
+    def one(t, y, a):
+        platform, end_body = model.end_tensions(t, y, a)
+        return dict(nodes=model.observe(t, y, a), energy=model.energy(t, y, a),
+                    dissipated=model.dissipated(t, y, a), deployer_work=model.deployer_work(t, y, a),
+                    length=jnp.asarray(model.deployed_length(t, y, a), float),
+                    tether_mass=jnp.asarray(model.tether_mass(t, y, a), float),
+                    tension_platform=jnp.asarray(platform, float), tension_end_body=jnp.asarray(end_body, float))
+
+    axes = None if not isinstance(args, tuple) else (None, 0)
+    out = jax.vmap(one, in_axes=(0, 0, axes))(ts, ys, args)
+    out.update(t=ts)
+    return out
+
+
+def _nonfinite(result, out, throw):
+    """`result`, or `RESULTS.state_not_finite` where a solve that reports success saved a non-finite state; raised
+    inside jit when `throw`."""
+    finite = jnp.all(jnp.isfinite(out["nodes"].positions)) & jnp.all(jnp.isfinite(out["energy"]))
+    result = RESULTS.where((result == RESULTS.successful) & ~finite, RESULTS.state_not_finite, result)
+    if throw:
+        # diffrax has raised its own failures already; these are jtether's.
+        out["t"] = result.error_if(out["t"], result != RESULTS.successful)
+    return result
+
+
+def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress_meter, adjoint, throw,
+                    n_attempts):
+    """A variable-length solve: a scan of diffrax solves, each ending at the next save time, at an insertion or
+    removal (a `diffrax.Event` on the model's remesh conditions) or at a kink of the length profile. The number
+    of active nodes lives in the scan carry, not in the ODE state, so the whole run compiles once. A deployer with
+    length dynamics that reaches the end of its length range stops the run."""
+    y0, n0 = model.initial_state(scene)
+    term = dfx.ODETerm(lambda t, y, args: model.vector_field(t, y, args[:2]))
+    kinks = scene.deployer.kink_times(scene.tether.length)
+    never = t1 + (t1 - t0) + 1.0
+    n_saves = ts.shape[0]
+
+    def next_kink(t):
+        later = jnp.where(kinks > t + 1e-9 * (1.0 + jnp.abs(t)), kinks, never)
+        return jnp.min(jnp.concatenate([later, never[None]]))
+
+    event = dfx.Event(
+        cond_fn=[
+            lambda t, y, args, **_: model.remesh_conditions(t, y, args[:2])[0],
+            lambda t, y, args, **_: model.remesh_conditions(t, y, args[:2])[1],
+            lambda t, y, args, **_: model.remesh_conditions(t, y, args[:2])[2],
+            lambda t, y, args, **_: t - args[2],
+        ],
+        # Event times to ~1e-9 relative: the conditions depend on t through L(t) alone.
+        root_finder=optx.Newton(rtol=1e-9, atol=1e-9 * (t1 - t0)),
+    )
+
+    def attempt(carry, _):
+        t, y, n, i_save, dt, failure, inserted, removed, remesh_energy, steps = carry
+        done = (i_save >= n_saves) | (failure != RESULTS.successful)
+        target = jnp.where(done, t, ts[jnp.minimum(i_save, n_saves - 1)])
+        args = (scene, n, next_kink(t))
+        sol = dfx.diffeqsolve(term, solver, t, target, dt, y, args=args, saveat=dfx.SaveAt(t1=True),
+                              stepsize_controller=controller, event=event, max_steps=max_steps, adjoint=adjoint,
+                              throw=False)
+        t_new = sol.ts[0]
+        y_new = jax.tree_util.tree_map(lambda a: a[0], sol.ys)
+        event_hit = sol.result == dfx.RESULTS.event_occurred
+        ok = (sol.result == dfx.RESULTS.successful) | event_hit
+        insert_hit, remove_hit, limit_hit, _ = (m & ~done & ok for m in sol.event_mask)
+        overflow = insert_hit & (n >= model.max_active)
+        y_inserted, _ = model.insert(t_new, y_new, n, scene)
+        y_removed, _ = model.remove(t_new, y_new, n, scene)
+        y_next = jax.tree_util.tree_map(
+            lambda a, b, c: jnp.where(insert_hit, a, jnp.where(remove_hit, b, c)), y_inserted, y_removed, y_new
+        )
+        n_next = n + insert_hit.astype(n.dtype) - remove_hit.astype(n.dtype)
+        jump = model.energy(t_new, y_next, (scene, n_next)) - model.energy(t_new, y_new, (scene, n))
+        remesh_energy = remesh_energy + jnp.where(insert_hit | remove_hit, jump, 0.0)
+        reached = ok & ~event_hit & ~done
+        this = RESULTS.where(~ok, RESULTS.promote(sol.result), RESULTS.where(
+            overflow, RESULTS.capacity_exceeded, RESULTS.where(limit_hit, RESULTS.length_limit_reached,
+                                                               RESULTS.successful)))
+        failure = RESULTS.where(done, failure, this)
+        accepted = sol.stats["num_accepted_steps"]
+        dt = jnp.where(accepted > 0, jnp.maximum((t_new - t) / jnp.maximum(accepted, 1), 1e-12 * (t1 - t0)), dt)
+        steps = steps + jnp.stack([sol.stats["num_steps"], accepted, sol.stats["num_rejected_steps"]])
+        new_carry = (t_new, y_next, n_next, i_save + reached, dt, failure, inserted + insert_hit,
+                     removed + remove_hit, remesh_energy, steps)
+        return new_carry, (t_new, y_new, n, reached, remesh_energy)
+
+    dt_init = jnp.asarray((t1 - t0) * 1e-4 if dt0 is None else dt0, float)
+    zero = jnp.asarray(0)
+    carry0 = (t0, y0, jnp.asarray(n0), zero, dt_init, RESULTS.successful, zero, zero, jnp.asarray(0.0),
+              jnp.zeros(3, int))
+    carry, (t_all, y_all, n_all, reached, e_all) = jax.lax.scan(attempt, carry0, None, length=n_attempts)
+    t_end, _, _, i_save, _, failure, inserted, removed, _, steps = carry
+    failure = RESULTS.where((failure == RESULTS.successful) & (i_save < n_saves), RESULTS.remesh_attempts_exhausted,
+                            failure)
+    idx = jnp.nonzero(reached, size=n_saves, fill_value=n_attempts - 1)[0]
+    ys = jax.tree_util.tree_map(lambda a: a[idx], y_all)
+    out = diagnostics(model, t_all[idx], ys, (scene, n_all[idx]))
+    stats = dict(num_steps=steps[0], num_accepted_steps=steps[1], num_rejected_steps=steps[2], max_steps=max_steps,
+                 num_attempts=n_attempts)
+    out.update(t_reached=t_end, result=_nonfinite(failure, out, throw), stats=stats, remesh_energy=e_all[idx],
+               inserted=inserted, removed=removed)
+    return out
+
+
+def failure_reason(result: RESULTS, scene, model, max_remesh) -> str:
+    """Why a concrete solve failed, in words ('' if it did not)."""
+    if result == RESULTS.successful:
+        return ""
+    if result == RESULTS.capacity_exceeded:
+        return (f"a bead insertion needed more than the capacity of {model.max_active} node rows; pass a larger "
+                "capacity (or fewer segments)")
+    if result == RESULTS.length_limit_reached:
+        return model.length_limit_reason(scene)
+    if result == RESULTS.remesh_attempts_exhausted:
+        return (f"more than max_remesh = {max_remesh} insertions, removals and kinks; pass a larger max_remesh or "
+                "more save times")
+    return RESULTS[result]
+
+
+_COMPILED: dict[Any, Any] = {}
+
+
+def compiled_call(fn, args):
+    """Call `fn(*args)` through an ahead-of-time compiled executable, cached on the static structure and the
+    shapes of the arrays, so repeated calls never recompile; return (output, compile seconds, run seconds)."""
+    dynamic, static = eqx.partition(args, eqx.is_array)
+    dyn_leaves, dyn_def = jax.tree_util.tree_flatten(dynamic)
+    static_leaves, static_def = jax.tree_util.tree_flatten(static)
+    key = (fn, dyn_def, static_def, tuple(static_leaves), tuple((x.shape, x.dtype) for x in dyn_leaves))
+    compile_seconds = 0.0
+    if key not in _COMPILED:
+        start = _time.perf_counter()
+        _COMPILED[key] = jax.jit(lambda dyn: fn(*eqx.combine(dyn, static))).lower(dynamic).compile()
+        compile_seconds = _time.perf_counter() - start
+    start = _time.perf_counter()
+    out = jax.block_until_ready(_COMPILED[key](dynamic))
+    return out, compile_seconds, _time.perf_counter() - start
