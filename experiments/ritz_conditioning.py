@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from jtether._models._ritz import Ritz
+from jtether import Ritz  # public API (jt.Ritz)
 
-RHO = Fraction(1, 2000)  # 5e-4 kg/m (REFERENCES §6)
+RHO = Fraction(1, 2000)  # 5e-4 kg/m (docs/references.md §6)
 END_MASS = Fraction(100)  # kg
 LENGTHS = [10, 100, 1000, 10000, 20000]  # m
 ORDERS = range(1, 7)

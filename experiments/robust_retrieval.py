@@ -7,7 +7,7 @@ The law, applied through a capstan reel (jt.TensionLaw in a jt.Reel):
     T_c/m̂ = ω²[a(L − L_c) + b L̇/ω + 3L_c + L(c θ + d θ̇/ω)],   L_c = 100 m, m̂ = 25 kg (the controller's mass).
 
 Retrieval is the hard direction: with L̇/L < 0 the Coriolis term pumps libration, whose amplitude grows like 1/L
-(REFERENCES §3), i.e. 100-fold here, unless the tension feeds libration back (c, d). The classical law
+(docs/references.md §3), i.e. 100-fold here, unless the tension feeds libration back (c, d). The classical law
 (c = d = 0, "classical" below) tumbles the tether from a 10 km start. The tuning starts from a hand-picked law
 with libration-rate feedback, (a, b, c, d) = (4, 4, 0, 3) ("start"), the best of a coarse random search of 60
 nominal runs over a ∈ [3.2, 8], b ∈ [0.5, 6], c, d ∈ [−4, 4] (the landscape is rough where runs tumble, so
