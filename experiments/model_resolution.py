@@ -37,6 +37,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import jtether as jt  # noqa: E402
+from experiments.work_precision import machine_info  # noqa: E402
 
 SCENES = ROOT / "examples" / "scenes"
 RESULTS = ROOT / "experiments" / "results"
@@ -218,45 +219,10 @@ def write_json_atomic(path, data):
 
 
 def tables(data):
-    """Markdown for docs/benchmark.md: per scene, each model's measured error and the estimate's ratio to it;
-    then the held-out choices."""
-    lines = []
-    for part in ("canonical", "calibration"):
-        if part not in data:
-            continue
-        lines += [f"\n{part} scenes: measured end-body error (estimate ÷ measured)\n",
-                  "| scene | order | rigid | elastic | bead:2 | bead:4 | bead:8 | bead:16 | bead:32 | bead:64 |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
-        for label, sc in data[part]["scenes"].items():
-            rows = {r["model"]: r for r in sc["rows"] if "error" in r}
-            cells = []
-            for m in ("dumbbell", "dumbbell:elastic", "bead:2", "bead:4", "bead:8", "bead:16", "bead:32", "bead:64"):
-                r = rows.get(m)
-                if r is None:
-                    cells.append("—")
-                else:
-                    ratio = "" if r["estimate"] is None else f" ({r['estimate'] / r['error']:.2g})"
-                    cells.append(f"{r['error']:.1e}{ratio}")
-            order = "—" if sc["observed_order"] is None else f"{sc['observed_order']:.2f}"
-            lines.append(f"| {label} | {order} | " + " | ".join(cells) + " |")
-    if "cost" in data:
-        lines += ["\n`simulate(model=\"auto\", accuracy=a)` with the automatic solver at rtol = min(1e-8, a/100): "
-                  "what it picks, its measured error and run time\n",
-                  "| scene | accuracy | model | solver | error | run |", "|---|---|---|---|---|---|"]
-        for name, sc in data["cost"]["scenes"].items():
-            for r in sc["rows"]:
-                met = "" if r["error"] <= r["accuracy"] else " (**not met**: beyond the bead cap, warned)"
-                lines.append(f"| {name} | {r['accuracy']:g} | {r['model']} | {r['solver']} | {r['error']:.1e}{met} | "
-                             f"{r['run_seconds']:.3g} s |")
-    if "held_out" in data:
-        lines += ["\nheld-out scenes: what `default_model` picks, its estimate and its measured error\n",
-                  "| scene | accuracy | model | estimate | measured | met |", "|---|---|---|---|---|---|"]
-        for label, sc in data["held_out"]["scenes"].items():
-            for c in sc["choices"]:
-                est = "declined" if c["estimate"] is None else f"{c['estimate']:.1e}"
-                lines.append(f"| {label} | {c['accuracy']:g} | {c['model']} | {est} | {c['error']:.1e} | "
-                             f"{'yes' if c['met'] else '**no**'} |")
-    return "\n".join(lines)
+    """The tables of docs/benchmark.md, "The default model" (rendered by experiments/make_docs.py)."""
+    from experiments.make_docs import model_resolution_tables
+
+    return model_resolution_tables(data)
 
 
 def main():
@@ -269,7 +235,7 @@ def main():
     if a.table:
         print(tables(data))
         return
-    data.update(description=__doc__.split("\n\n")[0], machine=dict(cores=os.cpu_count(), jax=jt.__version__))
+    data.update(description=__doc__.split("\n\n")[0], machine=machine_info(), jtether=jt.__version__)
     for part in a.parts.split(","):
         started = time.perf_counter()
         data[part] = dict(scenes=cost(data) if part == "cost" else globals()[part](), wall_seconds=None,

@@ -15,9 +15,12 @@ platform-tension error |T_p(t1) − T_ref(t1)| / max(|T_ref|). Two errors are re
 References: the tightest tolerance of one solver family, cross-checked by another family/implementation; their
 difference is reported as the reference's own error estimate.
 
-    PYTHONPATH=. python experiments/work_precision.py [--quick] [--scenes s1_stiff,s4a_swing]
+The runners of the benchmark; run it through the entry point:
 
-Writes experiments/results/work_precision[_quick].json (atomically) and work_precision_<scene>[_quick].png.
+    python -m experiments.bench peers [--quick] [--scenes s1_stiff,s4a_swing] [--repeats 3]
+
+which writes experiments/results/work_precision[_quick].json (atomically) and prints its tables
+(experiments/make_docs.py renders them; docs/figures/work_precision_<scene>.png: `make_docs.py --figures`).
 """
 
 import argparse
@@ -132,8 +135,8 @@ def run_jtether(scene, model, solver, tol, t1, repeats, max_steps=2_000_000, nam
 
 def run_jtether_rk4(scene, model, factor, t1, repeats):
     """jtether's fixed-step solver: `jt.SubsteppedRK4(k)` passed explicitly, with k sized as `solver="rk4"` sizes
-    it (jtether/_simulate.py `_resolve_solver`: k = ceil(save spacing / stable_substep(ω_max)), the substep
-    0.9·2√2/ω_max), times `factor` (1, 2, 4: the convergence line). n_saves = 2, so one diffrax step spans
+    it (k = ceil(save spacing / jt.stable_substep(ω_max)), the substep 0.9·2√2/ω_max, ω_max from the model's
+    `max_frequency`), times `factor` (1, 2, 4: the convergence line). n_saves = 2, so one diffrax step spans
     [0, t1] and holds all k substeps."""
     spec = jt.model_from_spec(model)
     ts = np.linspace(0.0, t1, 2)
@@ -338,7 +341,7 @@ def configs(quick):
                               finest="bead:20", scipy=["Radau"], scipy_tols=[1e-6], rk4_ref=1, peer_n=20,
                               moordyn=dict(schemes=["rk4", "rk2"], dts=[1e-3, 5e-4])),
         }
-    # Cut to fit ~40 min on 2 shared cores (see docs/benchmark.md): no bead:20 in orbit (explicit solvers are
+    # Cut to fit ~40 min on 2 shared cores: no bead:20 in orbit (explicit solvers are
     # stability-bound there and each run takes minutes), scipy's slow methods at two tolerances with a time cap.
     s1 = dict(models=["bead:4", "bead:10", "dumbbell:elastic"], solvers=["tsit5", "dopri8", "kvaerno5"],
               tols=[1e-5, 1e-7, 1e-9], finest="bead:10",
@@ -356,9 +359,9 @@ def configs(quick):
 def reference(scene, model, t1, fixed_length):
     """The converged run of `model`: primary jtether Dopri8 at rtol = atol = 1e-12 (Kvaerno5 at 1e-10 for stiff
     fixed-length scenes, stiffness ratio > 3e4); cross-check by scipy Radau at 1e-10 (fixed-length bead models),
-    jtether Kvaerno5 at 1e-13 (deploying beads: there its error falls only in proportion to rtol, on S3 against
-    the numpy peer 6e-5 of L at 1e-9, 6e-8 at 1e-12, 4e-9 at 1e-13; docs/benchmark.md) or Kvaerno5 at 1e-10 (the
-    rest). Returns the primary plus the cross-check difference as its error estimate."""
+    jtether Kvaerno5 at 1e-13 (deploying beads: there Kvaerno5's error falls only in proportion to rtol, so a
+    looser one is not converged; `REFERENCE_LADDER` measures this in every run) or Kvaerno5 at 1e-10 (the rest).
+    Returns the primary plus the cross-check difference as its error estimate."""
     spec = jt.model_from_spec(model)
     stiff = fixed_length and jt.stiffness_ratio(scene, spec) > 3e4
     primary = ("kvaerno5", 1e-10) if stiff else ("dopri8", 1e-12)
@@ -378,6 +381,22 @@ def reference(scene, model, t1, fixed_length):
     ref["check"] = check
     ref["check_run"] = b
     return ref
+
+
+# Deploying beads (S2/S3): how the cross-check's family (Kvaerno5) and Tsit5 approach the reference as rtol
+# tightens, recorded in each variable-length scene's `reference_ladder`.
+REFERENCE_LADDER = (("kvaerno5", 1e-10), ("kvaerno5", 1e-11), ("kvaerno5", 1e-12), ("tsit5", 1e-11))
+
+
+def reference_ladder(scene, model, t1, ref):
+    rows = []
+    for solver, tol in REFERENCE_LADDER:
+        run = run_jtether(scene, model, solver, tol, t1, repeats=1, max_steps=4_000_000)
+        rows.append(dict(model=model, solver=solver, tol=tol, result=run["result"], steps=run["steps"],
+                         run_seconds=run["run_seconds"], end=run["end"],
+                         vs_reference=rel_err(run["end"], np.asarray(ref["end"]), ref["length"])))
+        log(f"  ladder {model} {solver} {tol:g}: {rows[-1]['vs_reference']:.3g} of L from the reference")
+    return rows
 
 
 def reference_record(ref):
@@ -411,13 +430,16 @@ def bench_scene(name, cfg, repeats):
     sf = jt.load_scene(SCENES / f"{name}.toml")
     scene, t1 = sf.scene, float(sf.run.t1)
     fixed = not scene.variable_length
-    out = dict(scene=name, title=sf.name, t1=t1, runs=[], references={},
+    out = dict(scene=name, title=sf.name, t1=t1, config={k: v for k, v in cfg.items() if not callable(v)},
+               runs=[], references={},
                started=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))
     log(name, "references")
     for model in cfg["models"]:
         ref = reference(scene, model, t1, fixed)
         out["references"][model] = reference_record(ref)
         log(f"  ref {model}: est. error {ref['error_estimate']}, {ref['check']}")
+        if not fixed and model.startswith("bead"):
+            out.setdefault("reference_ladder", []).extend(reference_ladder(scene, model, t1, ref))
     refs = reference_scores(out["references"])
     finest = refs[cfg["finest"]]
 
@@ -488,100 +510,3 @@ def bench_scene(name, cfg, repeats):
                 f"max node err {row.get('node_error_max')}")
         out["runs"].extend(rows)
     return out
-
-
-def pareto_time(runs, kind_solver, target, key="error"):
-    """Least run time among a method's runs whose error is ≤ target (None if none reaches it)."""
-    best = None
-    for r in runs:
-        if (r["kind"], r["solver"], r["model"]) != kind_solver:
-            continue
-        e, t = r.get(key), r.get("run_seconds")
-        if e is None or t is None or not np.isfinite(e) or e > target:
-            continue
-        best = t if best is None else min(best, t)
-    return best
-
-
-def plot(scene_out, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(13, 5.2))
-    methods = {}
-    for r in scene_out["runs"]:
-        if r.get("run_seconds") is None or r.get("error") is None or not np.isfinite(r["error"]):
-            continue
-        key = f"{r['kind']}: {r['model']} {r['solver']}" if r["kind"] == "jtether" else f"{r['solver']} ({r['model']})"
-        methods.setdefault(key, []).append(r)
-    colours = plt.get_cmap("tab20").colors
-    for ax, err_key, title in ((axes[0], "error", "solver error (vs same model converged)"),
-                               (axes[1], "error_total", "total error (vs finest model)")):
-        for i, (key, rows) in enumerate(sorted(methods.items())):
-            rows = sorted(rows, key=lambda r: r["run_seconds"])
-            x = [r["run_seconds"] for r in rows]
-            y = [max(r[err_key], 1e-16) for r in rows]
-            if key.startswith("jtether"):  # jtether's fixed-step rk4: diamonds, thicker
-                style, lw = ("-D", 2.0) if rows[0]["solver"] == "rk4" else ("-o", 1.0)
-            else:
-                style, lw = ("--s" if "scipy" in rows[0]["kind"] else ":^"), 1.0
-            ax.loglog(x, y, style, ms=4, lw=lw, color=colours[i % len(colours)], label=key)
-        ax.set_xlabel("run time [s] (median, excluding compile)")
-        ax.set_ylabel("|r_end − r_ref| / L at t1")
-        ax.set_title(title, fontsize=9)
-        ax.grid(True, which="both", alpha=0.3)
-    axes[1].legend(fontsize=6, loc="center left", bbox_to_anchor=(1.0, 0.5))
-    fig.suptitle(f"{scene_out['scene']}: {scene_out['title']}", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true", help="a small version (two scenes, few settings)")
-    parser.add_argument("--scenes", default=None, help="comma-separated scene names (default: all of the mode)")
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--replot", action="store_true", help="only redraw the figures from the JSON")
-    args = parser.parse_args()
-    if args.replot:
-        suffix = "_quick" if args.quick else ""
-        data = json.loads((RESULTS / f"work_precision{suffix}.json").read_text())
-        for name, scene_out in data["scenes"].items():
-            plot(scene_out, RESULTS / f"work_precision_{name}{suffix}.png")
-        return
-    cfgs = configs(args.quick)
-    names = args.scenes.split(",") if args.scenes else list(cfgs)
-    suffix = "_quick" if args.quick else ""
-    out_path = RESULTS / f"work_precision{suffix}.json"
-    results = dict(machine=machine_info(), started=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
-                   mode="quick" if args.quick else "full", repeats=args.repeats, scenes={})
-    if out_path.exists() and args.scenes:  # a partial rerun keeps the other scenes' results
-        try:
-            previous = json.loads(out_path.read_text())
-            results["scenes"] = previous.get("scenes", {})
-            # the invocations that measured the scenes kept here (each scene also records its own start)
-            results["previous_invocations"] = previous.get("previous_invocations", []) + [dict(
-                started=previous.get("started"), wall_seconds=previous.get("wall_seconds"),
-                mode=previous.get("mode"), scenes=sorted(previous.get("scenes", {})))]
-        except Exception:
-            pass
-    start = time.time()
-    for name in names:
-        t = time.time()
-        scene_out = bench_scene(name, cfgs[name], args.repeats)
-        scene_out["wall_seconds"] = time.time() - t
-        for r in scene_out["runs"]:
-            r.pop("nodes", None)
-        results["scenes"][name] = scene_out
-        results["wall_seconds"] = time.time() - start
-        write_json_atomic(out_path, results)
-        plot(scene_out, RESULTS / f"work_precision_{name}{suffix}.png")
-        log(f"{name} done in {scene_out['wall_seconds']:.0f} s")
-    log(f"all done in {time.time() - start:.0f} s -> {out_path}")
-
-
-if __name__ == "__main__":
-    main()

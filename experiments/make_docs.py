@@ -1,0 +1,670 @@
+"""Generates the tables of docs/benchmark.md from the JSON in experiments/results, and (with `--figures`) the
+work-precision figures in docs/figures. Needs numpy (and matplotlib for the figures), not jax.
+
+Every table of docs/benchmark.md sits in a marked region
+
+    <!-- BEGIN table:NAME -->
+    ...
+    <!-- END table:NAME -->
+
+whose content this script rewrites from `TABLES[NAME]`; the text around the regions is left as it is. Running it
+twice gives the same file. `--check` rewrites nothing and exits 1 if the file is not up to date; `--print NAME`
+prints one table. The benchmark entry point (`python -m experiments.bench`) prints the same tables after a run.
+
+    python experiments/make_docs.py [--check] [--figures] [--print NAME]
+"""
+
+import argparse
+import json
+import math
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+from experiments.floors import FLOORS, JTETHER, JTETHER_ALSO, verdict  # noqa: E402
+
+RESULTS = ROOT / "experiments" / "results"
+DOC = ROOT / "docs" / "benchmark.md"
+FIGURES = ROOT / "docs" / "figures"
+TARGETS = [1e-2, 1e-4, 1e-6, 1e-8]
+CLASS_TARGETS = [1e-3, 1e-6, 1e-9]
+DEPLOY_TARGETS = [1e-3, 1e-4, 1e-5, 1e-6]
+CLASSES = [("ground tests, fixed length (S4a, S4b)", ["s4a_swing", "s4b_hang"]),
+           ("orbit, fixed length (S1-soft, S1-stiff)", ["s1_soft", "s1_stiff"]),
+           ("orbit, deployment and retrieval (S2, S3)", ["s2_deploy", "s3_retrieve"])]
+SCENE_LABEL = dict(s4a_swing="S4a", s4b_hang="S4b", s1_stiff="S1-stiff", s1_soft="S1-soft", s2_deploy="S2",
+                   s3_retrieve="S3")
+
+
+@lru_cache(maxsize=None)
+def load(name):
+    return json.loads((RESULTS / name).read_text())
+
+
+def wp(data=None):
+    return data if data is not None else load("work_precision.json")
+
+
+# ------------------------------------------------------------------------------------------------ formatting
+def ok(r, key):
+    e, t = r.get(key), r.get("run_seconds")
+    return e is not None and t is not None and math.isfinite(e) and math.isfinite(t)
+
+
+def cheapest(runs, target, key="error", pred=lambda r: True):
+    best = None
+    for r in runs:
+        if pred(r) and ok(r, key) and r[key] <= target and (best is None or r["run_seconds"] < best["run_seconds"]):
+            best = r
+    return best
+
+
+def setting(r):
+    """The setting of a run: tolerance, substeps (jtether rk4), step (fixed-step peers)."""
+    if r.get("tol"):
+        return f"{r['tol']:.0e}"
+    if r.get("substeps"):
+        return f"×{r['substep_factor']} (h={r['h']:.3g})"
+    if r.get("h"):
+        return f"h={r['h']:.3g}"
+    if r.get("dt"):
+        return f"dt={r['dt']:.3g}"
+    return ""
+
+
+def label(r):
+    if r is None:
+        return "—"
+    return f"{r['solver']} {setting(r)}: {r['run_seconds']:.3g} s"
+
+
+def fmt_ratio(a, b):
+    if a is None or b is None:
+        return "—"
+    return f"{b['run_seconds'] / a['run_seconds']:.2g}×"
+
+
+def rel_err(r, ref, length):
+    r = np.asarray(r, float)
+    return float(np.linalg.norm(r - np.asarray(ref, float)) / length) if np.all(np.isfinite(r)) else float("nan")
+
+
+def table(header, rows):
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def peer_model(runs):
+    models = sorted({r["model"] for r in runs if r["kind"] != "jtether"})
+    return models[0] if models else None
+
+
+# ------------------------------------------------------------------------------------------------ what is measured
+def t_machines(_=None):
+    files = [("work_precision.json", "python -m experiments.bench peers"),
+             ("floor_check.json", "python -m experiments.bench floors"),
+             ("deploy_reference_check.json", "python -m experiments.bench deploy-reference"),
+             ("fixed_step.json", "python -m experiments.bench fixed-step"),
+             ("leapfrog_check.json", "python experiments/leapfrog_check.py"),
+             ("model_resolution.json", "python experiments/model_resolution.py"),
+             ("term_cost.json", "python experiments/term_cost.py")]
+    rows = []
+    for name, command in files:
+        d = load(name)
+        m = d.get("machine", {})
+        cpu = m.get("cpu") or m.get("processor") or "not recorded"
+        cores = m.get("cores") or m.get("cpus") or "not recorded"
+        versions = ", ".join(f"{k} {m[k]}" for k in ("jax", "diffrax", "scipy", "numpy", "moordyn") if k in m)
+        if name == "model_resolution.json" and "cpu" not in m:  # its 'jax' field held jtether's version
+            versions = f"not recorded (the file's machine.jax, {m.get('jax')}, is jtether's version)"
+        started = d.get("started") or "; ".join(
+            f"{p} {d[p]['finished']}" for p in ("canonical", "calibration", "held_out", "cost")
+            if isinstance(d.get(p), dict) and "finished" in d[p]) or "not recorded"
+        rows.append([f"`{name}`", f"`{command}`", started, cpu, cores, versions or "not recorded"])
+    return table(["results", "made by", "run (UTC)", "CPU", "cores", "versions"], rows)
+
+
+def t_work_precision_runs(data=None):
+    """Which invocation of the benchmark measured which scenes (a partial rerun keeps the other scenes)."""
+    d = wp(data)
+    fresh = [n for n, s in d["scenes"].items() if s.get("started")] or list(d["scenes"])
+    kept = [n for n in d["scenes"] if n not in fresh]
+    groups = []
+    if kept and d.get("previous_invocations"):
+        prev = d["previous_invocations"][-1]
+        groups.append((prev["started"], prev.get("wall_seconds"), kept))
+    groups.append((d["started"], d.get("wall_seconds"), fresh))
+    rows = [[started, f"{wall:.0f}" if wall else "—", ", ".join(SCENE_LABEL.get(n, n) for n in names),
+             f"{sum(d['scenes'][n]['wall_seconds'] for n in names):.0f}"] for started, wall, names in groups]
+    return table(["invocation started (UTC)", "invocation wall [s]", "scenes measured", "their wall [s]"], rows)
+
+
+def t_references(data=None):
+    rows = []
+    for name, s in wp(data)["scenes"].items():
+        for model, ref in s["references"].items():
+            p = ref["primary"]
+            est = ref.get("error_estimate")
+            if est is None:
+                cr = ref.get("check_run", {})
+                diff = f"not measured (cross-check: {cr.get('result', 'no result')})"
+            else:
+                diff = f"{est:.2g}"
+            rows.append([SCENE_LABEL.get(name, name), model, f"jtether {p['solver']} {p['tol']:g}", ref["check"], diff])
+    return table(["scene", "model", "reference", "cross-check", "difference / L"], rows)
+
+
+def t_moordyn_agreement(data=None):
+    rows = []
+    for name, s in wp(data)["scenes"].items():
+        md = sorted((r for r in s["runs"] if r["solver"] == "moordyn-rk4" and r.get("node_error_max") is not None
+                     and r["dt"] <= 1e-3 + 1e-15), key=lambda r: -r["dt"])
+        for r in md:
+            rows.append([SCENE_LABEL.get(name, name), f"{r['dt']:.3g}", f"{r['node_error_max']:.2g}",
+                         f"{r['error']:.2g}"])
+    return table(["scene", "MoorDyn rk4 dt [s]", "max node distance / L", "end body / L"], rows)
+
+
+def t_rk4_convergence(data=None):
+    rows = []
+    for name, s in wp(data)["scenes"].items():
+        by_model = {}
+        for r in s["runs"]:
+            if r["kind"] == "jtether" and r["solver"] == "rk4":
+                by_model.setdefault(r["model"], []).append(r)
+        for model, rs in by_model.items():
+            rs.sort(key=lambda r: r["substep_factor"])
+            cells = [f"{r['substeps']} × {r['h']:.3g} s: {r['error']:.2g}, {r['run_seconds']:.3g} s" for r in rs]
+            rows.append([SCENE_LABEL.get(name, name), model] + cells)
+    return table(["scene", "model", "×1: substeps × h: error, run", "×2", "×4"], rows)
+
+
+# ------------------------------------------------------------------------------------------------ per scene
+def t_scene(name, data=None):
+    s = wp(data)["scenes"][name]
+    runs = s["runs"]
+    model = peer_model(runs)
+    out = [f"{s['title']}. Same model ({model}) for every method; error = |r_end − r_ref|/L at t1 against the "
+           f"converged {model}; \"jtether (best)\" is its cheapest run of any solver, \"adaptive\" its cheapest "
+           "adaptive run; speed-up = (peer time)/(jtether time), > 1: jtether faster.\n"]
+    rows = []
+    for target in TARGETS:
+        jt_ = cheapest(runs, target, pred=lambda r: r["kind"] == "jtether" and r["model"] == model)
+        ad = cheapest(runs, target, pred=lambda r: r["kind"] == "jtether" and r["model"] == model
+                      and r["solver"] != "rk4")
+        sp = cheapest(runs, target, pred=lambda r: r["kind"] == "scipy")
+        rk = cheapest(runs, target, pred=lambda r: r["solver"] == "rk4-fixed (XLA)")
+        rkn = cheapest(runs, target, pred=lambda r: r["solver"] == "rk4-fixed (numpy)")
+        md = cheapest(runs, target, pred=lambda r: r["kind"] == "moordyn")
+        row = [f"{target:.0e}", label(jt_), label(ad), label(sp), fmt_ratio(jt_, sp)]
+        if any(r["kind"] == "rk4" for r in runs):
+            row += [label(rk), fmt_ratio(jt_, rk), label(rkn), fmt_ratio(jt_, rkn)]
+        if any(r["kind"] == "moordyn" for r in runs):
+            row += [label(md), fmt_ratio(jt_, md)]
+        rows.append(row)
+    header = ["error ≤", "jtether (best)", "jtether adaptive", "best scipy", "speed-up"]
+    if any(r["kind"] == "rk4" for r in runs):
+        header += ["RK4 fixed (XLA)", "speed-up", "RK4 fixed (numpy)", "speed-up"]
+    if any(r["kind"] == "moordyn" for r in runs):
+        header += ["MoorDyn (best scheme)", "speed-up"]
+    out.append(table(header, rows))
+    timeouts = [r for r in runs if r["kind"] == "scipy" and r.get("run_seconds") is None]
+    if timeouts:
+        cap = timeouts[0].get("time_cap") or 45
+        out.append(f"\nscipy runs stopped at their {cap:g} s cap: " + ", ".join(
+            f"{r['solver']} {r['tol']:.0e}" for r in timeouts) + ".")
+    return "\n".join(out)
+
+
+def t_scene_models(name, data=None):
+    runs = wp(data)["scenes"][name]["runs"]
+    rows = []
+    for target in TARGETS:
+        r = cheapest(runs, target, key="error_total", pred=lambda r: r["kind"] == "jtether")
+        if r is None:
+            rows.append([f"{target:.0e}", "none reached", "", "", ""])
+        else:
+            steps = f"1 × {r['substeps']} substeps" if r.get("substeps") else f"{r['steps']} ({r['rejected']})"
+            rows.append([f"{target:.0e}", f"{r['model']} {r['solver']} {setting(r)}", f"{r['run_seconds']:.3g}",
+                         f"{r['compile_seconds'] or 0:.3g}", steps])
+    return table(["total error ≤", "model + solver + setting", "run [s]", "compile [s]", "steps (rejected)"], rows)
+
+
+def t_class_cheapest(data=None):
+    d = wp(data)
+    rows = []
+    for title, names in CLASSES:
+        names = [n for n in names if n in d["scenes"]]
+        if not names:
+            continue
+        pairs = sorted({(r["model"], r["solver"]) for n in names for r in d["scenes"][n]["runs"]
+                        if r["kind"] == "jtether"})
+        for target in CLASS_TARGETS:
+            ranked = []
+            for model, solver in pairs:
+                best = [cheapest(d["scenes"][n]["runs"], target, key="error_total",
+                                 pred=lambda r: r["kind"] == "jtether" and r["model"] == model and r["solver"] == solver)
+                        for n in names]
+                if all(b is not None for b in best):
+                    ranked.append((sum(b["run_seconds"] for b in best), model, solver, best))
+            ranked.sort(key=lambda x: x[0])
+            if not ranked:
+                rows.append([title, f"{target:.0e}", "none reaches it on every scene", "", ""])
+                continue
+            _, model, solver, best = ranked[0]
+            per = "; ".join(f"{SCENE_LABEL.get(n, n)}: {setting(b)}, {b['run_seconds']:.3g}" for n, b in zip(names, best))
+            second = f"{ranked[1][1]} {ranked[1][2]} ({ranked[1][0]:.3g} s summed)" if len(ranked) > 1 else "—"
+            rows.append([title, f"{target:.0e}", f"**{model} {solver}**", per, second])
+    return table(["scene class", "total error ≤", "cheapest model + solver", "per scene: setting, run [s]",
+                  "runner-up"], rows)
+
+
+def t_ratios(data=None):
+    rows = []
+    for name, s in wp(data)["scenes"].items():
+        runs = s["runs"]
+        model = peer_model(runs)
+        if model is None:
+            continue
+        for target in CLASS_TARGETS:
+            jt_ = cheapest(runs, target, pred=lambda r: r["kind"] == "jtether" and r["model"] == model)
+            cells = []
+            for pred in (lambda r: r["kind"] == "scipy", lambda r: r["solver"] == "rk4-fixed (numpy)",
+                         lambda r: r["solver"] == "rk4-fixed (XLA)", lambda r: r["kind"] == "moordyn"):
+                p = cheapest(runs, target, pred=pred)
+                has = any(pred(r) for r in runs)
+                if p is not None and jt_ is not None:
+                    cells.append(fmt_ratio(jt_, p))
+                elif p is not None:
+                    cells.append(f"jtether not reached ({label(p)})")
+                else:
+                    cells.append("not reached" if has else "—")
+            rows.append([SCENE_LABEL.get(name, name), model, f"{target:.0e}", label(jt_)] + cells)
+    return table(["scene", "model", "error ≤", "jtether (best)", "vs best scipy", "vs numpy RK4", "vs XLA RK4",
+                  "vs MoorDyn"], rows)
+
+
+# ------------------------------------------------------------------------------------------------ deployment
+def reference_ladder(s):
+    """How Kvaerno5 and Tsit5 approach the deploying-bead reference as rtol tightens: `reference_ladder` as
+    `python -m experiments.bench peers` writes it; in the JSON measured before that key existed, the same runs
+    sit in the scene's `rescorings[-1]['convergence']`."""
+    if "reference_ladder" in s:
+        return s["reference_ladder"]
+    return s.get("rescorings", [{}])[-1].get("convergence", [])
+
+
+def t_deploy_reference(data=None):
+    d = wp(data)
+    peer = load("deploy_reference_check.json")
+    names = ("s2_deploy", "s3_retrieve")
+    cols = {}
+    for name in names:
+        s = d["scenes"][name]
+        ref = s["references"]["bead:4"]
+        L = ref["length"]
+        col = {}
+        for run in reference_ladder(s):
+            cell = f"{run['vs_reference']:.2g} ({run['steps']:,} steps, {run['run_seconds']:.3g} s)".replace(",", " ")
+            col[f"jtether {run['solver']} {run['tol']:g}"] = cell
+        chk = ref["check_run"]
+        col[f"{ref['check']} (the cross-check)"] = (f"{ref['error_estimate']:.2g} ({chk['steps']:,} steps, "
+                                                    f"{chk['run_seconds']:.3g} s)").replace(",", " ")
+        p = ref["primary"]
+        col[f"jtether {p['solver']} {p['tol']:g} (the reference)"] = (f"0 ({p['steps']:,} steps, "
+                                                                      f"{p['run_seconds']:.3g} s)").replace(",", " ")
+        for row in peer["scenes"][name]["rows"]:
+            if "end" in row:
+                col[f"numpy peer, {row['method']} {row['tol']:g}"] = (
+                    f"{rel_err(row['end'], ref['end'], L):.2g} ({row['run_seconds']:.3g} s)")
+        cols[name] = col
+    keys = list(dict.fromkeys(k for name in names for k in cols[name]))
+    return table(["run", "S2: distance from the reference / L", "S3"],
+                 [[k] + [cols[n].get(k, "—") for n in names] for k in keys])
+
+
+def t_deploy_cheapest(data=None):
+    d = wp(data)
+
+    def cell(r):
+        if r is None:
+            return "not reached"
+        return f"{r['solver']} {r['tol']:.0e}: {r['run_seconds']:.3g} s ({r['error']:.2g})"
+
+    rows = []
+    for name in ("s2_deploy", "s3_retrieve"):
+        runs = [r for r in d["scenes"][name]["runs"] if r["model"] == "bead:4"]
+        for target in DEPLOY_TARGETS:
+            j = cheapest(runs, target, pred=lambda r: r["kind"] == "jtether")
+            sp = cheapest(runs, target, pred=lambda r: r["kind"] == "scipy")
+            k = cheapest(runs, target, pred=lambda r: r["solver"] == "kvaerno5")
+            ratio = f"{sp['run_seconds'] / j['run_seconds']:.2g}×" if j and sp else "—"
+            rows.append([SCENE_LABEL[name], f"{target:.0e}", cell(j), cell(sp), ratio, cell(k)])
+    return table(["scene", "error ≤", "jtether (best)", "best scipy", "speed-up", "jtether Kvaerno5"], rows)
+
+
+# ------------------------------------------------------------------------------------------------ floors
+def benchmark_floor(floor, name, data=None):
+    """A floor as the work-precision run measures it: (jtether row, peer row, target error)."""
+    s = wp(data)["scenes"][name]
+    runs = s["runs"]
+    mine = lambda r: r["kind"] == "jtether" and r["model"] == floor["model"]  # noqa: E731
+    if floor["benchmark_peer"] == "best scipy":
+        peer = cheapest(runs, floor["error"], pred=lambda r: r["kind"] == "scipy")
+        target = floor["error"]
+    elif floor["benchmark_peer"] == "numpy RK4":
+        peer = cheapest(runs, floor["error"], pred=lambda r: r["solver"] == "rk4-fixed (numpy)")
+        target = floor["error"]
+    else:
+        dt = s["moordyn_rk4_largest_stable_dt"]
+        peer = next(r for r in runs if r["solver"] == "moordyn-rk4" and abs(r["dt"] - dt) < 1e-15)
+        target = peer["error"]
+    return cheapest(runs, target, pred=mine), peer, target
+
+
+def interleaved(floor, name):
+    fc = load("floor_check.json")["floors"].get(name)
+    if fc is None:
+        return None
+    rounds = fc["rounds"]
+    out = []
+    for key in floor["interleaved"]:
+        ratios = [r[key]["ratio_to_jtether"] for r in rounds]
+        out.append((key, float(np.median([r[JTETHER]["run_seconds"] for r in rounds])),
+                    float(np.median([r[key]["run_seconds"] for r in rounds])), float(np.median(ratios)), ratios))
+    return out
+
+
+def t_floors(data=None):
+    rows = []
+    fc = load("floor_check.json")
+    for floor in FLOORS:
+        bench, inter, ratios = [], [], []
+        for name in floor["scenes"]:
+            j, p, target = benchmark_floor(floor, name, data)
+            tag = f"{SCENE_LABEL[name]}: " if len(floor["scenes"]) > 1 else ""
+            if j is None or p is None:
+                bench.append(f"{tag}not reached")
+            else:
+                ratio = p["run_seconds"] / j["run_seconds"]
+                ratios.append(ratio)
+                bench.append(f"{tag}jtether {j['solver']} {setting(j)} {j['run_seconds']:.3g} s (error "
+                             f"{j['error']:.2g}) against {p['solver']} {setting(p)} {p['run_seconds']:.3g} s (error "
+                             f"{p['error']:.2g}) → **{ratio:.2g}×**")
+            for key, t_jt, t_peer, med, rr in interleaved(floor, name) or []:
+                ratios.append(med)
+                inter.append(f"{tag}{key}: {t_peer:.3g} s against jtether rk4 {t_jt:.3g} s → **{med:.3g}×** "
+                             f"(rounds {', '.join(f'{x:.3g}×' for x in rr)})")
+        verdicts = {verdict(r, floor) for r in ratios}
+        v = ("**met**" if verdicts == {"met"} else "**missed**" if verdicts == {"missed"} else
+             f"**met in {sum(verdict(r, floor) == 'met' for r in ratios)} of {len(ratios)} measurements**")
+        rows.append([floor["statement"], "<br>".join(bench), "<br>".join(inter) or "—", v])
+    return (table(["floor", "benchmark run (work_precision.json)",
+                   f"interleaved rounds (floor_check.json, {fc['rounds']} on S1-stiff, "
+                   f"{len(fc['floors']['s4a_swing']['rounds'])} on S4; median)", "verdict"], rows))
+
+
+def t_floor_steps(name):
+    """Steps × cost per step for the methods of the floors on one scene, medians of the interleaved rounds."""
+    fc = load("floor_check.json")["floors"][name]
+    d = wp()
+    s = d["scenes"][name]
+    t1 = s["t1"]
+    rounds = fc["rounds"]
+    methods = list(rounds[0])
+    rows = []
+    for key in methods:
+        sec = float(np.median([r[key]["run_seconds"] for r in rounds]))
+        err = rounds[-1][key]["error"]
+        first = rounds[0][key]
+        if "substeps" in first:
+            h, steps = first["h"], first["substeps"]
+        elif "h" in first:
+            h, steps = first["h"], math.ceil(t1 / first["h"] - 1e-9)
+        elif "dt" in first:
+            h, steps = first["dt"], round(t1 / first["dt"])
+        else:
+            h, steps = None, None
+        if steps is None and key.startswith("scipy"):  # the same run in the benchmark has the counts
+            r = next((r for r in s["runs"] if r["kind"] == "scipy" and r["solver"] == "Radau" and r["tol"] == 1e-6),
+                     None)
+            steps = r and r["steps"]
+            extra = f" ({r['nfev']} evaluations, {r['nlu']} LU)" if r else ""
+        else:
+            extra = ""
+        per = f"{sec / steps * 1e6:.3g}" if steps else "—"
+        ratio_cols = []
+        for ref in (JTETHER,) + JTETHER_ALSO.get(name, ()):
+            if key == ref or key.startswith("jtether"):
+                ratio_cols.append("—")
+            else:
+                ratio_cols.append(f"{np.median([r[key]['run_seconds'] / r[ref]['run_seconds'] for r in rounds]):.3g}×")
+        rows.append([key, "adaptive" if h is None else f"{h:.4g}", f"{steps:,}".replace(",", " ") + extra if steps
+                     else "—", f"{sec:.3g}", f"{err:.2g}", per] + ratio_cols)
+    header = ["method", "step h [s]", "steps", "run [s] (median)", "error / L", "µs per step",
+              "÷ jtether rk4 (median of rounds)"]
+    header += [f"÷ {k} (median of rounds)" for k in JTETHER_ALSO.get(name, ())]
+    return table(header, rows)
+
+
+def t_leapfrog_stability(_=None):
+    d = load("leapfrog_check.json")
+    rows = []
+    for r in d["scan"]:
+        if any(abs(r["factor"] - f) < 1e-9 for f in (0.8, 0.9, 1.0, 1.01, 1.02, 1.05, 1.1, 1.2)):
+            rows.append([f"{r['factor']:g}", f"{r['h']:.4g}", f"{r['h_omega']:.3g}", f"{r['spectral_radius']:.10f}",
+                         "yes" if r["stable"] else "no"])
+    return table(["h ÷ bound", "h [s]", "h·Ω", "spectral radius of the linearised substep map", "stable"], rows)
+
+
+def t_leapfrog_convergence(_=None):
+    d = load("leapfrog_check.json")
+    rows = [["λ = 1 (default)", f"{r['h']:.4g}", f"{r['substeps']:,}".replace(",", " "), f"{r['error']:.2g}",
+             f"{r['run_seconds']:.3g}"] for r in d["convergence"]]
+    rows += [["λ = ½ (staggered)", f"{r['h']:.4g}", f"{r['substeps']:,}".replace(",", " "), f"{r['error']:.2g}",
+              f"{r['run_seconds']:.3g}"] for r in d["staggered_predictor_half"]]
+    ratio = ", ".join(f"{x:.4g}" for x in d["self_difference_ratio"])
+    return table(["leapfrog", "h [s]", "substeps", "error / L (vs work-precision reference)", "run [s]"], rows) + (
+        f"\n\nSelf-difference ratio |x_h − x_h/2| / |x_h/2 − x_h/4|: {ratio} (4 for second order).")
+
+
+# ------------------------------------------------------------------------------------------------ other studies
+def t_fixed_step(_=None):
+    d = load("fixed_step.json")
+    rows = [[SCENE_LABEL.get(r["scene"], r["scene"]), r["code"], r["solver"],
+             "—" if not math.isfinite(r["substep"]) else f"{r['substep']:.4g}", f"{r['run_seconds']:.3g}",
+             f"{r['error']:.2g}"] for r in d["rows"]]
+    return table(["scene", "code", "method", "step [s]", "run [s] (median)", "error / L"], rows)
+
+
+def t_term_cost(_=None):
+    d = load("term_cost.json")
+    return table(["variant", "jaxpr equations", "µs / evaluation"],
+                 [[r["variant"].replace("hooke", "Hooke").replace("kelvin-voigt", "Kelvin–Voigt"),
+                   r["jaxpr_equations"], f"{r['microseconds_per_evaluation']:.3g}"] for r in d["rows"]])
+
+
+MODEL_COLUMNS = ("dumbbell", "dumbbell:elastic", "bead:2", "bead:4", "bead:8", "bead:16", "bead:32", "bead:64")
+
+
+def model_resolution_errors(data, part):
+    rows = []
+    for lab, sc in data[part]["scenes"].items():
+        got = {r["model"]: r for r in sc["rows"] if "error" in r}
+        cells = []
+        for m in MODEL_COLUMNS:
+            r = got.get(m)
+            if r is None:
+                cells.append("—")
+            else:
+                ratio = "" if r["estimate"] is None else f" ({r['estimate'] / r['error']:.2g})"
+                cells.append(f"{r['error']:.1e}{ratio}")
+        order = "—" if sc["observed_order"] is None else f"{sc['observed_order']:.2f}"
+        rows.append([lab, order] + cells)
+    return table(["scene", "order", "rigid", "elastic", "bead:2", "bead:4", "bead:8", "bead:16", "bead:32", "bead:64"],
+                 rows)
+
+
+def model_resolution_cost(data):
+    rows = []
+    for name, sc in data["cost"]["scenes"].items():
+        for r in sc["rows"]:
+            met = "" if r["error"] <= r["accuracy"] else " (**not met**: beyond the bead cap, warned)"
+            rows.append([name, f"{r['accuracy']:g}", r["model"], r["solver"], f"{r['error']:.1e}{met}",
+                         f"{r['run_seconds']:.3g} s"])
+    return table(["scene", "accuracy", "model", "solver", "error", "run"], rows)
+
+
+def model_resolution_held_out(data):
+    rows = []
+    for lab, sc in data["held_out"]["scenes"].items():
+        for c in sc["choices"]:
+            est = "declined" if c["estimate"] is None else f"{c['estimate']:.1e}"
+            rows.append([lab, f"{c['accuracy']:g}", c["model"], est, f"{c['error']:.1e}",
+                         "yes" if c["met"] else "**no**"])
+    return table(["scene", "accuracy", "model", "estimate", "measured", "met"], rows)
+
+
+def model_resolution_tables(data):
+    """All model-resolution tables, for `experiments/model_resolution.py` to print after a run."""
+    out = []
+    for part in ("canonical", "calibration"):
+        if part in data:
+            out += [f"{part} scenes: measured end-body error (estimate ÷ measured)", model_resolution_errors(data, part)]
+    if "cost" in data:
+        out += ["model=\"auto\": what it picks, its error and run time", model_resolution_cost(data)]
+    if "held_out" in data:
+        out += ["held-out scenes", model_resolution_held_out(data)]
+    return "\n\n".join(out)
+
+
+# ------------------------------------------------------------------------------------------------ registry
+SCENES = ("s4a_swing", "s4b_hang", "s1_stiff", "s1_soft", "s2_deploy", "s3_retrieve")
+TABLES = {
+    "machines": t_machines,
+    "work_precision_runs": t_work_precision_runs,
+    "references": t_references,
+    "moordyn_agreement": t_moordyn_agreement,
+    "rk4_convergence": t_rk4_convergence,
+    "floors": t_floors,
+    "floor_steps_s1_stiff": lambda _=None: t_floor_steps("s1_stiff"),
+    "floor_steps_s4": lambda _=None: t_floor_steps("s4a_swing") + "\n\n" + t_floor_steps("s4b_hang"),
+    "leapfrog_stability": t_leapfrog_stability,
+    "leapfrog_convergence": t_leapfrog_convergence,
+    **{f"scene_{n}": (lambda n: lambda data=None: t_scene(n, data))(n) for n in SCENES},
+    **{f"models_{n}": (lambda n: lambda data=None: t_scene_models(n, data))(n) for n in SCENES},
+    "deploy_reference": t_deploy_reference,
+    "deploy_cheapest": t_deploy_cheapest,
+    "ratios": t_ratios,
+    "class_cheapest": t_class_cheapest,
+    "fixed_step": t_fixed_step,
+    "model_resolution_canonical": lambda _=None: model_resolution_errors(load("model_resolution.json"), "canonical"),
+    "model_resolution_calibration": lambda _=None: model_resolution_errors(load("model_resolution.json"),
+                                                                           "calibration"),
+    "model_resolution_cost": lambda _=None: model_resolution_cost(load("model_resolution.json")),
+    "model_resolution_held_out": lambda _=None: model_resolution_held_out(load("model_resolution.json")),
+    "term_cost": t_term_cost,
+}
+
+
+def render(text):
+    """`text` with every marked region's content replaced by its table; raises on an unknown or unclosed name."""
+    out, pos, seen = [], 0, []
+    begin = "<!-- BEGIN table:"
+    while True:
+        i = text.find(begin, pos)
+        if i < 0:
+            out.append(text[pos:])
+            break
+        j = text.index("-->", i)
+        name = text[i + len(begin):j].strip()
+        end_tag = f"<!-- END table:{name} -->"
+        k = text.find(end_tag, j)
+        if k < 0:
+            raise ValueError(f"table:{name} has no END marker")
+        if name not in TABLES:
+            raise ValueError(f"unknown table:{name} (known: {', '.join(TABLES)})")
+        out.append(text[pos:j + 3] + "\n" + TABLES[name]().rstrip() + "\n")
+        out.append(end_tag)
+        pos = k + len(end_tag)
+        seen.append(name)
+    missing = [n for n in TABLES if n not in seen]
+    return "".join(out), missing
+
+
+# ------------------------------------------------------------------------------------------------ figures
+def plot(scene_out, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5.2))
+    methods = {}
+    for r in scene_out["runs"]:
+        if r.get("run_seconds") is None or r.get("error") is None or not np.isfinite(r["error"]):
+            continue
+        key = f"{r['kind']}: {r['model']} {r['solver']}" if r["kind"] == "jtether" else f"{r['solver']} ({r['model']})"
+        methods.setdefault(key, []).append(r)
+    colours = plt.get_cmap("tab20").colors
+    for ax, err_key, title in ((axes[0], "error", "solver error (vs same model converged)"),
+                               (axes[1], "error_total", "total error (vs finest model)")):
+        for i, (key, rows) in enumerate(sorted(methods.items())):
+            rows = sorted(rows, key=lambda r: r["run_seconds"])
+            x = [r["run_seconds"] for r in rows]
+            y = [max(r[err_key], 1e-16) for r in rows]
+            if key.startswith("jtether"):  # jtether's fixed-step rk4: diamonds, thicker
+                style, lw = ("-D", 2.0) if rows[0]["solver"] == "rk4" else ("-o", 1.0)
+            else:
+                style, lw = ("--s" if "scipy" in rows[0]["kind"] else ":^"), 1.0
+            ax.loglog(x, y, style, ms=4, lw=lw, color=colours[i % len(colours)], label=key)
+        ax.set_xlabel("run time [s] (median, excluding compile)")
+        ax.set_ylabel("|r_end − r_ref| / L at t1")
+        ax.set_title(title, fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[1].legend(fontsize=6, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    fig.suptitle(f"{scene_out['scene']}: {scene_out['title']}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, metadata={"Software": None})
+    plt.close(fig)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--check", action="store_true", help="exit 1 if docs/benchmark.md is not up to date")
+    parser.add_argument("--figures", action="store_true", help="also redraw docs/figures/work_precision_*.png")
+    parser.add_argument("--print", dest="name", help="print one table (one of: %(choices)s)", choices=list(TABLES))
+    args = parser.parse_args()
+    if args.name:
+        print(TABLES[args.name]())
+        return
+    old = DOC.read_text()
+    new, missing = render(old)
+    if missing:
+        print("tables not placed in the doc:", ", ".join(missing), file=sys.stderr)
+    if args.check:
+        if new != old:
+            print(f"{DOC} is not up to date: run python experiments/make_docs.py", file=sys.stderr)
+            sys.exit(1)
+        print(f"{DOC} is up to date")
+        return
+    if new != old:
+        DOC.write_text(new)
+        print(f"rewrote {DOC}")
+    else:
+        print(f"{DOC} unchanged")
+    if args.figures:
+        FIGURES.mkdir(parents=True, exist_ok=True)
+        for name, s in wp()["scenes"].items():
+            plot(s, FIGURES / f"work_precision_{name}.png")
+        print(f"redrew {len(wp()['scenes'])} figures in {FIGURES}")
+
+
+if __name__ == "__main__":
+    main()
