@@ -435,13 +435,13 @@ def t_floor_steps(name):
             r = next((r for r in s["runs"] if r["kind"] == "scipy" and r["solver"] == "Radau" and r["tol"] == 1e-6),
                      None)
             steps = r and r["steps"]
-            extra = f" ({r['nfev']} evaluations, {r['nlu']} LU)" if r else ""
+            extra = f" (benchmark run; {r['nfev']} evaluations, {r['nlu']} LU)" if r else ""
         else:
             extra = ""
         per = f"{sec / steps * 1e6:.3g}" if steps else "—"
         ratio_cols = []
         for ref in (JTETHER,) + JTETHER_ALSO.get(name, ()):
-            if key == ref or key.startswith("jtether"):
+            if key == ref:
                 ratio_cols.append("—")
             else:
                 ratio_cols.append(f"{np.median([r[key]['run_seconds'] / r[ref]['run_seconds'] for r in rounds]):.3g}×")
