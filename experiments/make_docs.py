@@ -94,6 +94,10 @@ def rel_err(r, ref, length):
     return float(np.linalg.norm(r - np.asarray(ref, float)) / length) if np.all(np.isfinite(r)) else float("nan")
 
 
+def thousands(n):
+    return f"{n:,}".replace(",", " ")
+
+
 def table(header, rows):
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
@@ -126,6 +130,8 @@ def t_machines(_=None):
         started = d.get("started") or "; ".join(
             f"{p} {d[p]['finished']}" for p in ("canonical", "calibration", "held_out", "cost")
             if isinstance(d.get(p), dict) and "finished" in d[p]) or "not recorded"
+        if not versions and d.get("note"):
+            versions = f"not recorded (its note: {d['note']})"
         rows.append([f"`{name}`", f"`{command}`", started, cpu, cores, versions or "not recorded"])
     return table(["results", "made by", "run (UTC)", "CPU", "cores", "versions"], rows)
 
@@ -190,9 +196,7 @@ def t_scene(name, data=None):
     s = wp(data)["scenes"][name]
     runs = s["runs"]
     model = peer_model(runs)
-    out = [f"{s['title']}. Same model ({model}) for every method; error = |r_end − r_ref|/L at t1 against the "
-           f"converged {model}; \"jtether (best)\" is its cheapest run of any solver, \"adaptive\" its cheapest "
-           "adaptive run; speed-up = (peer time)/(jtether time), > 1: jtether faster.\n"]
+    out = [f"**{s['title']}.** The same model, {model}, for every method; errors against the converged {model}.\n"]
     rows = []
     for target in TARGETS:
         jt_ = cheapest(runs, target, pred=lambda r: r["kind"] == "jtether" and r["model"] == model)
@@ -311,22 +315,31 @@ def t_deploy_reference(data=None):
         L = ref["length"]
         col = {}
         for run in reference_ladder(s):
-            cell = f"{run['vs_reference']:.2g} ({run['steps']:,} steps, {run['run_seconds']:.3g} s)".replace(",", " ")
+            cell = f"{run['vs_reference']:.2g} ({thousands(run['steps'])} steps, {run['run_seconds']:.3g} s)"
             col[f"jtether {run['solver']} {run['tol']:g}"] = cell
         chk = ref["check_run"]
-        col[f"{ref['check']} (the cross-check)"] = (f"{ref['error_estimate']:.2g} ({chk['steps']:,} steps, "
-                                                    f"{chk['run_seconds']:.3g} s)").replace(",", " ")
+        col[f"{ref['check']} (the cross-check)"] = (f"{ref['error_estimate']:.2g} ({thousands(chk['steps'])} steps, "
+                                                    f"{chk['run_seconds']:.3g} s)")
         p = ref["primary"]
-        col[f"jtether {p['solver']} {p['tol']:g} (the reference)"] = (f"0 ({p['steps']:,} steps, "
-                                                                      f"{p['run_seconds']:.3g} s)").replace(",", " ")
+        col[f"jtether {p['solver']} {p['tol']:g} (the reference)"] = (f"0 ({thousands(p['steps'])} steps, "
+                                                                      f"{p['run_seconds']:.3g} s)")
         for row in peer["scenes"][name]["rows"]:
             if "end" in row:
                 col[f"numpy peer, {row['method']} {row['tol']:g}"] = (
                     f"{rel_err(row['end'], ref['end'], L):.2g} ({row['run_seconds']:.3g} s)")
         cols[name] = col
     keys = list(dict.fromkeys(k for name in names for k in cols[name]))
+    when = []
+    for name in names:  # when the ladder was timed, if apart from the scene's benchmark run
+        s = d["scenes"][name]
+        if "reference_ladder" not in s and s.get("rescorings"):
+            rs = s["rescorings"][-1]
+            when.append(f"{SCENE_LABEL[name]} {rs['when']} (load average "
+                        f"{', '.join(f'{x:.1f}' for x in rs['load_average'])})")
+    note = ("\n\nThe ladder and the reference runs were timed " + "; ".join(when) + "; the peer's runs "
+            f"{peer['started']}.") if when else ""
     return table(["run", "S2: distance from the reference / L", "S3"],
-                 [[k] + [cols[n].get(k, "—") for n in names] for k in keys])
+                 [[k] + [cols[n].get(k, "—") for n in names] for k in keys]) + note
 
 
 def t_deploy_cheapest(data=None):
@@ -410,46 +423,48 @@ def t_floors(data=None):
                    f"{len(fc['floors']['s4a_swing']['rounds'])} on S4; median)", "verdict"], rows))
 
 
-def t_floor_steps(name):
-    """Steps × cost per step for the methods of the floors on one scene, medians of the interleaved rounds."""
-    fc = load("floor_check.json")["floors"][name]
-    d = wp()
-    s = d["scenes"][name]
-    t1 = s["t1"]
-    rounds = fc["rounds"]
-    methods = list(rounds[0])
+def t_floor_steps(names):
+    """Steps × cost per step for the methods of the floors on the scenes `names`, medians of the interleaved
+    rounds; the ratios are medians of the per-round ratios."""
     rows = []
-    for key in methods:
-        sec = float(np.median([r[key]["run_seconds"] for r in rounds]))
-        err = rounds[-1][key]["error"]
-        first = rounds[0][key]
-        if "substeps" in first:
-            h, steps = first["h"], first["substeps"]
-        elif "h" in first:
-            h, steps = first["h"], math.ceil(t1 / first["h"] - 1e-9)
-        elif "dt" in first:
-            h, steps = first["dt"], round(t1 / first["dt"])
-        else:
-            h, steps = None, None
-        if steps is None and key.startswith("scipy"):  # the same run in the benchmark has the counts
-            r = next((r for r in s["runs"] if r["kind"] == "scipy" and r["solver"] == "Radau" and r["tol"] == 1e-6),
-                     None)
-            steps = r and r["steps"]
-            extra = f" (benchmark run; {r['nfev']} evaluations, {r['nlu']} LU)" if r else ""
-        else:
+    also = sorted({k for name in names for k in JTETHER_ALSO.get(name, ())})
+    for name in names:
+        fc = load("floor_check.json")["floors"][name]
+        s = wp()["scenes"][name]
+        t1 = s["t1"]
+        rounds = fc["rounds"]
+        for key in rounds[0]:
+            sec = float(np.median([r[key]["run_seconds"] for r in rounds]))
+            err = rounds[-1][key]["error"]
+            first = rounds[0][key]
             extra = ""
-        per = f"{sec / steps * 1e6:.3g}" if steps else "—"
-        ratio_cols = []
-        for ref in (JTETHER,) + JTETHER_ALSO.get(name, ()):
-            if key == ref:
-                ratio_cols.append("—")
-            else:
-                ratio_cols.append(f"{np.median([r[key]['run_seconds'] / r[ref]['run_seconds'] for r in rounds]):.3g}×")
-        rows.append([key, "adaptive" if h is None else f"{h:.4g}", f"{steps:,}".replace(",", " ") + extra if steps
-                     else "—", f"{sec:.3g}", f"{err:.2g}", per] + ratio_cols)
-    header = ["method", "step h [s]", "steps", "run [s] (median)", "error / L", "µs per step",
-              "÷ jtether rk4 (median of rounds)"]
-    header += [f"÷ {k} (median of rounds)" for k in JTETHER_ALSO.get(name, ())]
+            if "substeps" in first:
+                h, steps = first["h"], first["substeps"]
+            elif "h" in first:
+                h, steps = first["h"], math.ceil(t1 / first["h"] - 1e-9)
+            elif "dt" in first:
+                h, steps = first["dt"], round(t1 / first["dt"])
+            else:  # an adaptive peer: its steps are in the JSON, or in the same run of the benchmark
+                h, steps = None, first.get("steps")
+                r = first if steps else next((r for r in s["runs"] if r["kind"] == "scipy" and r["solver"] == "Radau"
+                                              and r["tol"] == 1e-6), None)
+                if r is not None:
+                    steps = r["steps"]
+                    extra = (" (" + ("" if r is first else "benchmark run; ") +
+                             f"{r['nfev']} evaluations, {r['nlu']} LU)")
+            per = f"{sec / steps * 1e6:.3g}" if steps else "—"
+            ratio_cols = []
+            for ref in (JTETHER,) + tuple(also):
+                if key == ref or ref not in rounds[0]:
+                    ratio_cols.append("—")
+                else:
+                    ratio_cols.append(
+                        f"{np.median([r[key]['run_seconds'] / r[ref]['run_seconds'] for r in rounds]):.3g}×")
+            rows.append([SCENE_LABEL.get(name, name), key, "adaptive" if h is None else f"{h:.4g}",
+                         (thousands(steps) + extra) if steps else "—", f"{sec:.3g}", f"{err:.2g}",
+                         per] + ratio_cols)
+    header = ["scene", "method", "step h [s]", "steps", "run [s] (median)", "error / L", "µs per step",
+              "÷ jtether rk4"] + [f"÷ {k}" for k in also]
     return table(header, rows)
 
 
@@ -465,9 +480,9 @@ def t_leapfrog_stability(_=None):
 
 def t_leapfrog_convergence(_=None):
     d = load("leapfrog_check.json")
-    rows = [["λ = 1 (default)", f"{r['h']:.4g}", f"{r['substeps']:,}".replace(",", " "), f"{r['error']:.2g}",
+    rows = [["λ = 1 (default)", f"{r['h']:.4g}", thousands(r['substeps']), f"{r['error']:.2g}",
              f"{r['run_seconds']:.3g}"] for r in d["convergence"]]
-    rows += [["λ = ½ (staggered)", f"{r['h']:.4g}", f"{r['substeps']:,}".replace(",", " "), f"{r['error']:.2g}",
+    rows += [["λ = ½ (staggered)", f"{r['h']:.4g}", thousands(r['substeps']), f"{r['error']:.2g}",
               f"{r['run_seconds']:.3g}"] for r in d["staggered_predictor_half"]]
     ratio = ", ".join(f"{x:.4g}" for x in d["self_difference_ratio"])
     return table(["leapfrog", "h [s]", "substeps", "error / L (vs work-precision reference)", "run [s]"], rows) + (
@@ -553,8 +568,8 @@ TABLES = {
     "moordyn_agreement": t_moordyn_agreement,
     "rk4_convergence": t_rk4_convergence,
     "floors": t_floors,
-    "floor_steps_s1_stiff": lambda _=None: t_floor_steps("s1_stiff"),
-    "floor_steps_s4": lambda _=None: t_floor_steps("s4a_swing") + "\n\n" + t_floor_steps("s4b_hang"),
+    "floor_steps_s1_stiff": lambda _=None: t_floor_steps(["s1_stiff"]),
+    "floor_steps_s4": lambda _=None: t_floor_steps(["s4a_swing", "s4b_hang"]),
     "leapfrog_stability": t_leapfrog_stability,
     "leapfrog_convergence": t_leapfrog_convergence,
     **{f"scene_{n}": (lambda n: lambda data=None: t_scene(n, data))(n) for n in SCENES},
