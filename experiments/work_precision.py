@@ -23,7 +23,6 @@ which writes experiments/results/work_precision[_quick].json (atomically) and pr
 (experiments/make_docs.py renders them; docs/figures/work_precision_<scene>.png: `make_docs.py --figures`).
 """
 
-import argparse
 import json
 import math
 import os
