@@ -2,7 +2,9 @@
 
     python -m experiments.bench peers [--quick] [--scenes s4a_swing,s1_stiff] [--repeats 3]
         Work-precision: every scene of examples/scenes, jtether models × solvers × tolerances against scipy
-        (numpy peers), a fixed-step RK4 (XLA and numpy) and MoorDyn (S4).  → results/work_precision[_quick].json
+        (numpy peers), a fixed-step RK4 (XLA and numpy) and MoorDyn (S4).  → results/work_precision.json; the
+        figures: `python experiments/make_docs.py --figures` → docs/figures/work_precision_<scene>.png.
+        --quick → results/work_precision_quick.json and results/work_precision_<scene>_quick.png
     python -m experiments.bench floors [--rounds 3] [--scenes s1_stiff,s4a_swing,s4b_hang]
         The floors re-timed interleaved: every round times jtether and each floor's peer back to back.
         → results/floor_check.json
@@ -96,10 +98,11 @@ def cmd_peers(args):
         results["wall_seconds"] = time.time() - start
         write_json_atomic(out_path, results)
         log(f"{name} done in {scene_out['wall_seconds']:.0f} s -> {out_path}")
-    if args.quick:  # the quick file is its own: print its per-scene tables from it
+    if args.quick:  # the quick file is its own: print its tables and draw its figures beside it
         data = json.loads(out_path.read_text())
         for name in names:
             print(f"\n{name}:\n{make_docs.t_scene(name, data)}\n\n{make_docs.t_scene_models(name, data)}")
+            make_docs.plot(data["scenes"][name], args.out / f"work_precision_{name}_quick.png")
     else:
         print_tables(["references"] + [f"scene_{n}" for n in names] + ["ratios", "class_cheapest"], out_path)
 
