@@ -5,6 +5,7 @@ check runs here, before anything is compiled."""
 from typing import Any, Callable, NamedTuple
 
 import diffrax as dfx
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -46,7 +47,7 @@ def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0
     if not isinstance(model, AbstractTetherModel):
         raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
     model = model.sized_for(scene, capacity)
-    concrete = is_concrete((scene, t0, t1, ts))
+    concrete = is_concrete((scene, t0, t1, ts, rtol, atol))
     check_integer("max_steps", max_steps, low=1)
     if ts is None:
         check_integer("n_saves", n_saves, low=2)
@@ -64,6 +65,15 @@ def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0
         check_real("ts", ts, low=float(t0), high=float(t1))
         if np.any(np.diff(np.asarray(ts)) < 0):
             raise ValueError("ts must be non-decreasing")
+    else:
+        # The same checks on traced times, raised when the compiled run reaches them.
+        t1 = eqx.error_if(t1, ~(t1 > t0), "t1 must exceed t0")
+        ts = eqx.error_if(ts, jnp.any((ts < t0) | (ts > t1)) | jnp.any(jnp.diff(ts) < 0),
+                          "ts must be non-decreasing and lie in [t0, t1]")
+    if not is_concrete(rtol):
+        rtol = eqx.error_if(rtol, ~((rtol > 0) & (rtol <= 1)), "rtol must lie in (0, 1]")
+    if not is_concrete(atol):
+        atol = eqx.error_if(atol, ~((atol > 0) & (atol <= 1)), "atol must lie in (0, 1]")
     if sweep and solver in ("rk4", "leapfrog"):
         raise ValueError(f"solver={solver!r} sizes its fixed step from one scene; a sweep needs a step stable for "
                          "its stiffest sample: pass jt.SubsteppedRK4(substeps) or jt.SubsteppedLeapfrog(model.drift, "

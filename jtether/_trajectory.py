@@ -110,6 +110,8 @@ class Trajectory(eqx.Module):
     @classmethod
     def load(cls, path: str | Path) -> "Trajectory":
         with np.load(path) as data:
-            arrays = {name: jnp.asarray(data[name]) for name in cls._ARRAYS}
+            # Files written before `tension_end_body` was recorded read it as NaN.
+            arrays = {name: jnp.asarray(data[name]) if name in data.files else jnp.full(data["t"].shape, jnp.nan)
+                      for name in cls._ARRAYS}
             return cls(**arrays, stats=json.loads(str(data["stats_json"])),
                        settings=json.loads(str(data["settings_json"])), scene_toml=str(data["scene_toml"]))
