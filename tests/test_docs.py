@@ -131,8 +131,11 @@ def _run_row(key: str) -> str:
 
 
 def test_every_model_name_is_documented():
-    names = _accepted_from_message(lambda: jt.model_from_spec("spaghetti"))
+    # The model registry is the one list of models (a new model registers itself): every spec it accepts is in
+    # the [run] table, and the code's "accepted: …" message is that same list.
+    names = [usage for entry in jt.registered_models() for usage in entry.usages]
     assert "bead:N" in names and "dumbbell" in names
+    assert _accepted_from_message(lambda: jt.model_from_spec("spaghetti")) == names
     documented = _ticked(_run_row("model"))
     for name in names:
         assert name in documented, f"run.model {name!r} (accepted by the code) is not in the [run] table"
