@@ -180,14 +180,7 @@ class MonteCarloResult:
 
 
 def _reason(status: str, code: int, settings: dict) -> str:
-    if status == "ok":
-        return ""
-    if status == "capacity_exceeded":
-        return (f"a bead insertion needed more than the capacity of {settings.get('capacity')} node rows; pass a "
-                "larger capacity")
-    if status == "out_of_remesh_attempts":
-        return f"more than max_remesh = {settings.get('max_remesh')} insertions, removals and kinks"
-    return _results.message(code)
+    return _results.describe(code, capacity=settings.get("capacity"), max_remesh=settings.get("max_remesh"))
 
 
 def _atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") -> None:

@@ -35,8 +35,21 @@ def message(result_code: int) -> str:
     return RESULTS[getattr(RESULTS, name(result_code))]
 
 
-def is_success(result_code) -> np.ndarray:
-    return np.asarray(result_code) == int(code(RESULTS.successful))
+def describe(result_code: int, *, capacity=None, max_remesh=None, length_reason=None) -> str:
+    """The reason a run stopped, in words ('' for success): the result's message, with what the run knows of
+    its sizes (the model's `capacity`, the scan's `max_remesh`) and the model's `length_reason`."""
+    item = name(result_code)
+    if item == "successful":
+        return ""
+    if item == "capacity_exceeded" and capacity is not None:
+        return (f"a bead insertion needed more than the capacity of {capacity} node rows; pass a larger capacity (or "
+                "fewer segments)")
+    if item == "remesh_attempts_exhausted" and max_remesh is not None:
+        return (f"more than max_remesh = {max_remesh} insertions, removals and kinks; pass a larger max_remesh or "
+                "more save times")
+    if item == "length_limit_reached" and length_reason is not None:
+        return length_reason
+    return message(result_code)
 
 
 class SimulationError(RuntimeError):

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from ._models._length_state import has_length_dynamics, limit_margin
-from ._results import RESULTS
+from ._results import RESULTS, code, describe
 from ._solvers import SubsteppedLeapfrog, SubsteppedRK4
 
 
@@ -156,17 +156,9 @@ def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps
 
 def failure_reason(result: RESULTS, scene, model, max_remesh) -> str:
     """Why a concrete solve failed, in words ('' if it did not)."""
-    if result == RESULTS.successful:
-        return ""
-    if result == RESULTS.capacity_exceeded:
-        return (f"a bead insertion needed more than the capacity of {model.max_active} node rows; pass a larger "
-                "capacity (or fewer segments)")
-    if result == RESULTS.length_limit_reached:
-        return model.length_limit_reason(scene)
-    if result == RESULTS.remesh_attempts_exhausted:
-        return (f"more than max_remesh = {max_remesh} insertions, removals and kinks; pass a larger max_remesh or "
-                "more save times")
-    return RESULTS[result]
+    return describe(int(code(result)), capacity=getattr(model, "max_active", None), max_remesh=max_remesh,
+                    length_reason=model.length_limit_reason(scene) if result == RESULTS.length_limit_reached
+                    else None)
 
 
 _COMPILED: dict[Any, Any] = {}
