@@ -1,30 +1,182 @@
-"""The `jtether` command line."""
+"""The `jtether` command line: `run` (one scene), `mc` (a Monte Carlo sweep) and `plot` (redraw a saved run).
+
+Everything a command can check is checked before anything is compiled: the options' ranges, the scene, the model
+and solver (through the engine's `prepare`), and every output path and figure format. The heavy modules (JAX, the
+engine, matplotlib) are imported inside the commands, after the arguments are parsed."""
 
 import argparse
+import math
+import os
 import sys
-from importlib.resources import files
+import tempfile
+import threading
+import time
+import warnings
+from pathlib import Path
 
-import numpy as np
+EXIT_INPUT = 2  # a bad option, scene or output path: nothing was run
+EXIT_FAILED = 1  # the run (or some Monte Carlo samples) failed
+EXIT_INTERRUPTED = 130  # Ctrl-C, as a shell reports SIGINT
 
-from ._models import registered_models
-from ._montecarlo import BATCH_MODES, DEFAULT_BATCH, DEFAULT_BATCH_SIZE, monte_carlo
-from ._results import SimulationError
-from ._scene_file import SceneFile, load_scene, parse_scene
-from ._simulate import simulate
+# Without a terminal (a log file, a batch job) a line every this many seconds says the run is alive.
+HEARTBEAT_SECONDS = 30.0
+
+
+class UsageError(ValueError):
+    """A bad command line: reported in one line, exit status 2, before anything runs."""
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("jtether")
+    except Exception:  # an uninstalled checkout
+        return "unknown"
 
 
 def _model_help(overrides: str) -> str:
     """--model's help, from the model registry."""
+    from ._models import registered_models
+
     families = "; ".join(f"{' or '.join(repr(u) for u in entry.usages)}: {entry.summary}"
                          for entry in registered_models())
     return (f"'auto' (the cheapest model whose estimated lumping error meets --accuracy: docs/benchmark.md, 'The "
             f"default model'); {families} (overrides {overrides})")
 
 
-def _scene(path) -> SceneFile:
-    if path is None:
-        return parse_scene(files("jtether").joinpath("default_scene.toml").read_text())
-    return load_scene(path)
+class _Lazy:
+    """A help text computed only when help is printed (argparse formats it with %), so parsing needs no registry."""
+
+    def __init__(self, make):
+        self.make = make
+
+    def __str__(self):
+        return self.make()
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Option values: each refused with its accepted range before anything runs.
+
+
+def _number(option: str, low: float, high: float | None = None, low_open: bool = True, integer: bool = False):
+    interval = (f"{'(' if low_open else '['}{low:g}, {'inf)' if high is None else f'{high:g}]'}" if not integer
+                else f"an integer ≥ {low:g}")
+
+    def parse(text: str):
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {'an integer' if integer else 'a number'} "
+                                             f"{'≥ ' + format(low, 'g') if integer else 'in ' + interval}; got {text!r}")
+        bad = (not math.isfinite(value) or (value <= low if low_open else value < low)
+               or (high is not None and value > high))
+        if bad:
+            raise argparse.ArgumentTypeError(f"must be {interval if integer else 'in ' + interval}; got {text}")
+        return value
+
+    parse.__name__ = option  # argparse names the type in its message
+    return parse
+
+
+def _given(value, default):
+    """The option's value when it was given (0 included), else the scene file's."""
+    return value if value is not None else default
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Output paths: checked before the run, so that a bad one costs nothing and leaves nothing behind.
+
+
+def _figure_formats() -> set[str]:
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return set(FigureCanvasBase.get_supported_filetypes())
+
+
+def _writable_directory(option: str, path: str, directory: Path) -> None:
+    if not directory.is_dir():
+        raise UsageError(f"{option} {path}: the directory {str(directory)!r} does not exist")
+    try:
+        fd, probe = tempfile.mkstemp(dir=directory, prefix=".jtether-probe-")
+    except OSError as e:
+        raise UsageError(f"{option} {path}: cannot write in {str(directory)!r} ({e.strerror})") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def check_output_file(option: str, path: str, suffixes: set[str] | None = None, kind: str = "") -> Path:
+    """Raise `UsageError` naming `option` and `path` unless a file can be written there (its directory exists and
+    is writable, it is not a directory) and, with `suffixes`, its extension is one of them."""
+    p = Path(path)
+    if not str(path) or str(path).endswith(os.sep) or p.is_dir():
+        raise UsageError(f"{option} {path!r}: is a directory; give a file name")
+    if p.exists() and not p.is_file():
+        raise UsageError(f"{option} {path}: exists and is not a regular file")
+    if suffixes is not None and p.suffix.lower().lstrip(".") not in suffixes:
+        raise UsageError(f"{option} {path}: {kind or 'the file'} must end in one of "
+                         f"{', '.join('.' + s for s in sorted(suffixes))}")
+    _writable_directory(option, path, p.parent)
+    if p.exists() and not os.access(p, os.W_OK):
+        raise UsageError(f"{option} {path}: exists and is not writable")
+    return p
+
+
+def check_output_directory(option: str, path: str, marker: str) -> Path:
+    """Raise `UsageError` unless `path` is a directory that can be written, or one that can be created; an existing
+    directory must be empty or hold `marker` (the file that says it is ours)."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise UsageError(f"{option} {path}: exists and is not a directory; give a new or an existing output "
+                         "directory")
+    if p.is_dir():
+        if any(p.iterdir()) and not (p / marker).exists():
+            raise UsageError(f"{option} {path}: the directory holds other files and no {marker}; give a new or "
+                             "empty directory (or one of an earlier sweep, to resume it)")
+        _writable_directory(option, path, p)
+    else:
+        _writable_directory(option, path, p.parent)
+    return p
+
+
+def _public(path: Path) -> None:
+    """Give a written file the permissions the umask allows (a temporary file is created private, 0600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Feedback while a run compiles and runs.
+
+
+def _say(args, message: str) -> None:
+    if not getattr(args, "quiet", False):
+        print(f"jtether: {message}", file=sys.stderr, flush=True)
+
+
+class _Heartbeat:
+    """Without a terminal, a line every `HEARTBEAT_SECONDS` saying that the command is still at work."""
+
+    def __init__(self, args, what: str):
+        self.enabled = not getattr(args, "quiet", False) and not sys.stderr.isatty()
+        self.what, self.stop = what, threading.Event()
+
+    def __enter__(self):
+        if self.enabled:
+            start = time.perf_counter()
+
+            def beat():
+                while not self.stop.wait(HEARTBEAT_SECONDS):
+                    print(f"jtether: {self.what}: {time.perf_counter() - start:.0f} s elapsed", file=sys.stderr,
+                          flush=True)
+
+            threading.Thread(target=beat, daemon=True).start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop.set()
+        return False
 
 
 def _solver_note(requested, settings) -> str:
@@ -43,79 +195,206 @@ def _model_note(settings) -> str:
             f"{settings['accuracy']:g})")
 
 
+def _length(x: float) -> str:
+    return f"{x / 1e3:.4g} km" if abs(x) >= 2e3 else f"{x:.4g} m"
+
+
+def _duration(x: float) -> str:
+    return f"{x / 3600:.3g} h" if abs(x) >= 7200 else f"{x:.4g} s"
+
+
+def _spells_text(spells) -> str:
+    first, last = spells[0][0], spells[-1][1]
+    longest = max(b - a for a, b in spells)
+    many = f" in {len(spells)} spells, the longest {_duration(longest)}" if len(spells) > 1 else ""
+    return f"t = {first:.4g} s to {last:.4g} s{many}"
+
+
+def summary_lines(traj, scene_file, requested_solver=None) -> list[str]:
+    """The text summary of a run (also used by `jtether plot`)."""
+    import numpy as np
+
+    from ._run_report import SLACK_FRACTION, energy_budget, slack, solver_steps
+
+    scene = scene_file.scene
+    s, st = traj.settings, traj.stats
+    lines = [f"model     {s['model']}{_model_note(s)}, solver {s['solver']}{_solver_note(requested_solver, s)}, "
+             f"rtol {s['rtol']:g}, atol {s['atol']:g}"]
+    if st:
+        steps, accepted, rejected, note = solver_steps(st, s)
+        lines.append(f"steps     {steps} {note or ''}".rstrip() + f" ({accepted} accepted, {rejected} rejected)")
+        lines.append(f"time      run {st['run_seconds']:.3f} s, compile {st['compile_seconds']:.2f} s, simulated "
+                     f"{_duration(s['t1'])}")
+    theta, phi = np.degrees(np.asarray(traj.theta)), np.degrees(np.asarray(traj.phi))
+    ground = type(scene.field).__name__ == "UniformGravity"
+    angle = "swing    " if ground else "libration"
+    lines.append(f"{angle} final θ = {theta[-1]:+.4f} deg, φ = {phi[-1]:+.4f} deg; max |θ| = "
+                 f"{np.max(np.abs(theta)):.4f} deg" + (" (from the vertical)" if ground else " (from the local "
+                                                                                                  "vertical)"))
+    lines.append(f"tension   peak at platform {float(np.max(np.asarray(traj.tension_platform))):.6g} N, peak in "
+                 f"tether {float(np.max(np.asarray(traj.tensions))):.6g} N")
+    b = energy_budget(traj, scene)
+    lines.append(f"energy    budget E + dissipated − deployer work − remesh energy changed by {b['change']:+.3g} J "
+                 f"(at most {b['worst']:.3g} J): {b['relative_change']:+.2e} of the energy scale "
+                 f"{b['scale']:.4g} J ({b['scale_name']})")
+    sl = slack(traj)
+    if not sl["geometric_spells"] and not sl["no_tension_spells"]:
+        lines.append("slack     none at the saved times (the end body within "
+                     f"{SLACK_FRACTION:.0%} of the deployed length, every segment in tension)")
+    if sl["geometric_spells"]:
+        n = int(np.sum(sl["geometric"]))
+        lines.append(f"slack     the line is slack at {n} of {len(sl['geometric'])} saves, "
+                     f"{_spells_text(sl['geometric_spells'])}: most paid out beyond the end body's distance "
+                     f"{_length(sl['worst_excess'])} at t = {sl['worst_time']:.4g} s ({_length(sl['worst_length'])} "
+                     f"deployed, end body {_length(sl['worst_distance'])} from the platform)")
+    if sl["no_tension_spells"]:
+        n = int(np.sum(sl["no_tension"]))
+        lines.append(f"{'slack' if not sl['geometric_spells'] else '':10s}segments at zero or negative tension at "
+                     f"{n} of {len(sl['no_tension'])} saves, {_spells_text(sl['no_tension_spells'])} (at most "
+                     f"{sl['most_segments']} of {sl['segments']} at once)")
+    return lines
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The commands.
+
+
+def _scene(path):
+    """The scene file at `path` (None: the embedded default scene), its errors naming the file."""
+    from ._scene_file import parse_scene
+
+    if path is None:
+        from importlib.resources import files
+
+        return parse_scene(files("jtether").joinpath("default_scene.toml").read_text())
+    try:
+        data = Path(path).read_bytes()
+    except OSError as e:
+        raise UsageError(f"{path}: cannot read the scene file ({e.strerror})") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise UsageError(f"{path}: the scene file is not UTF-8 text (byte {data[e.start]:#04x} at offset "
+                         f"{e.start})") from None
+    try:
+        return parse_scene(text)
+    except ValueError as e:
+        raise UsageError(f"{path}: {e}") from None
+
+
+def _end_time(option_t1, run):
+    t1 = _given(option_t1, run.t1)
+    if t1 is None:
+        raise UsageError("no end time: give --t1 or set run.t1 / run.orbits in the scene file")
+    return t1
+
+
+def _check_accuracy(args, model) -> None:
+    if args.accuracy is not None and model != "auto":
+        raise UsageError(f"--accuracy chooses the model of --model auto; this run's model is {model!r}")
+
+
 def _run(args) -> int:
+    output = check_output_file("-o", args.output, {"npz"}, "the result file")
+    plot = None
+    if args.plot != "":
+        plot = str(Path(args.output).with_suffix(".png")) if args.plot is None else args.plot
+        plot = check_output_file("--plot", plot, _figure_formats(), "the figure")
+        if plot.resolve() == output.resolve():
+            raise UsageError(f"--plot {args.plot} and -o {args.output} name the same file")
     scene_file = _scene(args.scene)
     run = scene_file.run
-    t1 = args.t1 if args.t1 is not None else run.t1
-    if t1 is None:
-        raise ValueError("no end time: give --t1 or set run.t1 / run.orbits in the scene file")
-    traj = simulate(
-        scene_file,
-        args.model or run.model,
-        t1=t1,
-        accuracy=args.accuracy or run.accuracy,
-        n_saves=args.n_saves or run.n_saves,
-        solver=args.solver or run.solver,
-        rtol=args.rtol or run.rtol,
-        atol=args.atol or run.atol,
-        max_steps=args.max_steps or run.max_steps,
-        progress=not args.quiet and sys.stderr.isatty(),
-    )
-    traj.save(args.output)
-    if args.plot:
+    model = _given(args.model, run.model)
+    _check_accuracy(args, model)
+    options = dict(t1=_end_time(args.t1, run), accuracy=_given(args.accuracy, run.accuracy),
+                   n_saves=_given(args.n_saves, run.n_saves), solver=_given(args.solver, run.solver),
+                   rtol=_given(args.rtol, run.rtol), atol=_given(args.atol, run.atol),
+                   max_steps=_given(args.max_steps, run.max_steps))
+    from ._prepare import prepare
+    from ._simulate import simulate
+
+    # Every check of the engine, before the compile; and the model and solver it will compile, to say so.
+    settings = prepare(scene_file.scene, model, **options).settings
+    _say(args, f"compiling {settings['model']} with {settings['solver']}{_solver_note(options['solver'], settings)}"
+               f" for {settings['n_saves']} saves to t = {_duration(settings['t1'])} …")
+    with _Heartbeat(args, "simulating"):
+        traj = simulate(scene_file, model, progress=not args.quiet and sys.stderr.isatty(), **options)
+    traj.save(output)
+    _public(output)
+    wrote = [str(output)]
+    lines = [f"scene     {scene_file.name or args.scene or 'default scene'}"]
+    lines += summary_lines(traj, scene_file, options["solver"])
+    if plot is not None:
         from .plotting import plot_run
 
-        plot_run(traj, args.plot, title=scene_file.name)
-    s, st = traj.settings, traj.stats
-    energy, budget_series = np.asarray(traj.energy), np.asarray(traj.budget)
-    budget = (budget_series[-1] - budget_series[0]) / max(abs(energy[0]), 1e-300)
-    lines = [
-        f"scene     {scene_file.name or args.scene}",
-        f"model     {s['model']}{_model_note(s)}, solver {s['solver']}{_solver_note(args.solver or run.solver, s)}, rtol {s['rtol']:g}, "
-        f"atol {s['atol']:g}",
-        f"steps     {st['num_steps']} ({st['num_accepted_steps']} accepted, {st['num_rejected_steps']} rejected)",
-        f"time      run {st['run_seconds']:.3f} s, compile {st['compile_seconds']:.2f} s, simulated {s['t1']:.6g} s",
-        f"libration final θ = {np.degrees(float(traj.theta[-1])):+.4f} deg, φ = {np.degrees(float(traj.phi[-1])):+.4f}"
-        f" deg; max |θ| = {np.degrees(np.max(np.abs(np.asarray(traj.theta)))):.4f} deg",
-        f"tension   peak at platform {float(np.max(np.asarray(traj.tension_platform))):.6g} N, peak in tether "
-        f"{float(np.max(np.asarray(traj.tensions))):.6g} N",
-        f"energy    budget closes to {budget:.2e} of |E(0)| (Jacobi change + dissipated − deployer work − remesh)",
-        f"wrote     {args.output}" + (f", {args.plot}" if args.plot else ""),
-    ]
+        plot_run(traj, plot, title=scene_file.name, scene=scene_file.scene)
+        wrote.append(str(plot))
+    lines.append(f"wrote     {', '.join(wrote)}")
     print("\n".join(lines))
     return 0
 
 
-def _mc(args) -> int:
-    from pathlib import Path
+def _plot(args) -> int:
+    source = Path(args.run)
+    if not source.is_file():
+        raise UsageError(f"{args.run}: no such run file")
+    out = args.output or str(source.with_suffix(".png"))
+    out_path = check_output_file("-o", out, _figure_formats(), "the figure")
+    from ._scene_file import parse_scene
+    from ._trajectory import Trajectory
+    from .plotting import plot_run
 
-    scene_file = load_scene(args.scene)
+    try:
+        traj = Trajectory.load(source)
+    except (OSError, ValueError, KeyError) as e:
+        raise UsageError(f"{args.run}: not a jtether run file ({e})") from None
+    scene_file = parse_scene(traj.scene_toml)
+    plot_run(traj, out_path, title=scene_file.name, scene=scene_file.scene)
+    if not args.quiet:
+        print("\n".join([f"scene     {scene_file.name or args.run}"] + summary_lines(traj, scene_file)
+                        + [f"wrote     {out_path}"]))
+    return 0
+
+
+def _mc(args) -> int:
+    out = check_output_directory("--out", args.out, "settings.json")
+    scene_file = _scene(args.scene)
     if scene_file.uncertainty is None:
-        raise ValueError(f"{args.scene} has no [uncertainty] section (see docs/montecarlo.md)")
+        raise UsageError(f"{args.scene} has no [uncertainty] section (see docs/montecarlo.md)")
     run = scene_file.run
-    t1 = args.t1 if args.t1 is not None else run.t1
-    if t1 is None:
-        raise ValueError("no end time: give --t1 or set run.t1 / run.orbits in the scene file")
-    for name in ("n", "batch_size", "chunk_size"):
-        if getattr(args, name) < 1:
-            raise ValueError(f"--{name.replace('_', '-')} must be ≥ 1; got {getattr(args, name)}")
-    out = Path(args.out)
-    result = monte_carlo(
-        scene_file, args.model or run.model, None, args.n, args.seed, t1=t1, solver=args.solver or run.solver,
-        batch=args.batch, batch_size=args.batch_size, chunk_size=args.chunk_size, out_dir=out,
-        n_saves=run.n_saves, rtol=run.rtol, atol=run.atol, max_steps=run.max_steps,
-        accuracy=args.accuracy if args.accuracy is not None else run.accuracy,
-        progress=not args.quiet and sys.stderr.isatty(),
-    )
+    model = _given(args.model, run.model)
+    _check_accuracy(args, model)
+    t1 = _end_time(args.t1, run)
+    options = dict(n_saves=_given(args.n_saves, run.n_saves), rtol=_given(args.rtol, run.rtol),
+                   atol=_given(args.atol, run.atol), max_steps=_given(args.max_steps, run.max_steps),
+                   accuracy=_given(args.accuracy, run.accuracy))
+    import numpy as np
+
+    from ._montecarlo import monte_carlo
+    from ._prepare import prepare
     from .plotting import plot_fan, plot_histograms
 
+    solver = _given(args.solver, run.solver)
+    # Every check of the engine, before the compile (monte_carlo repeats it), and what it will compile.
+    settings = prepare(scene_file.scene, model, t1=t1, solver=solver, sweep=True, **options).settings
+    _say(args, f"compiling {settings['model']} with {settings['solver']} for {args.n} samples in chunks of "
+               f"{args.chunk_size} ({args.batch}), {settings['n_saves']} saves to t = {_duration(settings['t1'])} …")
+    with _Heartbeat(args, "monte carlo"):
+        try:
+            result = monte_carlo(
+                scene_file, model, None, args.n, args.seed, t1=t1, solver=solver, batch=args.batch,
+                batch_size=args.batch_size, chunk_size=args.chunk_size, out_dir=out,
+                progress=not args.quiet and sys.stderr.isatty(), **options)
+        except KeyboardInterrupt:
+            done = len(list(out.glob("chunk_*.npz")))
+            raise KeyboardInterrupt(f"{done} chunk(s) kept in {out}; the same command resumes the sweep") from None
     plot_histograms(result, out / "histograms.png", title=scene_file.name)
     plot_fan(result, out / "fan.png", title=scene_file.name)
     s, st = result.settings, result.stats
     lines = [
         f"scene     {scene_file.name or args.scene}",
         f"sweep     {result.n} samples of {', '.join(result.values)} (seed {args.seed})",
-        f"model     {s['model']}, solver {s['solver']}, batch {s['batch']}"
+        f"model     {s['model']}, solver {s['solver']}, rtol {s['rtol']:g}, atol {s['atol']:g}, batch {s['batch']}"
         + (f" (batch size {s['batch_size']})" if s["batch"] == "map" else "")
         + f", {st['chunks_resumed']} chunk(s) resumed",
         f"time      run {st['run_seconds']:.2f} s, compile {st['compile_seconds']:.1f} s",
@@ -128,53 +407,116 @@ def _mc(args) -> int:
             continue  # e.g. no deployment time for a fixed length
         unit, f = units[name], np.degrees if units[name] == "deg" else (lambda x: x)
         lines.append(f"  {name:16s} 5% {f(p['p5']):+.5g}  50% {f(p['p50']):+.5g}  95% {f(p['p95']):+.5g} {unit}")
-    for failure in result.report()["failures"][:10]:
+    report = result.report()
+    for failure in report["failures"][:10]:
         lines.append(f"  sample {failure['index']}: {failure['status']}: {failure['reason']}")
+    if len(report["failures"]) > 10:
+        lines.append(f"  … and {len(report['failures']) - 10} more in {out / 'summary.json'}")
     lines.append(f"wrote     {out}/ (settings.json, chunk_*.npz, summary.json, histograms.png, fan.png)")
     print("\n".join(lines))
+    if result.n_failed:
+        counts = ", ".join(f"{k} {v}" for k, v in report["status_counts"].items() if k != "ok" and v)
+        print(f"jtether: {result.n_failed} of {result.n} samples failed ({counts}); see {out / 'summary.json'}",
+              file=sys.stderr)
+        return EXIT_FAILED
     return 0
 
 
-def main(argv=None) -> int:
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def _run_options(p, what: str) -> None:
+    p.add_argument("--rtol", type=_number("--rtol", 0.0, 1.0),
+                   help=f"relative tolerance of the step-size controller, in (0, 1] ({what} run.rtol; default 1e-8)")
+    p.add_argument("--atol", type=_number("--atol", 0.0, 1.0),
+                   help=f"absolute tolerance in (0, 1], on the scaled state: positions in tether lengths, velocities "
+                        f"in tether lengths per slow time unit ({what} run.atol; default 1e-8)")
+    p.add_argument("--t1", type=_number("--t1", 0.0), help=f"end time [s], > 0 ({what} run.t1 / run.orbits)")
+    p.add_argument("--n-saves", type=_number("--n-saves", 2, integer=True),
+                   help=f"number of saved times from 0 to t1, ≥ 2 ({what} run.n_saves; default 401)")
+    p.add_argument("--max-steps", type=_number("--max-steps", 1, integer=True),
+                   help=f"step cap of a solve, ≥ 1 (for a changing length, of each solve between saves and remeshes; "
+                        f"{what} run.max_steps; default 1000000)")
+    p.add_argument("--accuracy", type=_number("--accuracy", 0.0, 1.0),
+                   help=f"relative end-body error in (0, 1] that --model auto chooses the model for ({what} "
+                        "run.accuracy; default 1e-6)")
+
+
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jtether", description="Simulate tethered space systems.")
+    parser.add_argument("--version", action="version", version=f"jtether {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
+
     run = sub.add_parser("run", help="simulate a scene file (default: the embedded station-keeping scene)")
     run.add_argument("scene", nargs="?", help="TOML scene file (see docs/scenes.md)")
     run.add_argument("-o", "--output", default="run.npz", help="result file (.npz), default run.npz")
-    run.add_argument("--plot", default="run.png", help="figure (.png), default run.png; '' for none")
-    run.add_argument("--model", help=_model_help("run.model"))
-    run.add_argument("--accuracy", type=float, help="relative end-body error that --model auto is chosen for "
-                     "(overrides run.accuracy; default 1e-6)")
+    run.add_argument("--plot", help="figure (.png, .pdf, .svg, …), default: the result file's name with .png; '' "
+                                    "for none")
+    action = run.add_argument("--model", help="%(models)s")
+    action.models = _Lazy(lambda: _model_help("run.model"))
     run.add_argument("--solver", help="'auto' (rk4, Tsit5 or Kvaerno5 from the scene: docs/benchmark.md, 'The "
                      "automatic choice'), 'rk4' (fixed step at the stability limit), 'leapfrog' (likewise, "
                      "second order, one force evaluation a step), 'tsit5', 'dopri5', 'dopri8', "
-                     "'kvaerno3', 'kvaerno5'")
-    run.add_argument("--rtol", type=float)
-    run.add_argument("--atol", type=float)
-    run.add_argument("--t1", type=float, help="end time [s]")
-    run.add_argument("--n-saves", type=int, help="number of saved times")
-    run.add_argument("--max-steps", type=int)
-    run.add_argument("-q", "--quiet", action="store_true", help="no progress bar (it shows only on a terminal anyway)")
+                     "'kvaerno3', 'kvaerno5' (overrides run.solver)")
+    _run_options(run, "overrides")
+    run.add_argument("-q", "--quiet", action="store_true", help="no progress output (the bar shows only on a "
+                                                                "terminal; without one, a line every 30 s)")
+
     mc = sub.add_parser("mc", help="Monte Carlo sweep of a scene file with an [uncertainty] section")
     mc.add_argument("scene", help="TOML scene file with an [uncertainty] section (see docs/montecarlo.md)")
-    mc.add_argument("--n", type=int, default=64, help="number of samples, default 64")
+    mc.add_argument("--n", type=_number("--n", 1, integer=True), default=64, help="number of samples, default 64")
     mc.add_argument("--seed", type=int, default=0, help="PRNG seed, default 0")
-    mc.add_argument("--out", default="mc", help="output directory (resumed if it holds the same sweep), default mc")
+    mc.add_argument("--out", default="mc", help="output directory, new or empty (resumed if it holds the same "
+                                                "sweep), default mc")
+    from ._montecarlo import BATCH_MODES, DEFAULT_BATCH, DEFAULT_BATCH_SIZE
+
     mc.add_argument("--batch", choices=BATCH_MODES, default=DEFAULT_BATCH, help=f"default {DEFAULT_BATCH}")
-    mc.add_argument("--batch-size", type=int, default=DEFAULT_BATCH_SIZE, help=f"default {DEFAULT_BATCH_SIZE}")
-    mc.add_argument("--chunk-size", type=int, default=64, help="samples a chunk file, default 64")
-    mc.add_argument("--model", help=_model_help("run.model"))
-    mc.add_argument("--accuracy", type=float, help="relative end-body error that --model auto is chosen for on "
-                    "the nominal scene (overrides run.accuracy; default 1e-6)")
-    mc.add_argument("--solver", help="overrides run.solver")
-    mc.add_argument("--t1", type=float, help="end time [s] (overrides run.t1 / run.orbits)")
-    mc.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
-    args = parser.parse_args(argv)
+    mc.add_argument("--batch-size", type=_number("--batch-size", 1, integer=True), default=DEFAULT_BATCH_SIZE,
+                    help=f"samples a lax.map group for --batch map, default {DEFAULT_BATCH_SIZE}")
+    mc.add_argument("--chunk-size", type=_number("--chunk-size", 1, integer=True), default=64,
+                    help="samples a chunk (one compiled call, one file), default 64")
+    action = mc.add_argument("--model", help="%(models)s")
+    action.models = _Lazy(lambda: _model_help("run.model"))
+    mc.add_argument("--solver", help="an adaptive solver ('auto', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3', "
+                                     "'kvaerno5'; overrides run.solver)")
+    _run_options(mc, "overrides")
+    mc.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+
+    plot = sub.add_parser("plot", help="redraw the figure of a saved run (a .npz of jtether run)")
+    plot.add_argument("run", help="the run's .npz file")
+    plot.add_argument("-o", "--output", help="figure (.png, .pdf, .svg, …), default: the run's name with .png")
+    plot.add_argument("-q", "--quiet", action="store_true", help="no summary")
+    return parser
+
+
+def _warning_line(message, category, filename, lineno, line=None) -> str:
+    return f"jtether: warning: {message}\n"
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    formatwarning, warnings.formatwarning = warnings.formatwarning, _warning_line
     try:
-        return _mc(args) if args.command == "mc" else _run(args)
-    except (ValueError, SimulationError, OSError) as e:
+        command = {"run": _run, "mc": _mc, "plot": _plot}[args.command]
+        return command(args)
+    except KeyboardInterrupt as e:
+        print(f"jtether: interrupted{': ' + str(e) if str(e) else ''}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except UsageError as e:
         print(f"jtether: error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_INPUT
+    except Exception as e:
+        from ._results import SimulationError
+
+        if isinstance(e, SimulationError):
+            print(f"jtether: the run failed: {e}", file=sys.stderr)
+            return EXIT_FAILED
+        if isinstance(e, (ValueError, OSError)):
+            print(f"jtether: error: {e}", file=sys.stderr)
+            return EXIT_INPUT
+        raise
+    finally:
+        warnings.formatwarning = formatwarning
 
 
 if __name__ == "__main__":

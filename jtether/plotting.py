@@ -7,49 +7,101 @@ import numpy as np
 from ._trajectory import Trajectory
 
 
-def plot_run(traj: Trajectory, path: str | Path, title: str = "") -> None:
-    """Write a four-panel summary of `traj` to `path` (PNG): the tether shape in the orbit plane, the libration
-    angles, the tension at the platform, and the energy budget."""
+def _frame(scene) -> dict:
+    """Axis names that fit the scene's field: the orbit plane of a Hill frame, the vertical plane of a ground
+    scene, plain axes in free space."""
+    kind = type(scene.field).__name__ if scene is not None else ""
+    if kind == "HillFrame":
+        return dict(x="x along-track", z="z nadir", plane="tether in the orbit plane", invert=True,
+                    angle="libration", theta="θ in-plane", phi="φ out-of-plane", about="from the local vertical")
+    if kind == "UniformGravity":
+        return dict(x="x horizontal", z="z down", plane="line in the vertical x–z plane", invert=True,
+                    angle="swing angle", theta="θ in the x–z plane", phi="φ out of it", about="from the vertical")
+    return dict(x="x", z="z", plane="tether in the x–z plane", invert=False, angle="direction angle",
+                theta="θ in the x–z plane", phi="φ out of it", about="from the z axis")
+
+
+def _time_axis(t):
+    return (t / 3600.0, "h") if t[-1] > 7200 else (t, "s")
+
+
+def _length_unit(extent: float) -> tuple[float, str]:
+    return (1e3, "km") if extent >= 2e3 else (1.0, "m")
+
+
+def plot_run(traj: Trajectory, path: str | Path, title: str = "", scene=None) -> None:
+    """Write a four-panel summary of `traj` to `path` (any matplotlib format: .png, .pdf, .svg, …): the tether's
+    shape at nine times, the angles of the end body about the platform, the tension at the platform, and the
+    energy budget (E + dissipated − deployer work − remesh energy, conserved up to the solver's error) relative to
+    the run's energy scale (`jtether._run_report.energy_scale`). `scene` (default: parsed from the run's
+    `scene_toml`) names the axes: orbit plane or vertical plane, in m or km as the run's size asks."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ._run_report import energy_budget, slack
+
+    if scene is None and traj.scene_toml:
+        from ._scene_file import parse_scene
+
+        scene = parse_scene(traj.scene_toml).scene
+    frame = _frame(scene)
     t = np.asarray(traj.t)
-    hours = t / 3600.0 if t[-1] > 7200 else t
-    t_unit = "h" if t[-1] > 7200 else "s"
+    hours, t_unit = _time_axis(t)
     pos = np.asarray(traj.positions)
     active = np.asarray(traj.active)
+    extent = float(np.max(np.abs(np.where(active[..., None], pos, 0.0)))) if pos.size else 1.0
+    scale, unit = _length_unit(extent)
     fig, axes = plt.subplots(2, 2, figsize=(11, 8), constrained_layout=True)
 
     ax = axes[0, 0]
     for k in np.linspace(0, len(t) - 1, 9).astype(int):
         rows = active[k]
-        ax.plot(pos[k, rows, 0] / 1e3, pos[k, rows, 2] / 1e3, "-", lw=1, alpha=0.8, label=f"{hours[k]:.3g} {t_unit}")
-    ax.plot(pos[:, 0, 0] / 1e3, pos[:, 0, 2] / 1e3, "k:", lw=0.8, label="end body")
-    ax.invert_yaxis()
+        ax.plot(pos[k, rows, 0] / scale, pos[k, rows, 2] / scale, "-", lw=1, alpha=0.8,
+                label=f"t = {hours[k]:.3g} {t_unit}")
+    ax.plot(pos[:, 0, 0] / scale, pos[:, 0, 2] / scale, "k:", lw=0.8, label="end body's path")
+    if frame["invert"]:
+        ax.invert_yaxis()
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set(xlabel="x along-track [km]", ylabel="z nadir [km]", title="tether in the orbit plane")
+    ax.set(xlabel=f"{frame['x']} [{unit}]", ylabel=f"{frame['z']} [{unit}]", title=frame["plane"])
     ax.legend(fontsize=7, ncol=2)
 
     ax = axes[0, 1]
-    ax.plot(hours, np.degrees(np.asarray(traj.theta)), label="θ in-plane")
-    ax.plot(hours, np.degrees(np.asarray(traj.phi)), label="φ out-of-plane")
-    ax.set(xlabel=f"t [{t_unit}]", ylabel="libration [deg]", title="libration of the end body")
+    ax.plot(hours, np.degrees(np.asarray(traj.theta)), label=frame["theta"])
+    ax.plot(hours, np.degrees(np.asarray(traj.phi)), label=frame["phi"])
+    ax.set(xlabel=f"t [{t_unit}]", ylabel=f"{frame['angle']} [deg]",
+           title=f"end body about the platform, {frame['about']}")
     ax.legend()
 
     ax = axes[1, 0]
-    ax.plot(hours, np.asarray(traj.tension_platform))
-    ax.set(xlabel=f"t [{t_unit}]", ylabel="N", title="tension at the platform")
+    tension = np.asarray(traj.tension_platform)
+    ax.plot(hours, tension, label="at the platform")
+    sl = slack(traj)
+    for a, b in sl["geometric_spells"]:
+        ax.axvspan(a / (3600.0 if t_unit == "h" else 1.0), b / (3600.0 if t_unit == "h" else 1.0), color="C3",
+                   alpha=0.15, lw=0, label="slack line" if (a, b) == sl["geometric_spells"][0] else None)
+    ax.set(xlabel=f"t [{t_unit}]", ylabel="tension [N]", title="tension at the platform")
+    if sl["geometric_spells"]:
+        ax.legend()
 
     ax = axes[1, 1]
+    b = energy_budget(traj, scene) if scene is not None else None
+    s = b["scale"] if b else max(float(np.max(np.abs(np.asarray(traj.energy)))), 1e-300)
     energy = np.asarray(traj.energy)
-    dissipated = np.asarray(traj.dissipated)
-    scale = max(abs(energy[0]), 1e-300)
-    ax.plot(hours, (energy - energy[0]) / scale, label="Jacobi energy change")
-    ax.plot(hours, (energy + dissipated - energy[0]) / scale, label="+ dissipated (budget)")
-    ax.set(xlabel=f"t [{t_unit}]", ylabel="relative to |E(0)|", title="energy budget")
-    ax.legend()
+    ax.plot(hours, (energy - energy[0]) / s, label="Jacobi energy E − E(0)")
+    ax.plot(hours, np.asarray(traj.dissipated) / s, label="dissipated")
+    work, remesh = np.asarray(traj.deployer_work), np.asarray(traj.remesh_energy)
+    if np.any(work != 0):
+        ax.plot(hours, -work / s, label="− deployer work")
+    if np.any(remesh != 0):
+        ax.plot(hours, -remesh / s, label="− remesh energy")
+    budget = np.asarray(traj.budget)
+    ax.plot(hours, (budget - budget[0]) / s, "k", lw=2, label="budget change (the sum)")
+    scale_text = f"{s:.3g} J, {b['scale_name']}" if b else f"{s:.3g} J, max |E|"
+    ax.set(xlabel=f"t [{t_unit}]", ylabel=f"fraction of the energy scale ({scale_text})", title="energy budget")
+    ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3), useMathText=True)
+    ax.legend(fontsize=8)
     if title:
         fig.suptitle(title)
     fig.savefig(path, dpi=110)
