@@ -196,11 +196,43 @@ def _atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") ->
     try:
         with os.fdopen(fd, mode) as f:
             write(f)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; give it what the umask allows
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)
         raise
+
+
+def _json_ready(value):
+    """`value` with every non-finite float as None (JSON's null: a bare NaN is not JSON) and numpy scalars as
+    Python numbers."""
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _write_json(path: Path, value) -> None:
+    _atomic_write(path, lambda f: json.dump(_json_ready(value), f, indent=1, allow_nan=False), "w")
+
+
+# Settings compared to resume a sweep: all but the scene file's text, which is kept for the record (a comment or a
+# reordered key changes the text, not the sweep); the parsed scene is compared instead, as `scene` (its canonical
+# TOML, `dump_scene`).
+_NOT_COMPARED = {"scene_toml"}
+
+
+def _differing_settings(previous: dict, settings: dict) -> list[str]:
+    ignored = set(_NOT_COMPARED) if "scene" in previous else {"scene"}  # a settings.json from before `scene`
+    return sorted(k for k in (set(previous) | set(settings)) - ignored
+                  if previous.get(k) != _json_ready(settings.get(k)))
 
 
 def _key_data(key) -> list[int]:
@@ -343,10 +375,12 @@ def monte_carlo(
     - `batch`: 'vmap' (one lockstep batch a chunk; the default, measured fastest here, see the module
       docstring), 'map' (`lax.map` in groups of `batch_size`) or 'loop' (a Python loop over one compiled run).
     - `chunk_size`: samples a chunk; each chunk is one compiled call and, with `out_dir`, one file.
-    - `out_dir`: where to write `settings.json` (scene text, uncertainty, key and all settings), one
+    - `out_dir`: where to write `settings.json` (the scene, its text, uncertainty, key and all settings), one
       `chunk_NNNNN.npz` a chunk (written atomically: a temporary file, then `os.replace`) and `summary.json`.
       A sweep whose directory already holds chunks with the same settings skips them: an interrupted sweep
-      resumes where it stopped, and its result equals an uninterrupted one. Other settings raise `ValueError`.
+      resumes where it stopped, and its result equals an uninterrupted one. Other settings raise `ValueError`;
+      the scene is compared parsed, not as text (a comment added to the file does not block a resume). The JSON
+      files hold null for a missing number (a percentile over no successful sample), never a bare NaN.
     - `devices`: the devices to shard the samples over (default: all of `jax.devices()`); with more than one,
       each chunk is split over a `Mesh` of them along the sample axis (`shard_map`). 'loop' uses one device.
     - `progress`: a tqdm bar over the chunks.
@@ -377,18 +411,23 @@ def monte_carlo(
     # Validate everything (and fix the settings) before the first compile.
     plan = prepare(base, model, t1=t1, solver=solver, sweep=True, **run_options)
     settings = dict(plan.settings, batch=batch, batch_size=batch_size, n=n, chunk_size=chunk_size,
-                    key=_key_data(key), scene_toml=scene_text, uncertainty_toml=uncertainty.to_toml())
+                    key=_key_data(key), scene=dump_scene(base), scene_toml=scene_text,
+                    uncertainty_toml=uncertainty.to_toml())
     out_dir = Path(out_dir) if out_dir is not None else None
     if out_dir is not None:
         settings_path = out_dir / "settings.json"
         if settings_path.exists():
-            previous = json.loads(settings_path.read_text())
-            differ = sorted(k for k in set(previous) | set(settings) if previous.get(k) != settings.get(k))
+            try:
+                previous = json.loads(settings_path.read_text())
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+                raise ValueError(f"{settings_path} cannot be read as a sweep's settings ({e}); use another "
+                                 "out_dir") from None
+            differ = _differing_settings(previous, settings)
             if differ:
                 raise ValueError(f"{out_dir} holds a sweep with other settings ({', '.join(differ)}): resume it "
                                  "with the same ones, or use another out_dir")
         else:
-            _atomic_write(settings_path, lambda f: json.dump(settings, f, indent=1), "w")
+            _write_json(settings_path, settings)
 
     n_chunks = -(-n // chunk_size)
     chunks, stats = [], dict(compile_seconds=0.0, run_seconds=0.0, chunks_resumed=0)
@@ -423,5 +462,5 @@ def monte_carlo(
         settings=settings, stats=stats,
     )
     if out_dir is not None:
-        _atomic_write(out_dir / "summary.json", lambda f: json.dump(result.report(), f, indent=1), "w")
+        _write_json(out_dir / "summary.json", result.report())
     return result

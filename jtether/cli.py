@@ -205,6 +205,8 @@ def _duration(x: float) -> str:
 
 def _spells_text(spells) -> str:
     first, last = spells[0][0], spells[-1][1]
+    if first == last:
+        return f"at t = {first:.4g} s"
     longest = max(b - a for a, b in spells)
     many = f" in {len(spells)} spells, the longest {_duration(longest)}" if len(spells) > 1 else ""
     return f"t = {first:.4g} s to {last:.4g} s{many}"
@@ -372,7 +374,7 @@ def _mc(args) -> int:
 
     from ._montecarlo import monte_carlo
     from ._prepare import prepare
-    from .plotting import plot_fan, plot_histograms
+    from .plotting import plot_fan, plot_histograms, plot_scatter
 
     solver = _given(args.solver, run.solver)
     # Every check of the engine, before the compile (monte_carlo repeats it), and what it will compile.
@@ -390,6 +392,8 @@ def _mc(args) -> int:
             raise KeyboardInterrupt(f"{done} chunk(s) kept in {out}; the same command resumes the sweep") from None
     plot_histograms(result, out / "histograms.png", title=scene_file.name)
     plot_fan(result, out / "fan.png", title=scene_file.name)
+    if int(result.ok.sum()):
+        plot_scatter(result, "tension_max", out / "scatter.png", title=scene_file.name)
     s, st = result.settings, result.stats
     lines = [
         f"scene     {scene_file.name or args.scene}",
@@ -412,7 +416,7 @@ def _mc(args) -> int:
         lines.append(f"  sample {failure['index']}: {failure['status']}: {failure['reason']}")
     if len(report["failures"]) > 10:
         lines.append(f"  … and {len(report['failures']) - 10} more in {out / 'summary.json'}")
-    lines.append(f"wrote     {out}/ (settings.json, chunk_*.npz, summary.json, histograms.png, fan.png)")
+    lines.append(f"wrote     {out}/ (settings.json, chunk_*.npz, summary.json, histograms.png, fan.png, scatter.png)")
     print("\n".join(lines))
     if result.n_failed:
         counts = ", ".join(f"{k} {v}" for k, v in report["status_counts"].items() if k != "ok" and v)

@@ -98,8 +98,8 @@ def plot_run(traj: Trajectory, path: str | Path, title: str = "", scene=None) ->
         ax.plot(hours, -remesh / s, label="− remesh energy")
     budget = np.asarray(traj.budget)
     ax.plot(hours, (budget - budget[0]) / s, "k", lw=2, label="budget change (the sum)")
-    scale_text = f"{s:.3g} J, {b['scale_name']}" if b else f"{s:.3g} J, max |E|"
-    ax.set(xlabel=f"t [{t_unit}]", ylabel=f"fraction of the energy scale ({scale_text})", title="energy budget")
+    scale_text = f"{s:.3g} J: {b['scale_name']}" if b else f"{s:.3g} J: max |E|"
+    ax.set(xlabel=f"t [{t_unit}]", ylabel="energy / S", title=f"energy budget, S = {scale_text}")
     ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3), useMathText=True)
     ax.legend(fontsize=8)
     if title:
@@ -118,6 +118,62 @@ def _finish(fig, path):
     return None
 
 
+# Scene parameters a sweep samples, by the last part of their path: a name, a unit, and a conversion for display.
+_PARAMETERS = {
+    "length": ("tether length", "m", None), "density": ("line density", "kg/m", None),
+    "EA": ("axial stiffness EA", "N", None), "alpha": ("damping time α", "s", None),
+    "eps0": ("smoothing strain ε₀", "–", None), "T0": ("smoothing tension T₀", "N", None),
+    "mass": ("mass", "kg", None), "theta": ("initial θ", "deg", np.degrees), "phi": ("initial φ", "deg", np.degrees),
+    "theta_rate": ("initial θ rate", "rad/s", None), "phi_rate": ("initial φ rate", "rad/s", None),
+    "mean_motion": ("mean motion n", "rad/s", None), "g": ("gravity g", "m/s²", None),
+    "final_length": ("final length", "m", None), "duration": ("deployment duration", "s", None),
+    "rate": ("deployment rate", "m/s", None), "kappa": ("exponential rate κ", "1/s", None),
+    "target_length": ("target length", "m", None), "min_length": ("minimum length", "m", None),
+    "max_length": ("maximum length", "m", None), "initial_rate": ("initial deployment rate", "m/s", None),
+    "inertia": ("reel inertia", "kg·m²", None), "radius": ("reel radius", "m", None),
+    "stored_length": ("stored length", "m", None), "torque": ("brake torque", "N·m", None),
+    "friction": ("friction", "N·m·s", None),
+}
+
+
+def parameter_label(path: str):
+    """(axis label with unit, conversion or None) of a sampled scene parameter, e.g. 'initial.theta' ->
+    ('initial θ [deg] (initial.theta)', np.degrees)."""
+    last = path.split(".")[-1].split("[")[0]
+    name, unit, convert = _PARAMETERS.get(last, (path, "SI", None))
+    owner = {"end_body": "end-body ", "platform": "platform "}.get(path.split(".")[0], "") if last == "mass" else ""
+    return f"{owner}{name} [{unit}]\n({path})", convert
+
+
+def plot_scatter(result, summary: str = "tension_max", path: str | Path | None = None, title: str = ""):
+    """Each successful sample's `summary` (a key of `SUMMARIES`) against each sampled parameter, with the
+    parameters' names and units. PNG to `path`, or the figure when None."""
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = dict(theta_final=("final θ [deg]", np.degrees), phi_final=("final φ [deg]", np.degrees),
+                  theta_max=("max |θ| [deg]", np.degrees), tension_max=("peak tension [N]", None),
+                  tension_min=("minimum tension [N]", None), deployment_time=("deployment time [s]", None),
+                  budget_error=("energy budget change / |E(0)|", None))
+    ylabel, yconvert = labels[summary]
+    ok = result.ok
+    y = result.summaries[summary][ok]
+    y = yconvert(y) if yconvert else y
+    n = len(result.values)
+    fig, axes = plt.subplots(1, n, figsize=(3.8 * n, 3.6), constrained_layout=True, sharey=True, squeeze=False)
+    for ax, (p, values) in zip(axes[0], result.values.items()):
+        xlabel, convert = parameter_label(p)
+        x = values[ok]
+        ax.scatter(convert(x) if convert else x, y, s=12)
+        ax.set(xlabel=xlabel)
+    axes[0, 0].set(ylabel=ylabel)
+    fig.suptitle((title + ": " if title else "") + f"{ylabel.split(' [')[0]} over {int(ok.sum())} successful samples")
+    return _finish(fig, path)
+
+
 def plot_histograms(result, path: str | Path | None = None, title: str = ""):
     """Histograms of a Monte Carlo sweep's summaries (`jt.MonteCarloResult`): final and peak libration [deg], peak
     and minimum tension [N], deployment time [s] where there is one, energy budget error. Writes a PNG to `path`,
@@ -130,7 +186,8 @@ def plot_histograms(result, path: str | Path | None = None, title: str = ""):
 
     panels = [("theta_final", np.degrees, "final θ [deg]"), ("theta_max", np.degrees, "max |θ| [deg]"),
               ("tension_max", None, "peak tension [N]"), ("tension_min", None, "minimum tension [N]"),
-              ("deployment_time", None, "deployment time [s]"), ("budget_error", None, "energy budget error")]
+              ("deployment_time", None, "deployment time [s]"),
+              ("budget_error", None, "energy budget change / |E(0)|")]
     panels = [p for p in panels if np.any(np.isfinite(result.summaries[p[0]]))]
     fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), constrained_layout=True)
     for ax, (name, convert, label) in zip(axes.flat, panels):
@@ -170,5 +227,8 @@ def plot_fan(result, path: str | Path | None = None, title: str = ""):
             ax.plot(t / scale, row, color="k", lw=0.5, alpha=0.5)
     ax.set(xlabel=f"t [{unit}]", ylabel="θ [deg]",
            title=(title + ": " if title else "") + f"in-plane libration over {int(result.ok.sum())} samples")
-    ax.legend(loc="best")
+    if theta.shape[0]:
+        ax.legend(loc="best")
+    else:
+        ax.text(0.5, 0.5, "no successful sample", transform=ax.transAxes, ha="center", va="center")
     return _finish(fig, path)
