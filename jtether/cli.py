@@ -241,19 +241,20 @@ def summary_lines(traj, scene_file, requested_solver=None) -> list[str]:
                  f"{b['scale']:.4g} J ({b['scale_name']})")
     sl = slack(traj)
     if not sl["geometric_spells"] and not sl["no_tension_spells"]:
-        lines.append("slack     none at the saved times (the end body within "
-                     f"{SLACK_FRACTION:.0%} of the deployed length, every segment in tension)")
-    if sl["geometric_spells"]:
-        n = int(np.sum(sl["geometric"]))
-        lines.append(f"slack     the line is slack at {n} of {len(sl['geometric'])} saves, "
-                     f"{_spells_text(sl['geometric_spells'])}: most paid out beyond the end body's distance "
-                     f"{_length(sl['worst_excess'])} at t = {sl['worst_time']:.4g} s ({_length(sl['worst_length'])} "
-                     f"deployed, end body {_length(sl['worst_distance'])} from the platform)")
+        lines.append("slack     none at the saved times (every segment in tension, the end body within "
+                     f"{SLACK_FRACTION:.0%} of the deployed length)")
     if sl["no_tension_spells"]:
         n = int(np.sum(sl["no_tension"]))
-        lines.append(f"{'slack' if not sl['geometric_spells'] else '':10s}segments at zero or negative tension at "
-                     f"{n} of {len(sl['no_tension'])} saves, {_spells_text(sl['no_tension_spells'])} (at most "
-                     f"{sl['most_segments']} of {sl['segments']} at once)")
+        lines.append(f"slack     segments at zero or negative tension at {n} of {len(sl['no_tension'])} saves, "
+                     f"{_spells_text(sl['no_tension_spells'])} (at most {sl['most_segments']} of {sl['segments']} "
+                     "at once)")
+    if sl["geometric_spells"]:
+        n = int(np.sum(sl["geometric"]))
+        lines.append(f"{'' if sl['no_tension_spells'] else 'slack':10s}more line out than the end body's distance "
+                     f"(slack or bowed) at {n} of {len(sl['geometric'])} saves, "
+                     f"{_spells_text(sl['geometric_spells'])}; most {_length(sl['worst_excess'])} beyond it at "
+                     f"t = {sl['worst_time']:.4g} s ({_length(sl['worst_length'])} deployed, end body "
+                     f"{_length(sl['worst_distance'])} from the platform)")
     return lines
 
 

@@ -59,7 +59,7 @@ def plot_run(traj: Trajectory, path: str | Path, title: str = "", scene=None) ->
     for k in np.linspace(0, len(t) - 1, 9).astype(int):
         rows = active[k]
         ax.plot(pos[k, rows, 0] / scale, pos[k, rows, 2] / scale, "-", lw=1, alpha=0.8,
-                label=f"t = {hours[k]:.3g} {t_unit}")
+                label=f"t = {hours[k]:.4g} {t_unit}")
     ax.plot(pos[:, 0, 0] / scale, pos[:, 0, 2] / scale, "k:", lw=0.8, label="end body's path")
     if frame["invert"]:
         ax.invert_yaxis()
@@ -78,11 +78,12 @@ def plot_run(traj: Trajectory, path: str | Path, title: str = "", scene=None) ->
     tension = np.asarray(traj.tension_platform)
     ax.plot(hours, tension, label="at the platform")
     sl = slack(traj)
-    for a, b in sl["geometric_spells"]:
-        ax.axvspan(a / (3600.0 if t_unit == "h" else 1.0), b / (3600.0 if t_unit == "h" else 1.0), color="C3",
-                   alpha=0.15, lw=0, label="slack line" if (a, b) == sl["geometric_spells"][0] else None)
+    per = 3600.0 if t_unit == "h" else 1.0
+    for a, b in sl["no_tension_spells"]:
+        ax.axvspan(a / per, b / per, color="C3", alpha=0.15, lw=0,
+                   label="a segment slack (no tension)" if (a, b) == sl["no_tension_spells"][0] else None)
     ax.set(xlabel=f"t [{t_unit}]", ylabel="tension [N]", title="tension at the platform")
-    if sl["geometric_spells"]:
+    if sl["no_tension_spells"]:
         ax.legend()
 
     ax = axes[1, 1]
