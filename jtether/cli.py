@@ -122,6 +122,17 @@ def check_output_file(option: str, path: str, suffixes: set[str] | None = None, 
     return p
 
 
+def check_animation(option: str, path: str | None) -> Path | None:
+    if path is None:
+        return None
+    p = check_output_file(option, path)
+    from .plotting import animation_writer_missing
+
+    if reason := animation_writer_missing(p):
+        raise UsageError(f"{option} {path}: {reason}")
+    return p
+
+
 def check_output_directory(option: str, path: str, marker: str) -> Path:
     """Raise `UsageError` unless `path` is a directory that can be written, or one that can be created; an existing
     directory must be empty or hold `marker` (the file that says it is ours)."""
@@ -305,6 +316,7 @@ def _run(args) -> int:
         plot = check_output_file("--plot", plot, _figure_formats(), "the figure")
         if plot.resolve() == output.resolve():
             raise UsageError(f"--plot {args.plot} and -o {args.output} name the same file")
+    animation = check_animation("--animate", args.animate)
     scene_file = _scene(args.scene)
     run = scene_file.run
     model = _given(args.model, run.model)
@@ -332,6 +344,12 @@ def _run(args) -> int:
 
         plot_run(traj, plot, title=scene_file.name, scene=scene_file.scene)
         wrote.append(str(plot))
+    if animation is not None:
+        from .plotting import animate_run
+
+        _say(args, f"drawing {animation} …")
+        animate_run(traj, animation, title=scene_file.name, scene=scene_file.scene)
+        wrote.append(str(animation))
     lines.append(f"wrote     {', '.join(wrote)}")
     print("\n".join(lines))
     return 0
@@ -343,6 +361,7 @@ def _plot(args) -> int:
         raise UsageError(f"{args.run}: no such run file")
     out = args.output or str(source.with_suffix(".png"))
     out_path = check_output_file("-o", out, _figure_formats(), "the figure")
+    animation = check_animation("--animate", args.animate)
     from ._scene_file import parse_scene
     from ._trajectory import Trajectory
     from .plotting import plot_run
@@ -353,9 +372,15 @@ def _plot(args) -> int:
         raise UsageError(f"{args.run}: not a jtether run file ({e})") from None
     scene_file = parse_scene(traj.scene_toml)
     plot_run(traj, out_path, title=scene_file.name, scene=scene_file.scene)
+    wrote = [str(out_path)]
+    if animation is not None:
+        from .plotting import animate_run
+
+        animate_run(traj, animation, title=scene_file.name, scene=scene_file.scene)
+        wrote.append(str(animation))
     if not args.quiet:
         print("\n".join([f"scene     {scene_file.name or args.run}"] + summary_lines(traj, scene_file)
-                        + [f"wrote     {out_path}"]))
+                        + [f"wrote     {', '.join(wrote)}"]))
     return 0
 
 
@@ -464,6 +489,8 @@ def build_parser() -> argparse.ArgumentParser:
                      "second order, one force evaluation a step), 'tsit5', 'dopri5', 'dopri8', "
                      "'kvaerno3', 'kvaerno5' (overrides run.solver)")
     _run_options(run, "overrides")
+    run.add_argument("--animate", metavar="OUT.gif|OUT.mp4", help="also draw the tether's shape over time, in "
+                                                                  "the x–z plane and out of it (.mp4 needs ffmpeg)")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress output (the bar shows only on a "
                                                                 "terminal; without one, a line every 30 s)")
 
@@ -490,6 +517,7 @@ def build_parser() -> argparse.ArgumentParser:
     plot = sub.add_parser("plot", help="redraw the figure of a saved run (a .npz of jtether run)")
     plot.add_argument("run", help="the run's .npz file")
     plot.add_argument("-o", "--output", help="figure (.png, .pdf, .svg, …), default: the run's name with .png")
+    plot.add_argument("--animate", metavar="OUT.gif|OUT.mp4", help="also draw the tether's shape over time")
     plot.add_argument("-q", "--quiet", action="store_true", help="no summary")
     return parser
 

@@ -233,3 +233,75 @@ def plot_fan(result, path: str | Path | None = None, title: str = ""):
     else:
         ax.text(0.5, 0.5, "no successful sample", transform=ax.transAxes, ha="center", va="center")
     return _finish(fig, path)
+
+
+ANIMATION_FORMATS = {"gif": "pillow", "mp4": "ffmpeg"}
+
+
+def animation_writer_missing(path: str | Path) -> str:
+    """'' when `path`'s format (.gif, .mp4) can be written here, else why not."""
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if suffix not in ANIMATION_FORMATS:
+        return f"an animation must end in one of {', '.join('.' + s for s in ANIMATION_FORMATS)}"
+    import matplotlib.animation
+
+    writer = ANIMATION_FORMATS[suffix]
+    if not matplotlib.animation.writers.is_available(writer):
+        return f"writing .{suffix} needs {writer}, which matplotlib cannot find here"
+    return ""
+
+
+def animate_run(traj: Trajectory, path: str | Path, title: str = "", scene=None, frames: int = 120,
+                fps: int = 20) -> None:
+    """Write the tether's shape over time to `path` (.gif, or .mp4 where ffmpeg is installed): the x–z plane (the
+    orbit plane, or the vertical plane of a ground scene) and the x–y plane (out of it), at up to `frames` of the
+    saved times, on fixed axes in m or km."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.animation
+    import matplotlib.pyplot as plt
+
+    if scene is None and traj.scene_toml:
+        from ._scene_file import parse_scene
+
+        scene = parse_scene(traj.scene_toml).scene
+    frame = _frame(scene)
+    t = np.asarray(traj.t)
+    times, t_unit = _time_axis(t)
+    pos = np.asarray(traj.positions)
+    active = np.asarray(traj.active)
+    shown = np.where(active[..., None], pos, np.nan)
+    extent = float(np.nanmax(np.abs(shown))) if np.any(active) else 1.0
+    scale, unit = _length_unit(extent)
+    shown = shown / scale
+    ks = np.unique(np.linspace(0, len(t) - 1, min(frames, len(t))).astype(int))
+    fig, (ax_xz, ax_xy) = plt.subplots(1, 2, figsize=(10, 5))
+    lines = []
+    for ax, (i, j), name in ((ax_xz, (0, 2), frame["z"]), (ax_xy, (0, 1), "y cross-track" if frame["invert"]
+                                                            and frame["x"].startswith("x along") else "y")):
+        lo = np.nanmin(shown[..., [i, j]]) - 0.05 * extent / scale
+        hi = np.nanmax(shown[..., [i, j]]) + 0.05 * extent / scale
+        ax.set(xlim=(lo, hi), ylim=(lo, hi), xlabel=f"{frame['x']} [{unit}]", ylabel=f"{name} [{unit}]")
+        ax.set_aspect("equal")
+        if j == 2 and frame["invert"]:
+            ax.invert_yaxis()
+        ax.plot(shown[:, 0, i], shown[:, 0, j], "k:", lw=0.6)
+        (line,) = ax.plot([], [], "o-", ms=2, lw=1.2)
+        lines.append((line, i, j))
+    ax_xz.set_title(frame["plane"])
+    ax_xy.set_title("seen from above: out of the plane")
+    label = fig.suptitle((title + "\n" if title else "") + "t = 0")
+    fig.tight_layout()  # once: a layout engine would redo it on every frame
+
+    def draw(n):
+        k = ks[n]
+        for line, i, j in lines:
+            line.set_data(shown[k, :, i], shown[k, :, j])
+        label.set_text((title + "\n" if title else "") + f"t = {times[k]:.4g} {t_unit}")
+        return [line for line, _, _ in lines] + [label]
+
+    anim = matplotlib.animation.FuncAnimation(fig, draw, frames=len(ks), blit=False)
+    writer = ANIMATION_FORMATS[Path(path).suffix.lower().lstrip(".")]
+    anim.save(path, writer=writer, fps=fps, dpi=80)
+    plt.close(fig)
