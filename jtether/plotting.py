@@ -79,8 +79,9 @@ def plot_run(traj: Trajectory, path: str | Path, title: str = "", scene=None) ->
     ax.plot(hours, tension, label="at the platform")
     sl = slack(traj)
     per = 3600.0 if t_unit == "h" else 1.0
+    half = 0.5 * float(np.min(np.diff(t))) if len(t) > 1 else 0.0  # a one-save spell still shows
     for a, b in sl["no_tension_spells"]:
-        ax.axvspan(a / per, b / per, color="C3", alpha=0.15, lw=0,
+        ax.axvspan(max(a - half, t[0]) / per, min(b + half, t[-1]) / per, color="C3", alpha=0.15, lw=0,
                    label="a segment slack (no tension)" if (a, b) == sl["no_tension_spells"][0] else None)
     ax.set(xlabel=f"t [{t_unit}]", ylabel="tension [N]", title="tension at the platform")
     if sl["no_tension_spells"]:
