@@ -432,7 +432,11 @@ def _mc(args) -> int:
     ]
     units = dict(theta_final="deg", phi_final="deg", theta_max="deg", tension_max="N", tension_min="N",
                  deployment_time="s", budget_error="of |E(0)|")
-    for name, p in result.percentiles().items():
+    from ._montecarlo import SUMMARIES
+
+    percentiles = result.percentiles()
+    for name in sorted(percentiles, key=lambda k: list(SUMMARIES).index(k) if k in SUMMARIES else len(SUMMARIES)):
+        p = percentiles[name]
         if all(np.isnan(v) for v in p.values()):
             continue  # e.g. no deployment time for a fixed length
         unit, f = units[name], np.degrees if units[name] == "deg" else (lambda x: x)
