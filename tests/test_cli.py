@@ -86,6 +86,8 @@ def _error(capsys):
     (["--plot", "nodir/p.png"], "--plot nodir/p.png: the directory 'nodir' does not exist"),
     (["--plot", "fig.xyz"], "--plot fig.xyz: the figure must end in one of"),
     (["-o", "a.npz", "--plot", "a.npz"], "--plot a.npz: the figure must end in one of"),
+    (["--animate", "motion.avi"], "--animate motion.avi: an animation must end in one of .gif, .mp4"),
+    (["--animate", "nodir/motion.gif"], "--animate nodir/motion.gif: the directory 'nodir' does not exist"),
     (["--model", "bead:0"], "bead:N"),
     (["--solver", "euler"], "unknown solver 'euler'"),
     (["--model", "bead:2", "--accuracy", "1e-3"], "--accuracy chooses the model of --model auto"),
