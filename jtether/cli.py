@@ -169,9 +169,9 @@ def _say(args, message: str) -> None:
 class _Heartbeat:
     """Without a terminal, a line every `HEARTBEAT_SECONDS` saying that the command is still at work."""
 
-    def __init__(self, args, what: str):
+    def __init__(self, args, what: str, detail=None):
         self.enabled = not getattr(args, "quiet", False) and not sys.stderr.isatty()
-        self.what, self.stop = what, threading.Event()
+        self.what, self.detail, self.stop = what, detail, threading.Event()
 
     def __enter__(self):
         if self.enabled:
@@ -179,8 +179,9 @@ class _Heartbeat:
 
             def beat():
                 while not self.stop.wait(HEARTBEAT_SECONDS):
-                    print(f"jtether: {self.what}: {time.perf_counter() - start:.0f} s elapsed", file=sys.stderr,
-                          flush=True)
+                    detail = f", {self.detail()}" if self.detail else ""
+                    print(f"jtether: {self.what}: {time.perf_counter() - start:.0f} s elapsed{detail}",
+                          file=sys.stderr, flush=True)
 
             threading.Thread(target=beat, daemon=True).start()
         return self
@@ -407,7 +408,8 @@ def _mc(args) -> int:
     settings = prepare(scene_file.scene, model, t1=t1, solver=solver, sweep=True, **options).settings
     _say(args, f"compiling {settings['model']} with {settings['solver']} for {args.n} samples in chunks of "
                f"{args.chunk_size} ({args.batch}), {settings['n_saves']} saves to t = {_duration(settings['t1'])} …")
-    with _Heartbeat(args, "monte carlo"):
+    n_chunks = -(-args.n // args.chunk_size)
+    with _Heartbeat(args, "monte carlo", lambda: f"{len(list(out.glob('chunk_*.npz')))} of {n_chunks} chunks done"):
         try:
             result = monte_carlo(
                 scene_file, model, None, args.n, args.seed, t1=t1, solver=solver, batch=args.batch,

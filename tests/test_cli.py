@@ -286,3 +286,16 @@ def test_mc_failing_samples_exit_1_with_valid_json_and_resume_after_a_comment(tm
     path.write_text(SCENE.replace("alpha = 4.0", "alpha = 3.0") + UNCERTAINTY)
     assert main(args) == 2
     assert "other settings (scene)" in _error(capsys)
+
+
+def test_without_a_terminal_a_line_says_the_command_is_alive(monkeypatch, capsys):
+    # Under a log file (not a terminal) the heartbeat prints the elapsed time and the detail it is given.
+    import time
+
+    monkeypatch.setattr(cli, "HEARTBEAT_SECONDS", 0.05)
+    with cli._Heartbeat(types.SimpleNamespace(quiet=False), "monte carlo", lambda: "1 of 2 chunks done"):
+        time.sleep(0.3)
+    assert "jtether: monte carlo: 0 s elapsed, 1 of 2 chunks done\n" in capsys.readouterr().err
+    with cli._Heartbeat(types.SimpleNamespace(quiet=True), "quiet"):
+        time.sleep(0.15)
+    assert capsys.readouterr().err == ""
