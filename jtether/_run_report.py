@@ -113,5 +113,5 @@ def solver_steps(stats: dict, settings: dict) -> tuple[int, int, int, str]:
     if not substeps:
         return steps, accepted, rejected, ""
     method = "leapfrog" if "leapfrog" in str(settings.get("solver", "")).lower() else "RK4"
-    note = f"{method} steps ({steps} save intervals × {substeps} substeps)"
+    note = f"{method} steps: {steps} save intervals × {substeps} substeps"
     return steps * substeps, accepted * substeps, rejected * substeps, note
