@@ -32,6 +32,7 @@ from . import _defaults, _results
 from ._models import AbstractTetherModel
 from ._prepare import prepare
 from ._results import RESULTS
+from ._run_report import energy_scale_terms
 from ._scene import Scene
 from ._scene_file import SceneFile, dump_scene
 from ._solve import compiled_call
@@ -54,9 +55,18 @@ SUMMARIES = {
     "tension_min": "minimum segment tension over the saved times [N] (≤ 0: the tether went slack)",
     "deployment_time": "first saved time [s] the deployed length is within 0.1 % (of the change) of the "
                        "deployer's final_length; NaN for a fixed length or if never reached",
-    "budget_error": "energy budget change (energy + dissipated − deployer work − remesh) over |E(0)|",
+    "budget_error": "energy budget change (energy + dissipated − deployer work − remesh) over the run's energy "
+                    "scale (as `jtether run` reports it: never 0 for a scene with a field)",
 }
 _AXIS = "samples"
+
+
+def _energy_scale(scene: Scene, out: dict) -> jax.Array:
+    """The energy scale [J] of the budget, as `jtether run` reports it (`_run_report.energy_scale`): never 0 for
+    a scene with a field, where |E(0)| can be."""
+    terms = energy_scale_terms(out, scene, jnp)
+    scale = jnp.max(jnp.stack([jnp.asarray(v, float) for v in terms.values()]))
+    return jnp.where(scale > 0, scale, 1.0)
 
 
 def _summaries(scene: Scene, out: dict) -> dict[str, jax.Array]:
@@ -80,7 +90,7 @@ def _summaries(scene: Scene, out: dict) -> dict[str, jax.Array]:
         tension_max=jnp.max(jnp.where(segment, nodes.tensions, -jnp.inf)),
         tension_min=jnp.min(jnp.where(segment, nodes.tensions, jnp.inf)),
         deployment_time=deployment_time,
-        budget_error=(budget[-1] - budget[0]) / jnp.maximum(jnp.abs(out["energy"][0]), 1e-300),
+        budget_error=(budget[-1] - budget[0]) / _energy_scale(scene, out),
     )
     result = out["result"]
     finite = jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(budget)) & jnp.all(

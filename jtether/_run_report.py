@@ -16,6 +16,33 @@ def _a(x) -> np.ndarray:
     return np.asarray(x, dtype=float)
 
 
+def energy_scale_terms(run, scene: Scene, xp=np) -> dict:
+    """The candidate energy scales [J] of `run` (a `Trajectory`, or the dict of arrays a solve returns), by name;
+    `xp` is the array module (numpy here, jax.numpy inside a compiled Monte Carlo summary). See
+    `energy_scale`."""
+    get = (lambda k: run[k]) if isinstance(run, dict) else (lambda k: getattr(run, k))
+    nodes = run["nodes"] if isinstance(run, dict) else run
+    length = xp.max(get("length"))
+    end_mass = xp.asarray(scene.end_body.mass)
+    mass = end_mass + xp.max(get("tether_mass"))
+    terms = {
+        "max |E|": xp.max(xp.abs(get("energy"))),
+        "dissipated energy": xp.max(xp.abs(get("dissipated"))),
+        "deployer work": xp.max(xp.abs(get("deployer_work"))),
+        "remesh energy": xp.max(xp.abs(get("remesh_energy"))),
+    }
+    platform_row = xp.sum(nodes.active, -1) - 1
+    vel = nodes.velocities
+    v_rel = vel[:, 0] - xp.take_along_axis(vel, platform_row[:, None, None], axis=1)[:, 0]
+    terms["peak end-body kinetic energy"] = 0.5 * end_mass * xp.max(xp.sum(v_rel**2, -1))
+    field = scene.field
+    if isinstance(field, UniformGravity):
+        terms["(M + m)·g·L"] = mass * field.g * length
+    elif isinstance(field, HillFrame):
+        terms["(M + m)·3n²L²"] = mass * 3.0 * field.mean_motion**2 * length**2
+    return terms
+
+
 def energy_scale(traj, scene: Scene) -> tuple[float, str]:
     """The energy [J] the budget is measured against, and what it is.
 
@@ -25,24 +52,7 @@ def energy_scale(traj, scene: Scene) -> tuple[float, str]:
     mass, m the tether mass and L the longest deployed length. |E(0)| alone can vanish (a line released level
     with its pivot, at rest, has E(0) = 0), while the potential scale cannot for a scene with a field, and the
     kinetic term covers free space."""
-    length = float(np.max(_a(traj.length)))
-    mass = float(np.asarray(scene.end_body.mass)) + float(np.max(_a(traj.tether_mass)))
-    terms = {
-        "max |E|": float(np.max(np.abs(_a(traj.energy)))),
-        "dissipated energy": float(np.max(np.abs(_a(traj.dissipated)))),
-        "deployer work": float(np.max(np.abs(_a(traj.deployer_work)))),
-        "remesh energy": float(np.max(np.abs(_a(traj.remesh_energy)))),
-    }
-    platform_row = np.sum(np.asarray(traj.active), -1) - 1
-    vel = _a(traj.velocities)
-    v_rel = vel[:, 0] - np.take_along_axis(vel, platform_row[:, None, None], axis=1)[:, 0]
-    terms["peak end-body kinetic energy"] = float(0.5 * float(np.asarray(scene.end_body.mass))
-                                                  * np.max(np.sum(v_rel**2, -1)))
-    field = scene.field
-    if isinstance(field, UniformGravity):
-        terms["(M + m)·g·L"] = mass * float(np.asarray(field.g)) * length
-    elif isinstance(field, HillFrame):
-        terms["(M + m)·3n²L²"] = mass * 3.0 * float(np.asarray(field.mean_motion)) ** 2 * length**2
+    terms = {k: float(np.asarray(v)) for k, v in energy_scale_terms(traj, scene).items()}
     name = max(terms, key=lambda k: terms[k])
     return terms[name], name
 

@@ -433,7 +433,7 @@ def _mc(args) -> int:
         f"failed    {result.n_failed} of {result.n}",
     ]
     units = dict(theta_final="deg", phi_final="deg", theta_max="deg", tension_max="N", tension_min="N",
-                 deployment_time="s", budget_error="of |E(0)|")
+                 deployment_time="s", budget_error="of the energy scale")
     from ._montecarlo import SUMMARIES
 
     percentiles = result.percentiles()

@@ -159,7 +159,7 @@ def plot_scatter(result, summary: str = "tension_max", path: str | Path | None =
     labels = dict(theta_final=("final θ [deg]", np.degrees), phi_final=("final φ [deg]", np.degrees),
                   theta_max=("max |θ| [deg]", np.degrees), tension_max=("peak tension [N]", None),
                   tension_min=("minimum tension [N]", None), deployment_time=("deployment time [s]", None),
-                  budget_error=("energy budget change / |E(0)|", None))
+                  budget_error=("energy budget change / energy scale", None))
     ylabel, yconvert = labels[summary]
     ok = result.ok
     y = result.summaries[summary][ok]
@@ -189,7 +189,7 @@ def plot_histograms(result, path: str | Path | None = None, title: str = ""):
     panels = [("theta_final", np.degrees, "final θ [deg]"), ("theta_max", np.degrees, "max |θ| [deg]"),
               ("tension_max", None, "peak tension [N]"), ("tension_min", None, "minimum tension [N]"),
               ("deployment_time", None, "deployment time [s]"),
-              ("budget_error", None, "energy budget change / |E(0)|")]
+              ("budget_error", None, "energy budget change / energy scale")]
     panels = [p for p in panels if np.any(np.isfinite(result.summaries[p[0]]))]
     fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), constrained_layout=True)
     for ax, (name, convert, label) in zip(axes.flat, panels):
