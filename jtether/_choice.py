@@ -6,11 +6,11 @@ import math
 
 import diffrax as dfx
 import numpy as np
-import optimistix as optx
 
 from ._defaults import RTOL
 from ._models import AbstractTetherModel
 from ._models._base import scales
+from ._newton import StageNewton
 from ._scene import Scene
 from ._solvers import SubsteppedLeapfrog, SubsteppedRK4, leapfrog_substep, stable_substep
 from ._validation import is_concrete
@@ -60,8 +60,10 @@ SLOW_FREQUENCY_FACTOR = 2.0
 def _newton_kvaerno(cls):
     # diffrax's default VeryChord root finder misreads slow Newton convergence as divergence on tether chains
     # and rejects many steps (measured: 526 steps against 69 on a 5-bead chain); a full Newton solve at the
-    # step-size controller's tolerances does not.
-    return cls(root_finder=dfx.with_stepsize_controller_tols(optx.Newton)())
+    # step-size controller's tolerances does not. It stops on the size of its update alone (`StageNewton`):
+    # optimistix's Newton also asks the residual to be below atol, which round-off cannot meet at rtol ≤ 1e-10
+    # on a stiff chain, so steps were rejected and cut for nothing (jtether/_newton.py has the measurements).
+    return cls(root_finder=dfx.with_stepsize_controller_tols(StageNewton)())
 
 
 SOLVERS = {
