@@ -7,9 +7,12 @@ its round-off floor is about eps·‖h·a·∂f/∂y‖·‖y‖, which on a sti
 1e-10–1e-12 although k is exact to round-off. Newton then runs to its 10 iterations, the stage "fails", diffrax
 rejects the step and cuts it fivefold. Measured on the retrieval scene of tests/test_gradients.py (bead:3, t1 =
 1000 s): no such failure at rtol 1e-9, 711 at 1e-10 (90 % of the rejected steps), 5509 at 1e-12 (residual at
-the failed solves a median 94× atol), the run taking 12 442 steps where the solution needs far fewer. A run that
-needs more steps than `max_steps` is truncated, and under `jax.grad` that truncation is silent (see the report in
-experiments/grad_tight.py): the "gradient mismatch at tight tolerances" of issue 13.
+the failed solves a median 94× atol), the run taking 12 385 steps. A run that
+needs more steps than `max_steps` is truncated, and under `jax.grad` that truncation went unreported (the failure
+check sits on the save times, which a gradient of the state does not use): the one gradient mismatch at
+tight tolerance reproduced for issue 13 (0.258 for 2.0616 at rtol 1e-12 with max_steps 4096; given the steps,
+the old test's gradient matched too: tests/test_gradients_tight.py, experiments/grad_tight.py). With this test: 2
+failures and 3 334 steps at 1e-12, 1 437 at 1e-10 (was 2 588), the same steps at 1e-8 and 1e-9.
 
 The Newton update Δk = J⁻¹F is the estimate of the error left in k, and its own round-off floor is
 eps·‖k‖-sized (J = I − h·a·∂f/∂y damps the stiff directions of F), so the test ‖Δk / (atol + rtol·|k|)‖ < 1
