@@ -44,16 +44,18 @@ def theta(rate, rtol, solver, max_steps, adjoint=None):
     p = jnp.stack([jnp.asarray(rate, float), jnp.asarray(P0[1])])
     traj = jt.simulate(scene_of(p), MODEL, solver=solver, t1=T1, n_saves=3, rtol=rtol, atol=rtol,
                        max_steps=max_steps, adjoint=adjoint)
-    # 0·t keeps the run's failure check (attached to the save times) live under a transformation: without it a
-    # run that exhausts max_steps is differentiated silently where it stopped.
+    # 0·t, with the primal returned beside the gradient, keeps the run's failure check (attached to the save
+    # times) live under a transformation: without both a run that exhausts max_steps is differentiated silently
+    # where it stopped.
     return traj.theta[-1] + 0.0 * traj.t[-1]
 
 
 def gradient_fn(name, mode, max_steps):
+    """(θ, dθ/d rate): the primal is returned too, or the failure check it carries would be dropped."""
     if mode == "rev":
-        return eqx.filter_jit(jax.grad(lambda r, tol: theta(r, tol, SOLVERS[name](), max_steps)))
+        return eqx.filter_jit(jax.value_and_grad(lambda r, tol: theta(r, tol, SOLVERS[name](), max_steps)))
     return eqx.filter_jit(lambda r, tol: jax.jvp(
-        lambda x: theta(x, tol, SOLVERS[name](), max_steps, dfx.ForwardMode()), (r,), (jnp.ones(()),))[1])
+        lambda x: theta(x, tol, SOLVERS[name](), max_steps, dfx.ForwardMode()), (r,), (jnp.ones(()),)))
 
 
 def central_differences(solver, tols=(1e-13, 1e-12), steps=(1e-3, 3e-4, 1e-4)):
@@ -87,7 +89,7 @@ def main():
             g = gradient_fn(name, mode, a.max_steps)
             for tol in rtols:
                 t = time.perf_counter()
-                v = float(g(jnp.asarray(P0[0]), jnp.asarray(tol)))
+                v = float(g(jnp.asarray(P0[0]), jnp.asarray(tol))[1])
                 print(f"{name} {mode} rtol {tol:g}: {v:.12f} rel. error {abs(v - REFERENCE) / REFERENCE:.1e} "
                       f"({time.perf_counter() - t:.1f} s)", flush=True)
 
