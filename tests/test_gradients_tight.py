@@ -13,10 +13,11 @@ derivative of that solver's discrete map; it differs from the true derivative by
 sensitivity, which scales with r: measured below 2e-10 relative at r = 1e-9. So 1e-6 leaves three orders of
 margin at every rtol tested; a failure here is a wrong gradient, not noise.
 
-What went wrong before (issue 13's 2.9e-3 and 1.25e-2 errors): optimistix's Newton also asked the stage
-residual to be below atol, which round-off cannot meet at rtol ≤ 1e-10 on this stiff chain; the failed stage
-solves rejected and cut steps (12 385 steps at 1e-12 instead of 3 334), a run then exhausted max_steps, and under
-jax.grad the truncated run was differentiated silently (its failure check sits on the save times, which a
+What went wrong before (reproduced: 0.258 for 2.0616 at rtol 1e-12 with max_steps 4096; issue 13's 2.9e-3 at
+1e-10 was not reproduced, the gradient matched there at max_steps 8192 on 100049d too): optimistix's Newton also
+asked the stage residual to be below atol, which round-off cannot meet at rtol ≤ 1e-10 on this stiff chain; the
+failed stage solves rejected and cut steps (12 385 steps at 1e-12 instead of 3 334), a run then exhausted
+max_steps, and under jax.grad the truncated run was differentiated silently (its failure check sits on the save times, which a
 gradient of θ does not use). `theta` below therefore adds 0·t[-1] and the gradients return θ with them, so that
 the check stays live and a truncated run raises instead of returning a gradient.
 
