@@ -43,7 +43,7 @@ def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress
     out = diagnostics(model, ts_saved, ys, scene)
     result = RESULTS.promote(sol.result)
     result = RESULTS.where(result == RESULTS.event_occurred, RESULTS.length_limit_reached, result)
-    out.update(t_reached=sol.ts[1][0], result=_nonfinite(result, out, throw), stats=sol.stats,
+    out.update(t_reached=sol.ts[1][0], result=_checked(result, out, throw), stats=sol.stats,
                remesh_energy=jnp.zeros_like(ts_saved), inserted=jnp.asarray(0), removed=jnp.asarray(0))
     return out
 
@@ -64,14 +64,20 @@ def diagnostics(model, ts, ys, args):
     return out
 
 
-def _nonfinite(result, out, throw):
-    """`result`, or `RESULTS.state_not_finite` where a solve that reports success saved a non-finite state; raised
-    inside jit when `throw`."""
+def _checked(result, out, throw):
+    """`result`, or `RESULTS.state_not_finite` where a solve that reports success saved a non-finite state. With
+    `throw` (a run under jax transformations) a failure is raised inside the compiled run, on every output: a
+    check on one output is dropped from a computation that does not use it (a gradient of θ does not use the save
+    times). Tangents pass such a check unchecked, so the outputs of a failed run are also made NaN: a gradient
+    through a truncated run is NaN, never the gradient of where it stopped."""
     finite = jnp.all(jnp.isfinite(out["nodes"].positions)) & jnp.all(jnp.isfinite(out["energy"]))
     result = RESULTS.where((result == RESULTS.successful) & ~finite, RESULTS.state_not_finite, result)
     if throw:
-        # diffrax has raised its own failures already; these are jtether's.
-        out["t"] = result.error_if(out["t"], result != RESULTS.successful)
+        failed = result != RESULTS.successful
+        arrays = {k: v for k, v in out.items() if k != "stats"}
+        arrays = jax.tree_util.tree_map(
+            lambda a: jnp.where(failed, jnp.nan, a) if jnp.issubdtype(a.dtype, jnp.floating) else a, arrays)
+        out.update(result.error_if(arrays, failed))
     return result
 
 
@@ -149,7 +155,7 @@ def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps
     out = diagnostics(model, t_all[idx], ys, (scene, n_all[idx]))
     stats = dict(num_steps=steps[0], num_accepted_steps=steps[1], num_rejected_steps=steps[2], max_steps=max_steps,
                  num_attempts=n_attempts)
-    out.update(t_reached=t_end, result=_nonfinite(failure, out, throw), stats=stats, remesh_energy=e_all[idx],
+    out.update(t_reached=t_end, result=_checked(failure, out, throw), stats=stats, remesh_energy=e_all[idx],
                inserted=inserted, removed=removed)
     return out
 
