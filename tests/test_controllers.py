@@ -19,10 +19,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from jax.flatten_util import ravel_pytree
 
 import jtether as jt
-from conftest import OMEGA
+from helpers import OMEGA, central_difference, jacobian_eigenvalues as model_eigenvalues
 
 ORBIT = 2 * np.pi / OMEGA
 END_MASS = 50.0
@@ -44,11 +43,7 @@ def tension_reel(a=4.0, b=2.0, target=1000.0, inertia=0.02, radius=0.1, stored=5
 
 def jacobian_eigenvalues(scene):
     """Eigenvalues [in units of ω] of the rigid dumbbell's vector field at the scene's initial state."""
-    model = jt.RigidDumbbell()
-    y0 = model.initial_state(scene)
-    flat, unravel = ravel_pytree(y0)
-    jac = jax.jacfwd(lambda x: ravel_pytree(model.vector_field(0.0, unravel(x), scene))[0])(flat)
-    return np.linalg.eigvals(np.asarray(jac)) / OMEGA
+    return model_eigenvalues(jt.RigidDumbbell(), scene) / OMEGA
 
 
 def assert_roots_among(roots, eigenvalues, tol=1e-7):
@@ -264,7 +259,5 @@ def test_gradient_through_tension_law_retrieval():
 
     x = jnp.array([4.0, 2.0])
     grad = np.asarray(eqx.filter_jit(jax.grad(final_theta))(x))
-    f = eqx.filter_jit(final_theta)
-    steps = 1e-4 * np.asarray(x)
-    fd = np.array([(float(f(x + h * e)) - float(f(x - h * e))) / (2 * h) for h, e in zip(steps, np.eye(2))])
+    fd = central_difference(eqx.filter_jit(final_theta), x)
     np.testing.assert_allclose(grad, fd, rtol=1e-4)

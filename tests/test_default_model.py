@@ -11,12 +11,11 @@ import warnings
 from pathlib import Path
 
 import equinox as eqx
-import jax
 import numpy as np
 import pytest
-from jax.flatten_util import ravel_pytree
 
 import jtether as jt
+from helpers import jacobian_eigenvalues
 from jtether import _default_model as rule
 
 SCENES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
@@ -136,10 +135,8 @@ def test_max_rate_bounds_the_slack_mode_of_a_dashpot():
     nodes = np.zeros((5, 3))
     nodes[:, 2] = np.linspace(99.0, 0.0, 5)  # end body first, platform last: 99 m of a 100 m line
     state = eqx.tree_at(lambda s: s.initial, scene, jt.ExplicitNodes(positions=nodes, velocities=np.zeros((5, 3))))
-    flat, unravel = ravel_pytree(model.initial_state(state))
     # The state is scaled, the time is not: the Jacobian's eigenvalues are rates in 1/s.
-    jac = jax.jacfwd(lambda y: ravel_pytree(model.vector_field(0.0, unravel(y), state))[0])(flat)
-    fastest = float(np.max(np.abs(np.linalg.eigvals(np.asarray(jac)))))
+    fastest = float(np.max(np.abs(jacobian_eigenvalues(model, state))))
     assert fastest <= jt.max_rate(scene, model) * (1 + 1e-9)
     # α·λ_max(K/m) = (1.5/Ω)(2 + √2)k/m ≈ 1.28Ω here; the taut root is Ω (αΩ ≤ 2): the slack mode binds.
     assert fastest > 1.2 * omega

@@ -4,10 +4,7 @@ import numpy as np
 import pytest
 
 import jtether as jt
-from conftest import OMEGA
-
-KAPPA = 0.3 * OMEGA
-THETA_STAR = 0.5 * np.arcsin(4 * KAPPA / (3 * OMEGA))  # 0.2057584 rad (REFERENCES §3)
+from helpers import OMEGA, THETA_STAR, exponential_deployment, exponential_deployment_t1
 
 
 def tether(length):
@@ -16,8 +13,8 @@ def tether(length):
 
 
 def deployment_scene():
-    return jt.Scene(jt.HillFrame(OMEGA), tether(100.0), jt.EndBody(100.0), initial=jt.Equilibrium(THETA_STAR),
-                    deployer=jt.Exponential(KAPPA, 2000.0))
+    # 100 m → 2 km at L̇/L = 0.3ω from the dumbbell's steady angle θ* (the line of `tether`).
+    return exponential_deployment(100.0)
 
 
 RETRIEVAL_RATE = -0.1  # m/s
@@ -30,7 +27,7 @@ def retrieval_scene():
                     deployer=jt.UniformRate(RETRIEVAL_RATE, 800.0))
 
 
-DEPLOY_T1 = 0.999 * np.log(20.0) / KAPPA  # just before the kink where the deployment stops
+DEPLOY_T1 = exponential_deployment_t1(100.0)  # just before the kink where the deployment stops
 RETRIEVE_T1 = 0.999 * 1200.0 / abs(RETRIEVAL_RATE)
 
 
@@ -134,4 +131,6 @@ def test_variable_length_runs_reuse_their_compile():
     other = jt.Scene(jt.HillFrame(OMEGA), tether(100.0), jt.EndBody(80.0), deployer=jt.UniformRate(0.6, 300.0))
     second = jt.simulate(other, "bead:3", t1=200.0, n_saves=5)
     assert len(_simulate._COMPILED) == cached and second.stats["compile_seconds"] == 0.0
-    assert first.stats["inserted"] >= 0 and not np.allclose(first.positions, second.positions)
+    # Both pass 1.5ℓ = 150 m (ℓ = 100 m) and no further: the cached executable ran the insertion too.
+    assert first.stats["inserted"] == second.stats["inserted"] == 1
+    assert not np.allclose(first.positions, second.positions)

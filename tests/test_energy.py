@@ -3,7 +3,7 @@
 import numpy as np
 
 import jtether as jt
-from conftest import OMEGA, libration_scene
+from helpers import OMEGA, libration_scene
 
 
 def cw(t, r0, v0, w):
@@ -32,12 +32,12 @@ def test_free_point_follows_clohessy_wiltshire():
 
 def test_jacobi_energy_conserved_without_damping():
     # Hooke law, taut throughout, 5° libration for one orbit: the Jacobi integral is exact for the bead
-    # equations, so its drift measures only the integrator's error. 'auto' picks rk4 here (stiffness ratio 7e3,
-    # undamped): at its stability step (0.32 s) RK4's libration error is ~1e-16 per orbit, below rtol 1e-11, and
-    # the axial modes, started from equilibrium, hold almost no energy. Measured drift 1.3e-15 (Kvaerno5 at
-    # rtol 1e-11: 1.4e-11).
+    # equations, so its drift measures only the integrator's error. rk4 (the automatic choice here: stiffness
+    # ratio 7e3, undamped): at its stability step (0.32 s) RK4's libration error is ~1e-16 per orbit, below rtol
+    # 1e-11, and the axial modes, started from equilibrium, hold almost no energy. Measured drift 1.3e-15
+    # (Kvaerno5 at rtol 1e-11: 1.4e-11).
     scene = libration_scene(theta_deg=5.0, EA=1e2, law=jt.Hooke())
-    traj = jt.simulate(scene, "bead:4", t1=2 * np.pi / OMEGA, n_saves=201, rtol=1e-11, atol=1e-11)
+    traj = jt.simulate(scene, "bead:4", t1=2 * np.pi / OMEGA, n_saves=201, solver="rk4", rtol=1e-11, atol=1e-11)
     assert float(np.min(np.asarray(traj.tensions))) > 0.0
     energy = np.asarray(traj.energy)
     drift = np.max(np.abs(energy - energy[0])) / abs(energy[0])

@@ -12,33 +12,13 @@ tolerance of 1e-13, which is ~100× slower forward). So reverse mode through the
 at rtol ≥ 1e-9; see the issue notes.
 """
 
-import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 import jtether as jt
-from conftest import OMEGA
+from helpers import OMEGA, assert_gradient_matches
 
 TOL = dict(rtol=1e-9, atol=1e-9, max_steps=8192)
-
-
-def central_difference(f, x, rel_step=1e-4):
-    x = np.asarray(x, float)
-    grads = []
-    for i in range(x.size):
-        h = rel_step * max(abs(x.flat[i]), 1e-3)
-        e = np.zeros_like(x)
-        e.flat[i] = h
-        grads.append((float(f(x + e)) - float(f(x - e))) / (2 * h))
-    return np.array(grads).reshape(x.shape)
-
-
-def assert_gradient_matches(f, x):
-    grad = np.asarray(eqx.filter_jit(jax.grad(f))(jnp.asarray(x, float)))
-    fd = central_difference(f, x)
-    assert np.all(np.isfinite(grad))
-    assert np.max(np.abs(grad - fd)) < 1e-4 * np.max(np.abs(fd)), (grad, fd)
 
 
 def test_gradient_station_keeping():

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import jtether as jt
-from conftest import OMEGA
+from helpers import OMEGA
 
 
 def budget_drift(traj):
@@ -27,14 +27,15 @@ def assert_finite(traj):
 def test_stiff_light_tether_completes_or_stops_clearly():
     # EA 1e7 N on 1e-3 kg/m, 10 m segments (bead:10 on 100 m), 10 kg end mass in orbit at 400 km, 10° off the
     # vertical: highest frequency 2√(EA/(ℓ·ρℓ)) = 2e4 rad/s, a stiffness ratio ≈ 1.8e7 against the orbit, and
-    # α = 1e-4 s damps that mode exactly critically (αΩ = 2), so the automatic rule picks rk4 at its stability
-    # step (1.3e-4 s: 7 857 substeps a save interval).
+    # α = 1e-4 s damps that mode exactly critically (αΩ = 2): rk4 at its stability step (1.3e-4 s: 7 857
+    # substeps a save interval), the automatic rule's choice here (tests/test_solvers.py::
+    # test_auto_picks_rk4_for_the_stiff_light_hard_case).
     scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(100.0, 1e-3, 1e7, jt.KelvinVoigt(1e-4)), jt.EndBody(10.0),
                      initial=jt.Equilibrium(math.radians(10.0)))
     model = jt.Bead(10)
     assert jt.stiffness_ratio(scene, model) > 1e7
-    traj = jt.simulate(scene, model, t1=20.0, n_saves=21, rtol=1e-6, atol=1e-6)
-    assert traj.settings["solver"] == "rk4" and traj.stats["result"] == "successful"
+    traj = jt.simulate(scene, model, t1=20.0, n_saves=21, solver="rk4", rtol=1e-6, atol=1e-6)
+    assert traj.stats["result"] == "successful"
     assert_finite(traj)
     # Budget (Jacobi energy + dissipated) to 1e-10 of M(Lω)² (0.13 J). What could move it: round-off, ~1e-16 of
     # the scale a substep over 1.6e5 substeps (random walk ~4e-14); RK4's error on the libration, (ω_s h)⁴ω_s t/120

@@ -5,34 +5,29 @@ the Ritz model and the dumbbell's steady angle, a retrieval through six merges a
 gradient through bead cuts against finite differences. (Under a closed-loop reel: tests/test_controllers.py.)"""
 
 import equinox as eqx
-import jax
-import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 import jtether as jt
-from conftest import OMEGA, libration_scene
+from helpers import (OMEGA, THETA_STAR, assert_gradient_matches, axial_beta, check_case, exact_hooke,
+                     exponential_deployment, exponential_deployment_t1, hanging_line, jacobian_eigenvalues,
+                     libration_scene)
 from jtether._models._hybrid import basis_at
-from test_gradients import assert_gradient_matches
-from test_ritz import DEPLOY_T1, DEPLOY_TOL, RITZ, THETA_STAR, deployment_scene, exact_hooke
 
+RITZ = jt.Ritz(3)
+DEPLOY_T1 = exponential_deployment_t1(500.0)  # 500 m → 2 km, as in tests/test_ritz.py
+DEPLOY_TOL = dict(rtol=1e-7, atol=1e-7)
 
-OMEGA_400 = float(jt.HillFrame.from_altitude(400e3).mean_motion)
-RETRIEVAL_KAPPA = -0.3 * OMEGA_400
+RETRIEVAL_KAPPA = -0.3 * OMEGA
 
 
 def retrieval_scene():
     # Exponential retrieval 2 km → 500 m at L̇/L = −0.3ω, ρL/M = 0.04 at the start, started at the dumbbell's
     # steady angle sin 2θ* = 4κ/(3ω) (REFERENCES §3; for κ < 0 the libration about it grows as the line shortens).
-    theta = 0.5 * np.arcsin(4 * RETRIEVAL_KAPPA / (3 * OMEGA_400))
-    return jt.Scene(jt.HillFrame(OMEGA_400), jt.Tether(2000.0, 1e-3, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(50.0),
+    theta = 0.5 * np.arcsin(4 * RETRIEVAL_KAPPA / (3 * OMEGA))
+    return jt.Scene(jt.HillFrame(OMEGA), jt.Tether(2000.0, 1e-3, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(50.0),
                     initial=jt.Equilibrium(theta), deployer=jt.Exponential(RETRIEVAL_KAPPA, 500.0))
-
-
-def check_case():
-    return jt.Scene(jt.HillFrame(1.0), jt.Tether(1.0, 1.0, 30.0, jt.Hooke()), jt.EndBody(1.0))
 
 
 def static_end_error(n_segments):
@@ -51,16 +46,6 @@ def test_static_end_height_converges_with_bead_spacing():
     assert e16 < 1e-4 and 1.5 < np.log2(e8 / e16) < 2.5, (e8, e16)
 
 
-def jacobian_eigenvalues(model, scene):
-    """Eigenvalues of the Jacobian of the model's own vector field at its equilibrium (the linearised motion)."""
-    @eqx.filter_jit
-    def jacobian(sc):
-        flat, unravel = jax.flatten_util.ravel_pytree(model.initial_state(sc))
-        return jax.jacfwd(lambda f: jax.flatten_util.ravel_pytree(model.vector_field(0.0, unravel(f), sc))[0])(flat)
-
-    return np.linalg.eigvals(np.asarray(jacobian(scene)))
-
-
 def test_small_amplitude_libration_frequencies():
     # The two slowest oscillations of the linearised hybrid at the vertical equilibrium (light tether, ρL/M = 1e-3,
     # libration_scene): out of plane 2ω holds for any mass distribution along a straight line (exact: measured
@@ -76,11 +61,9 @@ def test_small_amplitude_libration_frequencies():
 def axial_error(n_segments):
     """Relative error of the first axial frequency of a heavy line (ρL/M = 1) hanging in uniform gravity against
     REFERENCES §5, β₁ tan β₁ = ρL/M."""
-    L, M, EA = 100.0, 10.0, 1e5
-    scene = jt.Scene(jt.UniformGravity(), jt.Tether(L, M / L, EA, jt.KelvinVoigt(0.0)), jt.EndBody(M))
+    scene, c_over_L = hanging_line(1.0)
     eig = jacobian_eigenvalues(jt.Hybrid.for_scene(scene, 3, n_segments), scene)
-    beta_1 = brentq(lambda b: b * np.tan(b) - 1.0, 1e-6, np.pi / 2 - 1e-9)
-    exact = beta_1 * np.sqrt(EA / (M / L)) / L
+    exact = axial_beta(1.0) * c_over_L
     omega = eig.imag[eig.imag > 0]
     return omega[np.argmin(np.abs(omega - exact))] / exact - 1
 
@@ -96,7 +79,7 @@ def test_first_axial_frequency_converges_with_bead_spacing():
 def test_bead_cut_carries_the_curve_over_exactly():
     # Cutting a bead re-expands the Ritz polynomial on [0, σ*]: the new segment must be the old curve there, in
     # position and material velocity, and the new bead the old hybrid point (to round-off).
-    scene = deployment_scene()
+    scene = exponential_deployment(500.0)
     model = jt.Hybrid.for_scene(scene, 3, 8)
     (y, n) = model.initial_state(scene)
     y = (y[0] + 0.01 * jnp.arange(9.0).reshape(3, 3) ** 2 / 9, y[1] + 0.02, *y[2:])  # a curved, moving segment
@@ -166,7 +149,7 @@ def test_deployment_agrees_with_ritz_and_holds_the_steady_angle():
     # points: the tension varies by < 2e-3 along the line, the tolerance is 1e-3). |θ − θ*| as for the Ritz model.
     # The energy budget (with the remesh term) is exact only for the continuum (docs/ritz.md §4); measured 6.4e-7
     # of |E| (the short Ritz segment leaves less to the transport error than ritz:3's 2.5e-5): tolerance 1e-5.
-    scene = deployment_scene()
+    scene = exponential_deployment(500.0)
     model = jt.Hybrid.for_scene(scene, 3, 8)
     hybrid = jt.simulate(scene, model, t1=DEPLOY_T1, n_saves=101, **DEPLOY_TOL)
     ritz = jt.simulate(scene, RITZ, t1=DEPLOY_T1, n_saves=101, **DEPLOY_TOL)
@@ -195,8 +178,7 @@ def test_station_keeping_agrees_with_ritz_and_bead():
     # (Ritz segment + 3 beads of 500 m), ritz:3 (spectral: its error on this scene is ~5e-6 m, docs/ritz.md) and
     # bead:20 (second order in ℓ: ~2e-5 m at ρL/M = 1, experiments/ritz_vs_bead.py). Measured spread 5e-5 m in the
     # end-body position and 3.5e-4 of the platform tension; the bounds are twice that.
-    omega = float(jt.HillFrame.from_altitude(400e3).mean_motion)
-    scene = jt.Scene(field=jt.HillFrame(omega), tether=jt.Tether(2000.0, 5e-3, 1e4, jt.KelvinVoigt(1.0)),
+    scene = jt.Scene(field=jt.HillFrame(OMEGA), tether=jt.Tether(2000.0, 5e-3, 1e4, jt.KelvinVoigt(1.0)),
                      end_body=jt.EndBody(10.0), initial=jt.Equilibrium(0.1))
     runs = {m: jt.simulate(scene, m, t1=3000.0, solver="kvaerno5", rtol=1e-8, atol=1e-8, n_saves=11)
             for m in ("hybrid:3,4", "ritz:3", "bead:20")}

@@ -10,7 +10,7 @@ import pytest
 from scipy.special import ellipk
 
 import jtether as jt
-from conftest import OMEGA, libration_scene, zero_crossing_period
+from helpers import OMEGA, libration_scene, zero_crossing_period
 
 IN_PLANE_PERIOD = 2 * np.pi / (np.sqrt(3) * OMEGA)
 OUT_OF_PLANE_PERIOD = 2 * np.pi / (2 * OMEGA)
@@ -31,8 +31,9 @@ def test_bead_small_amplitude_frequencies(angle):
     # axial mode (≈ 290 ω) shifts the frequency by ~(√3ω/Ω_axial)² ≈ 4e-5; both well under the 1e-3 asked.
     scene = libration_scene(**{f"{angle}_deg": 1.0})
     period = IN_PLANE_PERIOD if angle == "theta" else OUT_OF_PLANE_PERIOD
-    traj = run(scene, "bead:5", 2.2, period, rtol=1e-8, atol=1e-8)
-    assert traj.settings["solver"] == "kvaerno5"
+    # Kvaerno5 (implicit): α = 4 s makes the axial modes stiff (what 'auto' picks here is
+    # tests/test_solvers.py::test_auto_picks_kvaerno5_for_heavy_damping).
+    traj = run(scene, "bead:5", 2.2, period, solver="kvaerno5", rtol=1e-8, atol=1e-8)
     measured = zero_crossing_period(traj.t, getattr(traj, angle))
     assert abs(measured / period - 1) < 1e-3
 
@@ -43,7 +44,7 @@ def test_bead_exact_period_at_60_degrees():
     theta0 = np.radians(60.0)
     scene = libration_scene(theta_deg=60.0)
     exact = exact_in_plane_period(theta0)
-    traj = run(scene, "bead:5", 2.2, exact, rtol=1e-8, atol=1e-8)
+    traj = run(scene, "bead:5", 2.2, exact, solver="kvaerno5", rtol=1e-8, atol=1e-8)
     assert abs(zero_crossing_period(traj.t, traj.theta) / exact - 1) < 1e-3
 
 

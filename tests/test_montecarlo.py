@@ -155,8 +155,6 @@ def test_sweep_succeeds_and_writes_its_files(sweep):
     assert np.all(s["tension_min"] > 0) and np.all(s["tension_max"] > s["tension_min"])
     assert np.all(np.isnan(s["deployment_time"]))  # a fixed length
     np.testing.assert_allclose(result.theta[:, 0], result.values["initial.theta"], atol=1e-6)
-    p = result.percentiles()["theta_max"]
-    assert p["p5"] <= p["p50"] <= p["p95"]
 
 
 @pytest.mark.parametrize("batch", ["vmap", "loop"])
@@ -179,6 +177,8 @@ def test_a_failing_sample_is_reported_and_spoils_no_other(sweep, scene_file):
     assert np.all(np.isnan([v[1] for v in result.summaries.values()]))
     keep = [0, 2, 3]
     np.testing.assert_allclose(result.theta[keep], reference.theta[keep], rtol=0, atol=1e-12)
+    # The percentiles are over the successful samples: the failed one's NaN neither poisons nor counts.
+    assert result.percentiles()["theta_max"]["p50"] == float(np.median(result.summaries["theta_max"][keep]))
 
 
 def test_resume_equals_an_uninterrupted_sweep(sweep, scene_file, tmp_path):

@@ -11,23 +11,16 @@ Compiles are shared: every fixed-length run uses `Ritz(3)` with `N_SAVES` save t
 """
 
 import equinox as eqx
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 import jtether as jt
-from conftest import OMEGA, libration_scene, zero_crossing_period
+from helpers import (IN_PLANE_PERIOD, KAPPA, OMEGA, ORBIT, OUT_OF_PLANE_PERIOD, THETA_STAR, assert_gradient_matches,
+                     axial_beta, check_case, exact_hooke, exponential_deployment, exponential_deployment_t1,
+                     hanging_line, jacobian, libration_scene, zero_crossing_period)
 
-IN_PLANE_PERIOD = 2 * np.pi / (np.sqrt(3) * OMEGA)
-OUT_OF_PLANE_PERIOD = 2 * np.pi / (2 * OMEGA)
-ORBIT = 2 * np.pi / OMEGA
 N_SAVES = 401
 RITZ = jt.Ritz(3)
-
-KAPPA = 0.3 * OMEGA
-THETA_STAR = 0.5 * np.arcsin(4 * KAPPA / (3 * OMEGA))  # 0.2057584 rad (REFERENCES §3)
 
 
 # -- inputs ------------------------------------------------------------------------------------------------------
@@ -69,16 +62,10 @@ def test_scenes_it_cannot_represent_raise_before_compiling():
 # -- statics and axial vibration (REFERENCES §4, §5) ------------------------------------------------------------
 
 
-def exact_hooke(s, omega=1.0, L=1.0, rho=1.0, M=1.0, EA=30.0):
-    k = np.sqrt(3 * omega**2 * rho / EA)
-    A = EA / (EA * k * np.cos(k * L) - 3 * omega**2 * M * np.sin(k * L))
-    return A * np.sin(k * s), EA * (A * k * np.cos(k * s) - 1)
-
-
 def static_errors(model):
     """Relative errors of the Ritz equilibrium's end height and of its tension at 50 points along the line, on
     the REFERENCES §4 check case (ω = L = ρ = M = 1, EA = 30, strains ~0.1)."""
-    scene = jt.Scene(jt.HillFrame(1.0), jt.Tether(1.0, 1.0, 30.0, jt.Hooke()), jt.EndBody(1.0))
+    scene = check_case()
     nodes = eqx.filter_jit(lambda sc: model.observe(0.0, model.initial_state(sc), sc))(scene)
     s_mid = 1.0 - (np.arange(model.n_samples) + 0.5) / model.n_samples
     z_exact, _ = exact_hooke(1.0)
@@ -118,26 +105,18 @@ def test_quadrature_order_is_converged():
 def axial_frequencies(model, rho_L_over_M):
     """Axial eigenvalues of the Ritz tether hanging in uniform gravity, from the Jacobian of its own vector field
     at its equilibrium (the z-motion decouples; see tests/test_static.py)."""
-    L, M, EA = 100.0, 10.0, 1e5
-    rho = rho_L_over_M * M / L
-    scene = jt.Scene(jt.UniformGravity(), jt.Tether(L, rho, EA, jt.KelvinVoigt(0.0)), jt.EndBody(M))
-
-    @eqx.filter_jit
-    def jacobian(sc):
-        flat, unravel = jax.flatten_util.ravel_pytree(model.initial_state(sc))
-        return jax.jacfwd(lambda f: jax.flatten_util.ravel_pytree(model.vector_field(0.0, unravel(f), sc))[0])(flat)
-
-    jac = jacobian(scene)
+    scene, c_over_L = hanging_line(rho_L_over_M)
+    jac = jacobian(model, scene)
     m = model.order
     idx = np.concatenate([np.arange(2, 3 * m, 3), 3 * m + np.arange(2, 3 * m, 3)])  # z of q and of p
-    eig = np.linalg.eigvals(np.asarray(jac)[np.ix_(idx, idx)])
+    eig = np.linalg.eigvals(jac[np.ix_(idx, idx)])
     eig = eig[eig.imag > 0]
-    return eig[np.argsort(eig.imag)], np.sqrt(EA / rho) / L
+    return eig[np.argsort(eig.imag)], c_over_L
 
 
 # Rayleigh–Ritz: the discrete frequency is an upper bound that falls with the order. Measured relative errors for
 # ρL/M = 1, orders 1..5: 6.6e-3, 3.8e-4, 4.4e-7, 6.1e-9, 2.4e-12.
-BETA_1 = brentq(lambda b: b * np.tan(b) - 1.0, 1e-6, np.pi / 2 - 1e-9)
+BETA_1 = axial_beta(1.0)
 
 
 def axial_error(m):
@@ -165,8 +144,7 @@ def test_small_amplitude_libration_frequencies(angle):
     # coupling ~4e-5; the Ritz discretisation adds nothing visible (ρL/M = 1e-3). Measured: 1.0e-4 in plane.
     scene = libration_scene(**{f"{angle}_deg": 1.0})
     period = IN_PLANE_PERIOD if angle == "theta" else OUT_OF_PLANE_PERIOD
-    traj = jt.simulate(scene, RITZ, t1=2.2 * period, n_saves=N_SAVES, rtol=1e-8, atol=1e-8)
-    assert traj.settings["solver"] == "kvaerno5"
+    traj = jt.simulate(scene, RITZ, t1=2.2 * period, n_saves=N_SAVES, solver="kvaerno5", rtol=1e-8, atol=1e-8)
     measured = zero_crossing_period(traj.t, getattr(traj, angle))
     assert abs(measured / period - 1) < 1e-3
 
@@ -232,14 +210,13 @@ def test_station_keeping_agrees_with_bead_model():
 # -- deployment -------------------------------------------------------------------------------------------------
 
 
-def deployment_scene(kappa=KAPPA):
+def deployment_scene():
     # Light and stiff, heavy end mass (ρL/M ≤ 2e-3), 500 m → 2 km at L̇/L = 0.3ω, started at the dumbbell's
     # steady angle.
-    return jt.Scene(jt.HillFrame(OMEGA), jt.Tether(500.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(100.0),
-                    initial=jt.Equilibrium(THETA_STAR), deployer=jt.Exponential(kappa, 2000.0))
+    return exponential_deployment(500.0)
 
 
-DEPLOY_T1 = 0.999 * np.log(4.0) / KAPPA  # just before the kink where the deployment stops
+DEPLOY_T1 = exponential_deployment_t1(500.0)  # just before the kink where the deployment stops
 DEPLOY_TOL = dict(rtol=1e-7, atol=1e-7)
 
 
@@ -298,14 +275,4 @@ def test_gradient_matches_finite_differences_on_deployment():
                            max_steps=8192)
         return traj.theta[-1]
 
-    p0 = np.array([KAPPA, 0.1])
-    grad = np.asarray(eqx.filter_jit(jax.grad(final_theta))(jnp.asarray(p0)))
-    fd = []
-    for i in range(2):
-        h = 1e-4 * p0[i]
-        e = np.zeros(2)
-        e[i] = h
-        fd.append((float(final_theta(p0 + e)) - float(final_theta(p0 - e))) / (2 * h))
-    fd = np.array(fd)
-    assert np.all(np.isfinite(grad))
-    assert np.all(np.abs(grad - fd) < 1e-4 * np.abs(fd)), (grad, fd)
+    assert_gradient_matches(final_theta, np.array([KAPPA, 0.1]), elementwise=True)

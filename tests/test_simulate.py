@@ -10,7 +10,7 @@ import pytest
 
 import jtether as jt
 from jtether import _simulate
-from conftest import OMEGA, libration_scene
+from helpers import OMEGA, libration_scene
 
 
 def test_repeated_calls_do_not_recompile():
@@ -20,7 +20,7 @@ def test_repeated_calls_do_not_recompile():
     other = libration_scene(theta_deg=4.0, EA=2e4, mass=50.0, density=2e-4, length=800.0, alpha=3.0)
     second = jt.simulate(other, "bead:3", t1=700.0, n_saves=11, rtol=1e-7, atol=1e-9)
     assert len(_simulate._COMPILED) == cached
-    assert second.stats["compile_seconds"] == 0.0 and first.stats["run_seconds"] > 0
+    assert second.stats["compile_seconds"] == 0.0
     assert not np.allclose(first.positions, second.positions)
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import jtether as jt
-from conftest import OMEGA, libration_scene
+from helpers import OMEGA, jacobian_eigenvalues, libration_scene
 
 SCENES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
 
@@ -137,9 +137,6 @@ def test_leapfrog_stable_at_its_default_step_and_not_past_the_bound():
     # no growing physical mode) at the default step and
     # unstable (ρ > 1) at 1.1 × the bound of the chain's *actual* top eigenvalue λ (ω = |λ| = 74 s⁻¹,
     # c = −2 Re λ; `max_frequency`'s 80 s⁻¹ is an upper estimate, which is why the default has extra margin here).
-    import jax
-    import jax.flatten_util
-
     m = jt.Bead(4)
     ref = jt.simulate(KV_LINE, m, t1=2.0, solver="dopri8", rtol=1e-13, atol=1e-13, n_saves=2)
     h = jt.leapfrog_substep(80.0, 0.6)
@@ -149,10 +146,7 @@ def test_leapfrog_stable_at_its_default_step_and_not_past_the_bound():
     x_ref = np.asarray(ref.positions[-1, 0])
     error, richardson = np.linalg.norm(x[0] - x_ref), 4.0 / 3.0 * np.linalg.norm(x[0] - x[1])
     assert error < 2.0 * richardson + 1e-10 and error < 1e-4 * 100.0, (error, richardson)
-    y0 = m.initial_state(KV_LINE)
-    z0, unravel = jax.flatten_util.ravel_pytree(y0)
-    jac = jax.jacfwd(lambda z: jax.flatten_util.ravel_pytree(m.vector_field(0.0, unravel(z), KV_LINE))[0])(z0)
-    lam = np.linalg.eigvals(np.asarray(jac))
+    lam = jacobian_eigenvalues(m, KV_LINE)
     top = lam[np.argmax(np.abs(lam))]
     h_top = jt.leapfrog_substep(abs(top), -2.0 * top.real / abs(top), safety=1.0)
     assert h < h_top
@@ -262,6 +256,16 @@ def test_auto_picks_kvaerno5_for_heavy_damping():
     assert auto(light, "bead:5", 6000.0)[0] == "rk4"
     light_deploying = jt.Scene(light.field, light.tether, light.end_body, deployer=jt.UniformRate(0.5, 1500.0))
     assert auto(light_deploying, "bead:5", 1000.0)[0] == "tsit5"
+    # The Ritz model on the heavily damped line goes implicit too (tests/test_ritz.py's libration runs).
+    assert auto(scene, jt.Ritz(3), 2.2 * 2 * math.pi / (math.sqrt(3) * OMEGA), n_saves=401)[0] == "kvaerno5"
+
+
+def test_auto_picks_rk4_for_the_stiff_light_hard_case():
+    # tests/test_hard_cases.py: EA 1e7 N on 1e-3 kg/m (bead:10 on 100 m), stiffness ratio 1.8e7, α = 1e-4 s
+    # damping the top mode critically (αΩ = 2): explicit, at the damping-aware stability step.
+    scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(100.0, 1e-3, 1e7, jt.KelvinVoigt(1e-4)), jt.EndBody(10.0),
+                     initial=jt.Equilibrium(math.radians(10.0)))
+    assert auto(scene, jt.Bead(10), 20.0, n_saves=21, rtol=1e-6)[0] == "rk4"
 
 
 def test_rk4_step_is_damping_aware():

@@ -1,32 +1,20 @@
 """Static equilibrium and axial vibration of the bead model against closed forms (REFERENCES §4, §5)."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 import jtether as jt
+from helpers import axial_beta, check_case, convergence_order, exact_hooke, hanging_line, jacobian
 
-# REFERENCES §4 check case: ω = L = ρ = M = 1, EA = 30 (strain of order 0.1: a soft line, far from linear).
+# REFERENCES §4 check case (helpers.check_case): ω = L = ρ = M = 1, EA = 30.
 CHECK = dict(z_end=1.15414494, T_platform=5.20822476, T_end=3.46243481)
-
-
-def check_scene(law=None):
-    return jt.Scene(jt.HillFrame(1.0), jt.Tether(1.0, 1.0, 30.0, law or jt.Hooke()), jt.EndBody(1.0))
-
-
-def exact_hooke(s, omega=1.0, L=1.0, rho=1.0, M=1.0, EA=30.0):
-    """z(s) = A sin ks, T(s) = EA(Ak cos ks − 1), k = √(3ω²ρ/EA) (s the unstretched coordinate from the platform)."""
-    k = np.sqrt(3 * omega**2 * rho / EA)
-    A = EA / (EA * k * np.cos(k * L) - 3 * omega**2 * M * np.sin(k * L))
-    return A * np.sin(k * s), EA * (A * k * np.cos(k * s) - 1)
 
 
 def bead_static_errors(n):
     """Relative errors of the bead model's static end position and segment tensions (at segment midpoints)."""
     model = jt.Bead(n)
-    scene = check_scene()
+    scene = check_case()
     z = np.asarray(model.vertical_equilibrium(scene))
     r = jnp.zeros((n + 1, 3)).at[:, 2].set(z)
     tensions = np.asarray(model.observe(0.0, (r[:-1], jnp.zeros((n, 3))), scene).tensions)
@@ -58,7 +46,7 @@ def test_equilibrium_run_stays_at_rest():
     # The initial condition solves the discretised model's own statics, so an undisturbed run moves only by the
     # solver's error: node displacement must stay at the tolerance level (1e-10 of L), not the ~1e-1 of a
     # continuum-equilibrium start.
-    scene = check_scene(jt.KelvinVoigt(0.01))
+    scene = check_case(jt.KelvinVoigt(0.01))
     traj = jt.simulate(scene, "bead:8", t1=2.0, n_saves=11, rtol=1e-10, atol=1e-10)
     drift = np.max(np.abs(np.asarray(traj.positions - traj.positions[0])))
     assert drift < 1e-8, drift
@@ -68,24 +56,19 @@ def _axial_frequencies(n, rho_L_over_M, damping=0.0):
     """Axial eigenfrequencies of the bead chain hanging in uniform gravity, from the Jacobian of its own vector
     field at the equilibrium: gravity is uniform, so the z-motion decouples and obeys the taut-rod equation
     exactly (the linear law's stiffness does not depend on the pretension)."""
-    L, M, EA = 100.0, 10.0, 1e5
-    rho = rho_L_over_M * M / L
-    scene = jt.Scene(jt.UniformGravity(), jt.Tether(L, rho, EA, jt.KelvinVoigt(damping)), jt.EndBody(M))
-    model = jt.Bead(n)
-    y0 = model.initial_state(scene)
-    flat, unravel = jax.flatten_util.ravel_pytree(y0)
-    jac = jax.jacfwd(lambda f: jax.flatten_util.ravel_pytree(model.vector_field(0.0, unravel(f), scene))[0])(flat)
+    scene, c_over_L = hanging_line(rho_L_over_M, damping)
+    jac = jacobian(jt.Bead(n), scene)
     # z rows/cols of positions and velocities only.
     idx = np.concatenate([np.arange(2, 3 * n, 3), 3 * n + np.arange(2, 3 * n, 3)])
-    eig = np.linalg.eigvals(np.asarray(jac)[np.ix_(idx, idx)])
+    eig = np.linalg.eigvals(jac[np.ix_(idx, idx)])
     eig = eig[eig.imag > 0]
     order = np.argsort(eig.imag)
-    return eig[order], np.sqrt(EA / rho) / L
+    return eig[order], c_over_L
 
 
 @pytest.mark.parametrize("rho_L_over_M", [1.0, 0.1])
 def test_first_axial_frequency(rho_L_over_M):
-    beta = brentq(lambda b: b * np.tan(b) - rho_L_over_M, 1e-6, np.pi / 2 - 1e-9)
+    beta = axial_beta(rho_L_over_M)
     # The scaled state (q = r/L, p = vT/L) is a similarity transform: eigenvalues stay in rad/s.
     eig, c_over_L = _axial_frequencies(20, rho_L_over_M)
     assert abs(eig[0].imag / (beta * c_over_L) - 1) < 5e-3
@@ -101,7 +84,7 @@ def test_kelvin_voigt_modal_damping():
 
 
 def test_axial_frequency_error_is_second_order():
-    beta = brentq(lambda b: b * np.tan(b) - 1.0, 1e-6, np.pi / 2 - 1e-9)
+    beta = axial_beta(1.0)
     errors = []
     for n in (5, 10, 20):
         eig, c_over_L = _axial_frequencies(n, 1.0)
