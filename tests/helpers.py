@@ -14,6 +14,7 @@ import jax
 import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
+import scipy.linalg
 from scipy.optimize import brentq
 
 import jtether as jt
@@ -111,17 +112,18 @@ def assert_gradient_matches(f, x, rtol=1e-4, elementwise=False):
     assert np.all(np.abs(grad - fd) < rtol * scale), (grad, fd)
 
 
+@eqx.filter_jit
+def _jacobian(model, y, t, args):
+    flat, unravel = jax.flatten_util.ravel_pytree(y)
+    return jax.jacfwd(lambda f: jax.flatten_util.ravel_pytree(model.vector_field(t, unravel(f), args))[0])(flat)
+
+
 def jacobian(model, scene, y=None, t=0.0, args=None):
     """The Jacobian of `model.vector_field` at `y` (default: the model's initial state for the scene), flattened
-    over the state's leaves. The state is scaled but the time is not, so its eigenvalues are rates in 1/s."""
-    args = scene if args is None else args
-
-    @eqx.filter_jit
-    def jac(y, args):
-        flat, unravel = jax.flatten_util.ravel_pytree(y)
-        return jax.jacfwd(lambda f: jax.flatten_util.ravel_pytree(model.vector_field(t, unravel(f), args))[0])(flat)
-
-    return np.asarray(jac(model.initial_state(scene) if y is None else y, args))
+    over the state's leaves. The state is scaled but the time is not, so its eigenvalues are rates in 1/s. One
+    compile per model structure and state shape: scenes that differ only in parameter values share it."""
+    y = model.initial_state(scene) if y is None else y
+    return np.asarray(_jacobian(model, y, jnp.asarray(t, float), scene if args is None else args))
 
 
 def jacobian_eigenvalues(model, scene, y=None, t=0.0, args=None):
@@ -129,12 +131,17 @@ def jacobian_eigenvalues(model, scene, y=None, t=0.0, args=None):
     return np.linalg.eigvals(jacobian(model, scene, y, t, args))
 
 
-def eigenvalue_roundoff(matrix):
-    """A bound on the absolute round-off of a computed eigenvalue of `matrix` for a simple, well-conditioned
-    eigenvalue: a backward-stable eigensolver (LAPACK's QR algorithm, whichever kernels) returns the exact
-    eigenvalues of A + E with ‖E‖ ≲ n·u·‖A‖; ×10 for the eigenvector conditioning of these non-normal Jacobians."""
-    matrix = np.asarray(matrix)
-    return 10.0 * matrix.shape[0] * np.finfo(float).eps * np.linalg.norm(matrix, 2)
+def eigenvalues_with_roundoff(matrix):
+    """Eigenvalues of `matrix` and, for each, a first-order bound on its round-off. LAPACK's geev (numpy's and
+    scipy's `eig`, whatever the BLAS/LAPACK kernels: they differ between AMD and Intel builds) balances the matrix,
+    B = D⁻¹AD, and is backward stable on B: it returns the exact eigenvalues of B + E with ‖E‖ ~ u‖B‖₂, which
+    moves a simple eigenvalue λᵢ by up to κᵢ‖E‖, κᵢ = 1/|yᵢᴴxᵢ| its condition number in B (xᵢ, yᵢ unit right and
+    left eigenvectors). ×4 for the constant in ‖E‖. (A defective eigenvalue has κ → ∞: the bound says so.)"""
+    balanced, _ = scipy.linalg.matrix_balance(np.asarray(matrix))
+    w, left, right = scipy.linalg.eig(balanced, left=True, right=True)
+    left, right = left / np.linalg.norm(left, axis=0), right / np.linalg.norm(right, axis=0)
+    kappa = 1.0 / np.abs(np.sum(left.conj() * right, axis=0))
+    return w, 4.0 * kappa * np.finfo(float).eps * np.linalg.norm(balanced, 2)
 
 
 def convergence_order(sizes, errors):

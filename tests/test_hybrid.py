@@ -11,8 +11,8 @@ import pytest
 
 import jtether as jt
 from helpers import (OMEGA, THETA_STAR, assert_gradient_matches, axial_beta, check_case, exact_hooke,
-                     exponential_deployment, exponential_deployment_t1, hanging_line, jacobian_eigenvalues,
-                     libration_scene)
+                     eigenvalues_with_roundoff, exponential_deployment, exponential_deployment_t1, hanging_line,
+                     jacobian, jacobian_eigenvalues, libration_scene)
 from jtether._models._hybrid import basis_at
 
 RITZ = jt.Ritz(3)
@@ -51,11 +51,16 @@ def test_small_amplitude_libration_frequencies():
     # libration_scene): out of plane 2ω holds for any mass distribution along a straight line (exact: measured
     # 1e-12); in plane √3ω shifts with the tether's mass and stretch (measured −2.6e-5 for hybrid:3,4, the same
     # for 3,8; the 1e-3 of the foundation tests would not bite, so the bound is 1e-4). Nothing grows (Re λ ≤ 0).
-    eig = jacobian_eigenvalues(jt.Hybrid.for_scene(libration_scene(), 3, 4), libration_scene())
-    slow = np.sort(eig.imag[eig.imag > 1e-12]) / OMEGA
-    assert abs(slow[0] / np.sqrt(3) - 1) < 1e-4 and abs(slow[1] / 2 - 1) < 1e-9, slow[:2]
+    # Round-off: the eigenvalues' own bounds (helpers.eigenvalues_with_roundoff: ~1e-9 s⁻¹ for the slow pairs, the
+    # Jacobian's norm being set by the damped axial modes, αΩ² ~ 1e7 s⁻¹ before balancing), i.e. ~5e-7 of 2ω.
+    eig, roundoff = eigenvalues_with_roundoff(jacobian(jt.Hybrid.for_scene(libration_scene(), 3, 4),
+                                                       libration_scene()))
+    up = eig.imag > 1e-12
+    order = np.argsort(eig.imag[up])
+    slow, bound = eig.imag[up][order] / OMEGA, roundoff[up][order] / OMEGA
+    assert abs(slow[0] / np.sqrt(3) - 1) < 1e-4 and abs(slow[1] - 2) < bound[1], (slow[:2], bound[:2])
     assert slow[2] > 50  # the rest are axial and transverse string modes, far above
-    assert np.max(eig.real) < 1e-9
+    assert np.all(eig.real < roundoff), np.max(eig.real - roundoff)
 
 
 def axial_error(n_segments):
@@ -125,6 +130,8 @@ def test_bead_merge_reproduces_a_straight_line_exactly():
     # The merged curve is the L² projection of the old segment and the link (docs/ritz.md §7): a straight,
     # uniformly stretched line in rigid rotation, sliding at L̇(1 + ε), lies in the Ritz space on the merged
     # segment too, so the projection must return it to round-off; mass is conserved (ρL before and after).
+    # Measured: 2.8e-14 m (on 289 m), 1.1e-16 m/s and the mass to the bit; the bounds are ≥ 100× that, room for the
+    # projection's small linear solve to round differently under other LAPACK kernels.
     scene = retrieval_scene()
     model = jt.Hybrid.for_scene(scene, 3, 8)
     t = jnp.asarray(300.0)
@@ -173,7 +180,7 @@ def test_hybrid_spec_needs_the_scene():
         jt.model_from_spec("hybrid:3,4")
 
 
-def test_station_keeping_agrees_with_ritz_and_bead():
+def station_keeping_check(models):
     # A heavy tether (ρL/M = 1), 2 km at 400 km, 5.7° off the vertical, Kelvin–Voigt α = 1 s, 3000 s: the hybrid
     # (Ritz segment + 3 beads of 500 m), ritz:3 (spectral: its error on this scene is ~5e-6 m, docs/ritz.md) and
     # bead:20 (second order in ℓ: ~2e-5 m at ρL/M = 1, experiments/ritz_vs_bead.py). Measured spread 5e-5 m in the
@@ -181,13 +188,25 @@ def test_station_keeping_agrees_with_ritz_and_bead():
     scene = jt.Scene(field=jt.HillFrame(OMEGA), tether=jt.Tether(2000.0, 5e-3, 1e4, jt.KelvinVoigt(1.0)),
                      end_body=jt.EndBody(10.0), initial=jt.Equilibrium(0.1))
     runs = {m: jt.simulate(scene, m, t1=3000.0, solver="kvaerno5", rtol=1e-8, atol=1e-8, n_saves=11)
-            for m in ("hybrid:3,4", "ritz:3", "bead:20")}
+            for m in ("ritz:3", *models)}
     reference = runs["ritz:3"]
-    for m in ("hybrid:3,4", "bead:20"):
+    for m in models:
         np.testing.assert_allclose(np.asarray(runs[m].positions[:, 0]), np.asarray(reference.positions[:, 0]),
                                    atol=1e-4)
         np.testing.assert_allclose(np.asarray(runs[m].tension_platform), np.asarray(reference.tension_platform),
                                    rtol=7e-4)
+
+
+def test_station_keeping_agrees_with_ritz():
+    station_keeping_check(["hybrid:3,4"])
+
+
+@pytest.mark.slow
+def test_station_keeping_bead_agrees_with_ritz():
+    # bead:20 under Kvaerno5 on this heavy line made this the slowest test of the default run (141 s of the 39 min
+    # baseline; its implicit steps factor a 121-state Jacobian). The hybrid's agreement with ritz:3 on the same
+    # scene stays in the default run (test_station_keeping_agrees_with_ritz).
+    station_keeping_check(["bead:20"])
 
 
 RETRIEVAL_T1 = 0.999 * np.log(4.0) / abs(RETRIEVAL_KAPPA)  # just before the profile stops at 500 m

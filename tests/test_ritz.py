@@ -17,7 +17,7 @@ import pytest
 import jtether as jt
 from helpers import (IN_PLANE_PERIOD, KAPPA, OMEGA, ORBIT, OUT_OF_PLANE_PERIOD, THETA_STAR, assert_gradient_matches,
                      axial_beta, check_case, exact_hooke, exponential_deployment, exponential_deployment_t1,
-                     hanging_line, jacobian, libration_scene, zero_crossing_period)
+                     eigenvalues_with_roundoff, hanging_line, jacobian, libration_scene, zero_crossing_period)
 
 N_SAVES = 401
 RITZ = jt.Ritz(3)
@@ -95,7 +95,9 @@ def test_static_error_falls_with_every_order():
 
 def test_quadrature_order_is_converged():
     # The default 2m + 2 Gauss points against twice as many: the tension integrand (through 1/|r_σ|) is analytic
-    # on the taut line, so the difference must be at round-off, far below the discretisation error (4e-4).
+    # on the taut line, so the difference must be at round-off, far below the discretisation error (4e-4). The
+    # bound is what the static Newton solve's stopping tolerance (1e-13 of the scaled state, jtether/_models/
+    # _ritz.py) allows in the tension at strains ~0.1: ~1e-12 relative. Measured: 7.5e-15.
     m = 3
     _, t_default = static_errors(jt.Ritz(m, n_samples=50))
     _, t_fine = static_errors(jt.Ritz(m, n_quad=4 * m + 4, n_samples=50))
@@ -109,9 +111,10 @@ def axial_frequencies(model, rho_L_over_M):
     jac = jacobian(model, scene)
     m = model.order
     idx = np.concatenate([np.arange(2, 3 * m, 3), 3 * m + np.arange(2, 3 * m, 3)])  # z of q and of p
-    eig = np.linalg.eigvals(jac[np.ix_(idx, idx)])
-    eig = eig[eig.imag > 0]
-    return eig[np.argsort(eig.imag)], c_over_L
+    eig, roundoff = eigenvalues_with_roundoff(jac[np.ix_(idx, idx)])
+    up = eig.imag > 0
+    order = np.argsort(eig.imag[up])
+    return eig[up][order], c_over_L, roundoff[up][order]
 
 
 # Rayleigh–Ritz: the discrete frequency is an upper bound that falls with the order. Measured relative errors for
@@ -120,19 +123,24 @@ BETA_1 = axial_beta(1.0)
 
 
 def axial_error(m):
-    eig, c_over_L = axial_frequencies(jt.Ritz(m), 1.0)
-    return eig[0].imag / (BETA_1 * c_over_L) - 1
+    """Relative error of the first axial frequency, and the round-off bound of that relative error."""
+    eig, c_over_L, roundoff = axial_frequencies(jt.Ritz(m), 1.0)
+    exact = BETA_1 * c_over_L
+    return eig[0].imag / exact - 1, roundoff[0] / exact
 
 
 def test_first_axial_frequency_from_the_jacobian():
-    e3, e5 = axial_error(3), axial_error(5)
-    assert 0 < e3 < 1e-6 and -1e-13 < e5 < 1e-10 and e5 < e3, (e3, e5)
+    # From above (Rayleigh–Ritz), to the eigenvalue's round-off (helpers.eigenvalues_with_roundoff: 8.6e-15 and
+    # 1.7e-14 relative at orders 3 and 5, against errors of 4.4e-7 and 2.4e-12; without geev's balancing the bound
+    # would be 2e-11, ‖J‖ ~ 7e4 s⁻¹ from the high Ritz modes against |λ₁| = 8.6 s⁻¹).
+    (e3, r3), (e5, r5) = axial_error(3), axial_error(5)
+    assert r3 < 1e-3 * e3 and 0 < e3 < 1e-6 and -r5 < e5 < 1e-10 and e5 < e3, (e3, e5, r5)
 
 
 @pytest.mark.slow
 def test_axial_frequency_falls_from_above_with_every_order():
-    errors = np.array([axial_error(m) for m in range(1, 6)])
-    assert np.all(errors > -1e-13) and np.all(np.diff(errors) < 0), errors
+    errors, roundoff = np.array([axial_error(m) for m in range(1, 6)]).T
+    assert np.all(errors > -roundoff) and np.all(np.diff(errors) < 0), (errors, roundoff)
 
 
 # -- libration and energy (REFERENCES §2, §3) -------------------------------------------------------------------

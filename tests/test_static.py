@@ -36,8 +36,15 @@ def test_bead_static_tension_profile_n50():
 
 
 def test_bead_static_error_is_second_order():
-    # Lumping ρℓ at each bead is a midpoint rule on the tension ODE: errors fall as ℓ².
-    errors = np.array([bead_static_errors(n) for n in (8, 16, 32)])
+    # Lumping ρℓ at each bead is a midpoint rule on the tension ODE: errors fall as ℓ². Four refinements: the fitted
+    # order within 0.1 of 2 and no refinement off the fitted line by more than 0.05 in log₂ (the next term, O(ℓ⁴),
+    # is (1/8)² ≈ 2 % of the leading one at the coarsest: 0.02 in log₂). Measured: 2.0002 and 1.980 (end height,
+    # tension), residuals 1e-4 and 7e-3; pairwise orders 1.97–2.00.
+    sizes = (8, 16, 32, 64)
+    errors = np.array([bead_static_errors(n) for n in sizes])
+    for e in errors.T:
+        order, residual = convergence_order(sizes, e)
+        assert 1.9 < order < 2.1 and residual < 0.05, (order, residual, e)
     orders = np.log2(errors[:-1] / errors[1:])
     assert np.all((orders > 1.8) & (orders < 2.2)), orders
 
@@ -84,10 +91,15 @@ def test_kelvin_voigt_modal_damping():
 
 
 def test_axial_frequency_error_is_second_order():
+    # Four refinements; measured errors 2.1e-3 … 3.3e-5, fitted order 1.9992, residual 6e-4 in log₂, pairwise
+    # orders 1.998–1.9999.
     beta = axial_beta(1.0)
+    sizes = (5, 10, 20, 40)
     errors = []
-    for n in (5, 10, 20):
+    for n in sizes:
         eig, c_over_L = _axial_frequencies(n, 1.0)
         errors.append(abs(eig[0].imag / (beta * c_over_L) - 1))
+    order, residual = convergence_order(sizes, errors)
+    assert 1.95 < order < 2.05 and residual < 0.02, (order, residual, errors)
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all((orders > 1.9) & (orders < 2.1)), orders
