@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import jtether as jt
-from conftest import OMEGA
+from helpers import OMEGA
 
 PACKAGE = Path(jt.__file__).parent
 

@@ -1,44 +1,22 @@
 """Reverse-mode gradients through whole runs, bead insertions and removals included, against central finite
-differences (REFERENCES: none; the check is AD against the model's own forward map).
+differences (docs/references.md: none; the check is AD against the model's own forward map).
 
 Tolerance 1e-4 relative, as asked. The forward runs use rtol = atol = 1e-9, so the solver noise in a central
 difference with step h ~ 1e-4 (relative) is about 1e-9/1e-4 = 1e-5, below it; the step is small enough that no
 insertion moves across a save time or changes count.
 
-Measured (retrieval scene, t1 = 1000 s): the central difference is 2.06161138 at rtol 1e-8, 1e-10 and 1e-12; the
-reverse-mode gradient through Kvaerno5 with its Newton solve at the step-size controller's tolerances equals it
-at rtol 1e-8 and 1e-9 but is 2.0889 at 1e-10 and 2.0443 at 1e-12 (and again 2.06161138 with a fixed Newton
-tolerance of 1e-13, which is ~100× slower forward). So reverse mode through the implicit solver is trusted here
-at rtol ≥ 1e-9; see the issue notes.
+Tighter tolerances are checked in tests/test_gradients_tight.py (rtol 1e-9 to 1e-12, forward and reverse mode, to
+1e-6): the mismatch once seen there was a run truncated at max_steps and differentiated silently, which now
+raises, and a stage Newton whose residual test made tight runs take 4× the steps (jtether/_newton.py).
 """
 
-import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 import jtether as jt
-from conftest import OMEGA
+from helpers import OMEGA, assert_gradient_matches
 
 TOL = dict(rtol=1e-9, atol=1e-9, max_steps=8192)
-
-
-def central_difference(f, x, rel_step=1e-4):
-    x = np.asarray(x, float)
-    grads = []
-    for i in range(x.size):
-        h = rel_step * max(abs(x.flat[i]), 1e-3)
-        e = np.zeros_like(x)
-        e.flat[i] = h
-        grads.append((float(f(x + e)) - float(f(x - e))) / (2 * h))
-    return np.array(grads).reshape(x.shape)
-
-
-def assert_gradient_matches(f, x):
-    grad = np.asarray(eqx.filter_jit(jax.grad(f))(jnp.asarray(x, float)))
-    fd = central_difference(f, x)
-    assert np.all(np.isfinite(grad))
-    assert np.max(np.abs(grad - fd)) < 1e-4 * np.max(np.abs(fd)), (grad, fd)
 
 
 def test_gradient_station_keeping():

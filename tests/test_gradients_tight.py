@@ -1,6 +1,6 @@
 """Gradients at tight tolerances (issue 13, item 3): reverse and forward mode through the implicit solvers against
 central differences at rtol = atol = 1e-9, 1e-10 and 1e-12, on the retrieval scene of tests/test_gradients.py
-stopped at t1 = 1000 s (bead:3, d θ(t1)/d rate; no removal happens before 1000 s). REFERENCES: none; the check
+stopped at t1 = 1000 s (bead:3, d θ(t1)/d rate; no removal happens before 1000 s). docs/references.md: none; the check
 is AD against the model's own forward map (experiments/grad_tight.py prints every number quoted here).
 
 Tolerance argument (1e-6 relative, as asked). The reference is a central difference of a separately converged
@@ -33,7 +33,7 @@ import numpy as np
 import pytest
 
 import jtether as jt
-from conftest import OMEGA
+from helpers import OMEGA
 
 P0 = np.array([-0.1, 100.0])  # retraction rate [m/s], end mass [kg]
 T1 = 1000.0

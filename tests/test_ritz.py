@@ -1,4 +1,4 @@
-"""The Ritz model (seed §2.2) against closed forms (REFERENCES §3–§5), its own energy balance, the bead model, and
+"""The Ritz model (seed §2.2) against closed forms (docs/references.md §3–§5), its own energy balance, the bead model, and
 finite differences.
 
 The Ritz basis spans polynomials of degree ≤ m in the natural coordinate, so on smooth solutions (the static
@@ -11,23 +11,16 @@ Compiles are shared: every fixed-length run uses `Ritz(3)` with `N_SAVES` save t
 """
 
 import equinox as eqx
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 import jtether as jt
-from conftest import OMEGA, libration_scene, zero_crossing_period
+from helpers import (IN_PLANE_PERIOD, KAPPA, OMEGA, ORBIT, OUT_OF_PLANE_PERIOD, THETA_STAR, assert_gradient_matches,
+                     axial_beta, check_case, exact_hooke, exponential_deployment, exponential_deployment_t1,
+                     eigenvalues_with_roundoff, hanging_line, jacobian, libration_scene, zero_crossing_period)
 
-IN_PLANE_PERIOD = 2 * np.pi / (np.sqrt(3) * OMEGA)
-OUT_OF_PLANE_PERIOD = 2 * np.pi / (2 * OMEGA)
-ORBIT = 2 * np.pi / OMEGA
 N_SAVES = 401
 RITZ = jt.Ritz(3)
-
-KAPPA = 0.3 * OMEGA
-THETA_STAR = 0.5 * np.arcsin(4 * KAPPA / (3 * OMEGA))  # 0.2057584 rad (REFERENCES §3)
 
 
 # -- inputs ------------------------------------------------------------------------------------------------------
@@ -66,19 +59,13 @@ def test_scenes_it_cannot_represent_raise_before_compiling():
         jt.simulate(massless, "ritz:3", t1=1.0)
 
 
-# -- statics and axial vibration (REFERENCES §4, §5) ------------------------------------------------------------
-
-
-def exact_hooke(s, omega=1.0, L=1.0, rho=1.0, M=1.0, EA=30.0):
-    k = np.sqrt(3 * omega**2 * rho / EA)
-    A = EA / (EA * k * np.cos(k * L) - 3 * omega**2 * M * np.sin(k * L))
-    return A * np.sin(k * s), EA * (A * k * np.cos(k * s) - 1)
+# -- statics and axial vibration (docs/references.md §4, §5) ------------------------------------------------------------
 
 
 def static_errors(model):
     """Relative errors of the Ritz equilibrium's end height and of its tension at 50 points along the line, on
-    the REFERENCES §4 check case (ω = L = ρ = M = 1, EA = 30, strains ~0.1)."""
-    scene = jt.Scene(jt.HillFrame(1.0), jt.Tether(1.0, 1.0, 30.0, jt.Hooke()), jt.EndBody(1.0))
+    the docs/references.md §4 check case (ω = L = ρ = M = 1, EA = 30, strains ~0.1)."""
+    scene = check_case()
     nodes = eqx.filter_jit(lambda sc: model.observe(0.0, model.initial_state(sc), sc))(scene)
     s_mid = 1.0 - (np.arange(model.n_samples) + 0.5) / model.n_samples
     z_exact, _ = exact_hooke(1.0)
@@ -108,7 +95,9 @@ def test_static_error_falls_with_every_order():
 
 def test_quadrature_order_is_converged():
     # The default 2m + 2 Gauss points against twice as many: the tension integrand (through 1/|r_σ|) is analytic
-    # on the taut line, so the difference must be at round-off, far below the discretisation error (4e-4).
+    # on the taut line, so the difference must be at round-off, far below the discretisation error (4e-4). The
+    # bound is what the static Newton solve's stopping tolerance (1e-13 of the scaled state, jtether/_models/
+    # _ritz.py) allows in the tension at strains ~0.1: ~1e-12 relative. Measured: 7.5e-15.
     m = 3
     _, t_default = static_errors(jt.Ritz(m, n_samples=50))
     _, t_fine = static_errors(jt.Ritz(m, n_quad=4 * m + 4, n_samples=50))
@@ -118,45 +107,43 @@ def test_quadrature_order_is_converged():
 def axial_frequencies(model, rho_L_over_M):
     """Axial eigenvalues of the Ritz tether hanging in uniform gravity, from the Jacobian of its own vector field
     at its equilibrium (the z-motion decouples; see tests/test_static.py)."""
-    L, M, EA = 100.0, 10.0, 1e5
-    rho = rho_L_over_M * M / L
-    scene = jt.Scene(jt.UniformGravity(), jt.Tether(L, rho, EA, jt.KelvinVoigt(0.0)), jt.EndBody(M))
-
-    @eqx.filter_jit
-    def jacobian(sc):
-        flat, unravel = jax.flatten_util.ravel_pytree(model.initial_state(sc))
-        return jax.jacfwd(lambda f: jax.flatten_util.ravel_pytree(model.vector_field(0.0, unravel(f), sc))[0])(flat)
-
-    jac = jacobian(scene)
+    scene, c_over_L = hanging_line(rho_L_over_M)
+    jac = jacobian(model, scene)
     m = model.order
     idx = np.concatenate([np.arange(2, 3 * m, 3), 3 * m + np.arange(2, 3 * m, 3)])  # z of q and of p
-    eig = np.linalg.eigvals(np.asarray(jac)[np.ix_(idx, idx)])
-    eig = eig[eig.imag > 0]
-    return eig[np.argsort(eig.imag)], np.sqrt(EA / rho) / L
+    eig, roundoff = eigenvalues_with_roundoff(jac[np.ix_(idx, idx)])
+    up = eig.imag > 0
+    order = np.argsort(eig.imag[up])
+    return eig[up][order], c_over_L, roundoff[up][order]
 
 
 # Rayleigh–Ritz: the discrete frequency is an upper bound that falls with the order. Measured relative errors for
 # ρL/M = 1, orders 1..5: 6.6e-3, 3.8e-4, 4.4e-7, 6.1e-9, 2.4e-12.
-BETA_1 = brentq(lambda b: b * np.tan(b) - 1.0, 1e-6, np.pi / 2 - 1e-9)
+BETA_1 = axial_beta(1.0)
 
 
 def axial_error(m):
-    eig, c_over_L = axial_frequencies(jt.Ritz(m), 1.0)
-    return eig[0].imag / (BETA_1 * c_over_L) - 1
+    """Relative error of the first axial frequency, and the round-off bound of that relative error."""
+    eig, c_over_L, roundoff = axial_frequencies(jt.Ritz(m), 1.0)
+    exact = BETA_1 * c_over_L
+    return eig[0].imag / exact - 1, roundoff[0] / exact
 
 
 def test_first_axial_frequency_from_the_jacobian():
-    e3, e5 = axial_error(3), axial_error(5)
-    assert 0 < e3 < 1e-6 and -1e-13 < e5 < 1e-10 and e5 < e3, (e3, e5)
+    # From above (Rayleigh–Ritz), to the eigenvalue's round-off (helpers.eigenvalues_with_roundoff: 8.6e-15 and
+    # 1.7e-14 relative at orders 3 and 5, against errors of 4.4e-7 and 2.4e-12; without geev's balancing the bound
+    # would be 2e-11, ‖J‖ ~ 7e4 s⁻¹ from the high Ritz modes against |λ₁| = 8.6 s⁻¹).
+    (e3, r3), (e5, r5) = axial_error(3), axial_error(5)
+    assert r3 < 1e-3 * e3 and 0 < e3 < 1e-6 and -r5 < e5 < 1e-10 and e5 < e3, (e3, e5, r5)
 
 
 @pytest.mark.slow
 def test_axial_frequency_falls_from_above_with_every_order():
-    errors = np.array([axial_error(m) for m in range(1, 6)])
-    assert np.all(errors > -1e-13) and np.all(np.diff(errors) < 0), errors
+    errors, roundoff = np.array([axial_error(m) for m in range(1, 6)]).T
+    assert np.all(errors > -roundoff) and np.all(np.diff(errors) < 0), (errors, roundoff)
 
 
-# -- libration and energy (REFERENCES §2, §3) -------------------------------------------------------------------
+# -- libration and energy (docs/references.md §2, §3) -------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("angle", ["theta", "phi"])
@@ -165,8 +152,7 @@ def test_small_amplitude_libration_frequencies(angle):
     # coupling ~4e-5; the Ritz discretisation adds nothing visible (ρL/M = 1e-3). Measured: 1.0e-4 in plane.
     scene = libration_scene(**{f"{angle}_deg": 1.0})
     period = IN_PLANE_PERIOD if angle == "theta" else OUT_OF_PLANE_PERIOD
-    traj = jt.simulate(scene, RITZ, t1=2.2 * period, n_saves=N_SAVES, rtol=1e-8, atol=1e-8)
-    assert traj.settings["solver"] == "kvaerno5"
+    traj = jt.simulate(scene, RITZ, t1=2.2 * period, n_saves=N_SAVES, solver="kvaerno5", rtol=1e-8, atol=1e-8)
     measured = zero_crossing_period(traj.t, getattr(traj, angle))
     assert abs(measured / period - 1) < 1e-3
 
@@ -232,14 +218,13 @@ def test_station_keeping_agrees_with_bead_model():
 # -- deployment -------------------------------------------------------------------------------------------------
 
 
-def deployment_scene(kappa=KAPPA):
+def deployment_scene():
     # Light and stiff, heavy end mass (ρL/M ≤ 2e-3), 500 m → 2 km at L̇/L = 0.3ω, started at the dumbbell's
     # steady angle.
-    return jt.Scene(jt.HillFrame(OMEGA), jt.Tether(500.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(100.0),
-                    initial=jt.Equilibrium(THETA_STAR), deployer=jt.Exponential(kappa, 2000.0))
+    return exponential_deployment(500.0)
 
 
-DEPLOY_T1 = 0.999 * np.log(4.0) / KAPPA  # just before the kink where the deployment stops
+DEPLOY_T1 = exponential_deployment_t1(500.0)  # just before the kink where the deployment stops
 DEPLOY_TOL = dict(rtol=1e-7, atol=1e-7)
 
 
@@ -298,14 +283,4 @@ def test_gradient_matches_finite_differences_on_deployment():
                            max_steps=8192)
         return traj.theta[-1]
 
-    p0 = np.array([KAPPA, 0.1])
-    grad = np.asarray(eqx.filter_jit(jax.grad(final_theta))(jnp.asarray(p0)))
-    fd = []
-    for i in range(2):
-        h = 1e-4 * p0[i]
-        e = np.zeros(2)
-        e[i] = h
-        fd.append((float(final_theta(p0 + e)) - float(final_theta(p0 - e))) / (2 * h))
-    fd = np.array(fd)
-    assert np.all(np.isfinite(grad))
-    assert np.all(np.abs(grad - fd) < 1e-4 * np.abs(fd)), (grad, fd)
+    assert_gradient_matches(final_theta, np.array([KAPPA, 0.1]), elementwise=True)

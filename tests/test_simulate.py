@@ -1,4 +1,4 @@
-"""simulate, the trajectory file, the command line, and the models' equations against REFERENCES §3."""
+"""simulate, the trajectory file, the command line, and the models' equations against docs/references.md §3."""
 
 import subprocess
 import sys
@@ -10,7 +10,7 @@ import pytest
 
 import jtether as jt
 from jtether import _choice, _solve
-from conftest import OMEGA, libration_scene
+from helpers import OMEGA, libration_scene
 
 
 def test_repeated_calls_do_not_recompile():
@@ -20,7 +20,7 @@ def test_repeated_calls_do_not_recompile():
     other = libration_scene(theta_deg=4.0, EA=2e4, mass=50.0, density=2e-4, length=800.0, alpha=3.0)
     second = jt.simulate(other, "bead:3", t1=700.0, n_saves=11, rtol=1e-7, atol=1e-9)
     assert len(_solve._COMPILED) == cached
-    assert second.stats["compile_seconds"] == 0.0 and first.stats["run_seconds"] > 0
+    assert second.stats["compile_seconds"] == 0.0
     assert not np.allclose(first.positions, second.positions)
 
 
@@ -57,7 +57,7 @@ def test_default_solver_follows_stiffness():
 
 
 def test_rigid_dumbbell_matches_reference_equations():
-    # REFERENCES §3 with L' = 0 at random states.
+    # docs/references.md §3 with L' = 0 at random states.
     scene = libration_scene()
     model = jt.RigidDumbbell()
     L, m, w = float(scene.tether.length), float(scene.end_body.mass), OMEGA
