@@ -164,3 +164,25 @@ def zero_crossing_period(t, x):
     crossings = t[idx] - x[idx] * (t[idx + 1] - t[idx]) / (x[idx + 1] - x[idx])
     assert len(crossings) >= 3, "need at least three zero crossings"
     return 2.0 * (crossings[-1] - crossings[0]) / (len(crossings) - 1)
+
+
+# `libration_scene(theta_deg=5.0)` as a scene file (its [run] and [uncertainty] sections are the tests' own).
+LIBRATION_TOML = """
+[field]
+kind = "hill"
+altitude = 400e3
+
+[tether]
+length = 1000.0
+density = 1e-4
+EA = 1e4
+law = "kelvin_voigt"
+alpha = 4.0
+
+[end_body]
+mass = 100.0
+
+[initial]
+kind = "equilibrium"
+theta_deg = 5.0
+"""

@@ -13,30 +13,11 @@ import numpy as np
 import pytest
 
 import jtether as jt
+from helpers import LIBRATION_TOML
 from jtether import _run_report, cli
 from jtether.cli import main
 
-SCENE = """
-name = "cli test"
-
-[field]
-kind = "hill"
-altitude = 400e3
-
-[tether]
-length = 1000.0
-density = 1e-4
-EA = 1e4
-law = "kelvin_voigt"
-alpha = 4.0
-
-[end_body]
-mass = 100.0
-
-[initial]
-kind = "equilibrium"
-theta_deg = 5.0
-
+SCENE = '\nname = "cli test"\n' + LIBRATION_TOML + """
 [run]
 t1 = 200.0
 n_saves = 11
