@@ -281,7 +281,7 @@ def test_capacity_exceeded_is_reported():
     scene = jt.Scene(jt.HillFrame.from_altitude(400e3), jt.Tether(100.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)),
                      jt.EndBody(100.0), initial=jt.Equilibrium(0.05), deployer=jt.UniformRate(0.1, 600.0))
     result = jt.run_samples(scene, "bead:3", {"deployer.final_length": [600.0, 1200.0, 590.0]}, t1=6000.0,
-                            solver="kvaerno5", rtol=1e-6, atol=1e-6, batch="map", batch_size=1)
+                            solver="kvaerno5", rtol=1e-6, atol=1e-6, batch="map", batch_size=1, n_saves=101)
     assert list(result.status) == ["ok", "capacity_exceeded", "ok"]
     assert "capacity of 3 node rows" in result.reasons[1]
     # Deployment ends at (L1 − L0)/rate = 5000 s and 4900 s; the first save after it (spacing 60 s).
