@@ -109,11 +109,18 @@ class Exponential(AbstractProfile):
 
 
 def _bezier(coefficients, tau):
-    """Σ_k c_k B_k(τ) by de Casteljau's algorithm: stable, and smooth in τ at 0 and 1 (powers 0**0 are not)."""
+    """(s, ds/dτ, d²s/dτ²) of s(τ) = Σ_k c_k B_{k,d}(τ), d ≥ 2, from one pass of de Casteljau's algorithm (stable,
+    and smooth in τ at 0 and 1, where powers 0**0 are not): its last three points q and last two p give
+    s' = d(p₁ − p₀) and s'' = d(d − 1)(q₂ − 2q₁ + q₀). Differentiating the pass instead (jvp of a jvp) traced ~4× the
+    operations, and every solve traces this in each of its stages, events and diagnostics."""
+    d = coefficients.shape[0] - 1
     c = coefficients
-    while c.shape[0] > 1:
+    while c.shape[0] > 3:
         c = (1.0 - tau) * c[:-1] + tau * c[1:]
-    return c[0]
+    accel = d * (d - 1) * (c[2] - 2.0 * c[1] + c[0])
+    c = (1.0 - tau) * c[:-1] + tau * c[1:]
+    rate = d * (c[1] - c[0])
+    return (1.0 - tau) * c[0] + tau * c[1], rate, accel
 
 
 class SmoothProfile(AbstractProfile):
@@ -144,11 +151,19 @@ class SmoothProfile(AbstractProfile):
         return cls(duration, final_length, jnp.arange(2, d - 1) / d)
 
     def shape(self, tau):
+        """(s, ds/dτ, d²s/dτ²) at τ, held at s(0) = 0 and s(1) = 1 outside [0, 1] (derivatives as `_hold`'s)."""
         c = jnp.concatenate([jnp.zeros(2), self.coefficients, jnp.ones(2)])
-        return _bezier(c, _hold(tau, 0.0, 1.0))
+        s, ds, dds = _bezier(c, _hold(tau, 0.0, 1.0))
+        inside = (tau >= 0.0) & (tau <= 1.0)
+        return s, jnp.where(inside, ds, 0.0), jnp.where(inside, dds, 0.0)
 
     def length(self, t, initial_length):
-        return initial_length + (self.final_length - initial_length) * self.shape(t / self.duration)
+        return self.rates(t, initial_length)[0]
+
+    def rates(self, t, initial_length):
+        s, ds, dds = self.shape(t / self.duration)
+        span = self.final_length - initial_length
+        return initial_length + span * s, span * ds / self.duration, span * dds / self.duration**2
 
     def length_range(self, initial_length):
         # Sampled: a polynomial of degree ≤ ~10 has no extrema between samples 1/1000 apart worth a segment.

@@ -97,15 +97,25 @@ def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps
         later = jnp.where(kinks > t + 1e-9 * (1.0 + jnp.abs(t)), kinks, never)
         return jnp.min(jnp.concatenate([later, never[None]]))
 
+    def margins(t, y, args):
+        # Each > 0 inside the band a solve runs in, each crossing zero at its event: insertion, removal, length
+        # limit (in the units `remesh_conditions` gives them) and the next kink (in units of the run).
+        insert, remove, limit = model.remesh_conditions(t, y, args[:2])
+        return jnp.stack([-insert, remove, limit, (args[2] - t) / (t1 - t0)])
+
+    # One event on the least margin rather than one event per condition: the root find is then scalar, and
+    # bisection needs no Jacobian. Diffrax's root find over four events is a least-squares Newton (a QR each
+    # iteration) that doubled the traced and compiled size of a remeshing solve, and of its gradient (measured on
+    # the deployment gradient of tests/test_gradients.py: trace 29 s → 16 s, compile 20 s → 10 s with no root find
+    # at all). Which condition fired is read off the margins at the event: the least, ~0 where the others are
+    # not (the thresholds leave a remeshed state inside the band).
     event = dfx.Event(
-        cond_fn=[
-            lambda t, y, args, **_: model.remesh_conditions(t, y, args[:2])[0],
-            lambda t, y, args, **_: model.remesh_conditions(t, y, args[:2])[1],
-            lambda t, y, args, **_: model.remesh_conditions(t, y, args[:2])[2],
-            lambda t, y, args, **_: t - args[2],
-        ],
+        cond_fn=lambda t, y, args, **_: jnp.min(margins(t, y, args)),
         # Event times to ~1e-9 relative: the conditions depend on t through L(t) alone.
-        root_finder=optx.Newton(rtol=1e-9, atol=1e-9 * (t1 - t0)),
+        # The least margin only falls through zero (each margin starts > 0), as does diffrax's stand-in where
+        # no event fired: `flip=True` says so, where "detect" would also fail the empty interval of a finished
+        # attempt (whose solve is zero-length).
+        root_finder=optx.Bisection(rtol=1e-9, atol=1e-9 * (t1 - t0), flip=True),
     )
 
     def attempt(carry, _):
@@ -120,7 +130,8 @@ def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps
         y_new = jax.tree_util.tree_map(lambda a: a[0], sol.ys)
         event_hit = sol.result == dfx.RESULTS.event_occurred
         ok = (sol.result == dfx.RESULTS.successful) | event_hit
-        insert_hit, remove_hit, limit_hit, _ = (m & ~done & ok for m in sol.event_mask)
+        which = jnp.argmin(margins(t_new, y_new, args))
+        insert_hit, remove_hit, limit_hit = (event_hit & ~done & (which == i) for i in range(3))
         overflow = insert_hit & (n >= model.max_active)
         y_inserted, _ = model.insert(t_new, y_new, n, scene)
         y_removed, _ = model.remove(t_new, y_new, n, scene)

@@ -200,7 +200,9 @@ def test_station_keeping_agrees_with_bead_model():
     # the bead's own. Checked: the ratio of the bead:10 and bead:20 differences from ritz:3 lies in [3, 5] for both
     # end-body position and platform tension, and bead:20 is within 5e-4 of the Ritz platform tension and 1e-7 L
     # of its end-body position (measured 2.1e-4 and 2.4e-5 m). Ritz n_samples = N puts its segment midpoints where
-    # the bead's segments are. (bead:40 costs ~8× bead:20 per implicit step: see experiments/ritz_vs_bead.py.)
+    # the bead's segments are, so the tensions compared are those of the platform-side segment (the Ritz N at its
+    # midpoint; the bead's platform tension is that segment's own, N(σ = 0) only to O(ℓ)). (bead:40 costs ~8×
+    # bead:20 per implicit step: see experiments/ritz_vs_bead.py.)
     scene = heavy_tether_scene()
     kw = dict(t1=ORBIT, n_saves=201, rtol=1e-9, atol=1e-9)
     diffs = {}
@@ -208,7 +210,7 @@ def test_station_keeping_agrees_with_bead_model():
         ritz = jt.simulate(scene, jt.Ritz(3, n_samples=n), **kw)
         bead = jt.simulate(scene, jt.Bead(n), **kw)
         position = np.max(np.linalg.norm(np.asarray(bead.end_position - ritz.end_position), axis=-1))
-        tension = np.max(np.abs(np.asarray(bead.tension_platform / ritz.tension_platform) - 1))
+        tension = np.max(np.abs(np.asarray(bead.tensions[:, -1] / ritz.tensions[:, -1]) - 1))
         diffs[n] = (position, tension)
     ratios = np.array(diffs[10]) / np.array(diffs[20])
     assert np.all((ratios > 3.0) & (ratios < 5.0)), (diffs, ratios)
