@@ -1,8 +1,35 @@
 """float64 for every test (jtether enables it on import; set here before anything traces). Shared scenes and
-numerical helpers are in tests/helpers.py."""
+numerical helpers are in tests/helpers.py.
+
+Scheduling over the two xdist workers (`--dist loadgroup`, pyproject.toml): a test runs in its module's group, so
+a module's tests share its fixtures and jtether's compile cache (both per process), unless it names its own
+`xdist_group` (a compile-bound test with nothing to share). Groups are handed out heaviest first (longest
+processing time first: the last group to start is then a short one), from the costs measured below; the others
+follow in file order."""
 
 import jax
+import pytest
 
 jax.config.update("jax_enable_x64", True)
 
 import jtether  # noqa: E402, F401
+
+# Measured seconds of each group on the 2-core CI machine (pytest --durations, with the other worker busy).
+HEAVY_GROUPS = {
+    "test_controllers": 130, "test_hybrid": 75, "test_deployment": 100, "test_simulate": 100,
+    "test_hard_cases": 85, "test_solvers": 72, "controllers_gradient": 75, "gradient_remeshing": 75,
+    "hybrid_retrieval": 55, "test_montecarlo": 45, "test_ritz": 43, "test_gradients": 35,
+    "test_notebooks": 75, "test_default_model": 28, "test_static": 28,
+}
+
+
+def _group(item) -> str:
+    mark = item.get_closest_marker("xdist_group")
+    return mark.args[0] if mark else item.module.__name__
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if not item.get_closest_marker("xdist_group"):
+            item.add_marker(pytest.mark.xdist_group(_group(item)))
+    items.sort(key=lambda item: -HEAVY_GROUPS.get(_group(item), 0))  # stable: file order within a cost

@@ -180,9 +180,12 @@ def test_tension_law_retrieval_hybrid_agrees(tension_law_retrieval):
                                rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_hybrid_stops_at_its_shortest_length():
     # hybrid:3,7 has ℓ = 1000 m: with the end body the only bead left it cannot go below 1.5ℓ = 1500 m, so the
-    # retrieval to 1000 m stops there with an error that says so (the limit event, before any NaN).
+    # retrieval to 1000 m stops there with an error that says so (the limit event, before any NaN). Slow: 34 s of
+    # compile for one error message; the default run keeps the limit event under a reel (the dumbbells below) and
+    # the hybrid's shortest length for prescribed profiles (test_hybrid.py).
     with pytest.raises(jt.SimulationError, match="fell to 1500 m, the shortest hybrid:3,7 represents"):
         jt.simulate(hill_scene(tension_reel()), "hybrid:3,7", **RETRIEVAL)
 
@@ -243,6 +246,7 @@ def test_tension_law_needs_hill_frame():
                  end_body=jt.EndBody(10.0), deployer=tension_reel(target=100.0, stored=50.0))
 
 
+@pytest.mark.xdist_group("controllers_gradient")
 def test_gradient_through_tension_law_retrieval():
     # d(final libration angle)/d(a, b) through a closed-loop retrieval with the elastic dumbbell (the padded,
     # event-driven solve with L, L̇ as states) against central differences, 1e-4 relative (see test_gradients.py

@@ -12,6 +12,7 @@ raises, and a stage Newton whose residual test made tight runs take 4× the step
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import jtether as jt
 from helpers import OMEGA, assert_gradient_matches
@@ -35,6 +36,32 @@ def _deploying(scene_of, p0, n_segments=3):
     return model
 
 
+@pytest.mark.xdist_group("gradient_remeshing")
+def test_gradient_through_insertions_and_a_removal():
+    # Out and back in one run: a smooth profile from 100 m that overshoots to 382 m and comes back to 300 m over
+    # 10⁴ s (Bézier coefficients above 1; bead:3 sized for the peak, ℓ = 127 m: two insertions on the way out,
+    # one removal on the way in), d(final θ)/d(profile coefficients, end mass). The line stays taut (least
+    # tension 0.03 N against 0.04 N at rest) and θ within [−0.13, 0.37] rad.
+    def scene_of(p):
+        return jt.Scene(jt.HillFrame(OMEGA), jt.Tether(100.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(p[2]),
+                        initial=jt.Equilibrium(0.05), deployer=jt.SmoothProfile(1e4, 300.0, p[:2]))
+
+    p0 = np.array([2.0, 2.0, 100.0])
+    model = _deploying(scene_of, p0)
+
+    def run(p):  # 101 saves, to see the tension; the same compiled run serves the forward checks and differences
+        return jt.simulate(scene_of(p), model, solver="kvaerno5", t1=10500.0, n_saves=101, **TOL)
+
+    def final_theta(p):
+        return run(p).theta[-1]
+
+    forward = run(p0)
+    assert (forward.stats["inserted"], forward.stats["removed"]) == (2, 1)
+    assert float(np.min(forward.tension_platform)) > 0.0 and float(np.min(forward.tension_end_body)) > 0.0
+    assert_gradient_matches(final_theta, p0)
+
+
+@pytest.mark.slow
 def test_gradient_deployment_through_insertions():
     # A smooth profile 100 m → 600 m (bead:3, ℓ = 200 m: two insertions), d(final θ)/d(profile coefficients).
     def scene_of(c):
@@ -52,6 +79,7 @@ def test_gradient_deployment_through_insertions():
     assert_gradient_matches(final_theta, c0)
 
 
+@pytest.mark.slow
 def test_gradient_retrieval_through_removals():
     # Uniform retrieval 600 m → 260 m (two removals), d(final θ)/d(rate, end mass).
     def scene_of(p):
