@@ -111,7 +111,7 @@ class Exponential(AbstractProfile):
 def _bezier(coefficients, tau):
     """(s, ds/dτ, d²s/dτ²) of s(τ) = Σ_k c_k B_{k,d}(τ), d ≥ 2, from one pass of de Casteljau's algorithm (stable,
     and smooth in τ at 0 and 1, where powers 0**0 are not): its last three points q and last two p give
-    s' = d(p₁ − p₀) and s'' = d(d − 1)(q₂ − 2q₁ + q₀). Differentiating the pass instead (jvp of a jvp) traced ~4× the
+    s' = d(p₁ − p₀) and s'' = d(d − 1)(q₂ − 2q₁ + q₀). Differentiating the pass instead (jvp of a jvp) traced ~3× the
     operations, and every solve traces this in each of its stages, events and diagnostics."""
     d = coefficients.shape[0] - 1
     c = coefficients

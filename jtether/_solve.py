@@ -105,9 +105,9 @@ def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps
 
     # One event on the least margin rather than one event per condition: the root find is then scalar, and
     # bisection needs no Jacobian. Diffrax's root find over four events is a least-squares Newton (a QR each
-    # iteration) that doubled the traced and compiled size of a remeshing solve, and of its gradient (measured on
-    # the deployment gradient of tests/test_gradients.py: trace 29 s → 16 s, compile 20 s → 10 s with no root find
-    # at all). Which condition fired is read off the margins at the event: the least, ~0 where the others are
+    # iteration) that dominated the trace of a remeshing solve and of its gradient (measured on the deployment
+    # gradient of tests/test_gradients.py at bead:3, Kvaerno5: trace 29–33 s → 18–20 s, the gradient unchanged to
+    # 8 digits). Which condition fired is read off the margins at the event: the least, ~0 where the others are
     # not (the thresholds leave a remeshed state inside the band).
     event = dfx.Event(
         cond_fn=lambda t, y, args, **_: jnp.min(margins(t, y, args)),
