@@ -6,29 +6,9 @@ import numpy as np
 import pytest
 
 import jtether as jt
+from helpers import LIBRATION_TOML
 
-GOOD = """
-[field]
-kind = "hill"
-altitude = 400e3
-
-[tether]
-length = 1000.0
-density = 1e-4
-EA = 1e4
-law = "kelvin_voigt"
-alpha = 0.5
-
-[end_body]
-mass = 10.0
-
-[initial]
-kind = "equilibrium"
-theta_deg = 5.0
-
-[run]
-orbits = 0.5
-"""
+GOOD = LIBRATION_TOML + "\n[run]\norbits = 0.5\n"
 
 
 def with_line(text, section, line):
@@ -49,14 +29,14 @@ def test_good_scene_parses_and_round_trips():
         (with_line(GOOD, "tether", "colour = 1"), "unknown key 'tether.colour'"),
         (GOOD + "\n[extra]\n", "unknown key 'extra'"),
         (GOOD.replace("EA = 1e4\n", ""), "missing required key 'tether.EA'"),
-        (GOOD.replace("[end_body]\nmass = 10.0\n", ""), "missing required section [end_body]"),
+        (GOOD.replace("[end_body]\nmass = 100.0\n", ""), "missing required section [end_body]"),
         (GOOD.replace("length = 1000.0", "length = -1.0"), "tether.length must be > 0"),
         (GOOD.replace("length = 1000.0", "length = 0.0"), "tether.length must be > 0"),
         (GOOD.replace("length = 1000.0", "length = nan"), "tether.length must be finite"),
         (GOOD.replace("EA = 1e4", "EA = 0"), "tether.EA must be > 0"),
         (GOOD.replace("density = 1e-4", "density = -1e-4"), "tether.density must be ≥ 0"),
-        (GOOD.replace("mass = 10.0", "mass = -3"), "end_body.mass must be > 0"),
-        (GOOD.replace("alpha = 0.5", "alpha = -0.5"), "tether.alpha must be ≥ 0"),
+        (GOOD.replace("mass = 100.0", "mass = -3"), "end_body.mass must be > 0"),
+        (GOOD.replace("alpha = 4.0", "alpha = -0.5"), "tether.alpha must be ≥ 0"),
         (GOOD.replace('law = "kelvin_voigt"', 'law = "rubber"'), "tether.law must be one of"),
         (GOOD.replace('law = "kelvin_voigt"', 'law = "hooke"'), "tether.alpha does not apply to law 'hooke'"),
         (GOOD.replace('law = "kelvin_voigt"', 'law = "smoothed"'), "missing required key 'tether.T0'"),
