@@ -5,12 +5,28 @@ Scheduling over the two xdist workers (`--dist loadgroup`, pyproject.toml): a te
 a module's tests share its fixtures and jtether's compile cache (both per process), unless it names its own
 `xdist_group` (a compile-bound test with nothing to share). Groups are handed out heaviest first (longest
 processing time first: the last group to start is then a short one), from the costs measured below; the others
-follow in file order."""
+follow in file order.
+
+Compiled executables are shared between the workers, and with the scripts and commands the tests start, through
+JAX's persistent compilation cache in a directory made afresh for each run and removed after it: many tests build
+the same computation again (a central difference, the same scene in another module or process), and the suite is
+bound by compiles. A fresh directory keeps every run's timing that of a fresh clone."""
+
+import os
+import shutil
+import tempfile
 
 import jax
 import pytest
 
+CACHE_VARIABLE = "JAX_COMPILATION_CACHE_DIR"
+if CACHE_VARIABLE not in os.environ:  # the first process (the controller): workers and subprocesses inherit it
+    os.environ[CACHE_VARIABLE] = tempfile.mkdtemp(prefix="jtether-test-compiles-")
+    os.environ["JTETHER_TEST_CACHE_OWNER"] = str(os.getpid())
 jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_compilation_cache_dir", os.environ[CACHE_VARIABLE])
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)  # measured: small compiles repeat too
+jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
 
 import jtether  # noqa: E402, F401
 
@@ -26,6 +42,11 @@ HEAVY_GROUPS = {
 def _group(item) -> str:
     mark = item.get_closest_marker("xdist_group")
     return mark.args[0] if mark else item.module.__name__
+
+
+def pytest_unconfigure(config):
+    if os.environ.get("JTETHER_TEST_CACHE_OWNER") == str(os.getpid()):
+        shutil.rmtree(os.environ[CACHE_VARIABLE], ignore_errors=True)
 
 
 def pytest_collection_modifyitems(config, items):
