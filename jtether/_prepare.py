@@ -104,7 +104,7 @@ def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0
         settings.update(model_rule="auto", accuracy=float(accuracy),
                         model_error_estimate=model_error_estimate(scene, model, float(t1), float(t0)))
     if fixed_step:
-        settings.update(substeps=solver.substeps)
+        settings.update(substeps=int(solver.substeps) if is_concrete(solver.substeps) else None)
     if not model.remeshes(scene):
         return Plan(solve, args, (), model, solver, ts, settings, concrete)
     max_remesh = 4 * model.capacity + 16 if max_remesh is None else max_remesh

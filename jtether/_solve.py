@@ -23,7 +23,7 @@ def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress
     kinks = scene.deployer.kink_times(scene.tether.length) if scene.variable_length else jnp.zeros(0)
     if isinstance(solver, (SubsteppedRK4, SubsteppedLeapfrog)):
         # One diffrax step per save interval, so that saves fall on step boundaries (no interpolation).
-        controller, dt0 = dfx.StepTo(ts), None
+        controller, dt0, solver = dfx.StepTo(ts), None, solver.for_adjoint(adjoint)
     elif kinks.shape[0]:
         # Step exactly onto the kinks of the length profile rather than across them.
         controller = dfx.ClipStepSizeController(controller, jump_ts=kinks)

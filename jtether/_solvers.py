@@ -4,35 +4,79 @@ diffrax's loop costs about 3 µs per stage on this CPU (measured: Tsit5 at const
 stages, Heun 6.5 µs per step of 2), against ~1 µs for a bead chain's vector field. For a scene whose step is set by
 stability rather than accuracy (the classic explicit lumped-mass setting of terrestrial codes), that overhead, not
 the physics, decides the run time. Doing `substeps` RK4 substeps inside one diffrax step amortises it.
+
+The substep count is an array, not a static field, so one executable serves every scene of the same shape (a
+refinement study, scenes of other stiffness). The substep loop is then a while loop, which reverse mode cannot
+differentiate as such: it is equinox's checkpointed while loop (recomputation from `CHECKPOINTS` saved states,
+as diffrax's own step loop) under diffrax's reverse-mode adjoints, and a plain while loop under
+`diffrax.ForwardMode`, which the engine selects (`for_adjoint`).
 """
 
+import dataclasses
 from collections.abc import Callable
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import diffrax as dfx
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Int
+
+from ._validation import is_concrete
 
 _tree_axpy = lambda a, x, y: jax.tree_util.tree_map(lambda xi, yi: a * xi + yi, x, y)  # noqa: E731
 
+# States kept by the checkpointed substep loop under reverse mode: memory of this many states per diffrax step,
+# for O(n log n) recomputation of n substeps.
+CHECKPOINTS = 32
 
-class SubsteppedRK4(dfx.AbstractSolver):
+
+def _substep_count(substeps) -> Int[Array, ""]:
+    """`substeps` as an integer array; a concrete value must be an integer ≥ 1 (a traced one is taken as is)."""
+    if is_concrete(substeps):
+        value = np.asarray(substeps)
+        if value.shape != () or value.dtype.kind not in "iu" or value < 1:
+            raise ValueError(f"substeps must be an integer ≥ 1; got {substeps!r}")
+    return jnp.asarray(substeps, dtype=int)
+
+
+def _substep_loop(substep, substeps, init, loop):
+    """`init` after `substeps` applications of `substep(i, carry)` (i = 0, 1, …)."""
+    def body(carry):
+        i, value = carry
+        return i + 1, substep(i, value)
+
+    counter = jnp.zeros((), substeps.dtype)
+    checkpoints = CHECKPOINTS if loop == "checkpointed" else None
+    return eqx.internal.while_loop(lambda carry: carry[0] < substeps, body, (counter, init), kind=loop,
+                                   checkpoints=checkpoints)[1]
+
+
+class _SubsteppedSolver(dfx.AbstractSolver):
+    """What the substepped solvers share: the substep count and the loop kind the adjoint needs."""
+
+    substeps: eqx.AbstractVar[Int[Array, ""]]
+    loop: eqx.AbstractVar[Literal["checkpointed", "lax"]]
+
+    def for_adjoint(self, adjoint):
+        """This solver with the substep loop that `adjoint` can differentiate."""
+        loop = "lax" if isinstance(adjoint, dfx.ForwardMode) else "checkpointed"
+        return self if loop == self.loop else dataclasses.replace(self, loop=loop)
+
+
+class SubsteppedRK4(_SubsteppedSolver):
     """Classical fourth-order Runge–Kutta with `substeps` equal substeps per diffrax step (fixed step only: use
     `diffrax.ConstantStepSize` or `StepTo`). Dense output between steps is linear, so put the save times on step
     boundaries (`simulate` does). Stable for |hλ| ≤ 2√2 on the imaginary axis, h the substep: size `substeps` for
     the stiffest scene it will run (under `vmap` or in a sweep, the stiffest sample), since nothing checks the
     step against the scene once it is built."""
 
-    substeps: int = eqx.field(static=True, default=1)
+    substeps: Int[Array, ""] = eqx.field(converter=_substep_count, default=1)
+    loop: Literal["checkpointed", "lax"] = eqx.field(static=True, default="checkpointed")
 
     term_structure: ClassVar = dfx.AbstractTerm
     interpolation_cls: ClassVar[Callable[..., dfx.LocalLinearInterpolation]] = dfx.LocalLinearInterpolation
-
-    def __check_init__(self):
-        if not isinstance(self.substeps, int) or self.substeps < 1:
-            raise ValueError(f"substeps must be an integer ≥ 1; got {self.substeps!r}")
 
     def order(self, terms):
         return 4
@@ -56,7 +100,7 @@ class SubsteppedRK4(dfx.AbstractSolver):
             slope = jax.tree_util.tree_map(lambda a, b, c, d: (a + 2 * b + 2 * c + d) / 6, k1, k2, k3, k4)
             return _tree_axpy(h, slope, y)
 
-        y1 = jax.lax.fori_loop(0, self.substeps, substep, y0)
+        y1 = _substep_loop(substep, self.substeps, y0, self.loop)
         return y1, None, dict(y0=y0, y1=y1), None, dfx.RESULTS.successful
 
 
@@ -66,7 +110,7 @@ def stable_substep(max_frequency: float, safety: float = 0.9) -> float:
     return safety * 2.0 * jnp.sqrt(2.0).item() / max_frequency
 
 
-class SubsteppedLeapfrog(dfx.AbstractSolver):
+class SubsteppedLeapfrog(_SubsteppedSolver):
     """Kick–drift–kick leapfrog (velocity Verlet) with `substeps` equal substeps per diffrax step, for states
     `y = (q, *rest)` whose rate dq/dt = `drift(rest, args)` depends on the rest (velocities, accumulators) only,
     and ∂(dq/dt)/∂rest is linear (fixed step only: `StepTo` or `ConstantStepSize`; linear dense output).
@@ -84,15 +128,14 @@ class SubsteppedLeapfrog(dfx.AbstractSolver):
     The carried rate is recomputed at the start of a diffrax step after a jump."""
 
     drift: Callable = eqx.field(static=True)
-    substeps: int = eqx.field(static=True, default=1)
+    substeps: Int[Array, ""] = eqx.field(converter=_substep_count, default=1)
     predictor: float = eqx.field(static=True, default=1.0)
+    loop: Literal["checkpointed", "lax"] = eqx.field(static=True, default="checkpointed")
 
     term_structure: ClassVar = dfx.AbstractTerm
     interpolation_cls: ClassVar[Callable[..., dfx.LocalLinearInterpolation]] = dfx.LocalLinearInterpolation
 
     def __check_init__(self):
-        if not isinstance(self.substeps, int) or self.substeps < 1:
-            raise ValueError(f"substeps must be an integer ≥ 1; got {self.substeps!r}")
         if not callable(self.drift):
             raise ValueError(f"drift must be a function (rest, args) -> dq/dt; got {self.drift!r}")
         if not 0.0 <= float(self.predictor) <= 1.0:
@@ -129,7 +172,7 @@ class SubsteppedLeapfrog(dfx.AbstractSolver):
             g1 = terms.vf(t + h, (q1, *rest_pred), args)[1:]
             return (q1, _tree_axpy(h / 2, g1, rest_half)), g1
 
-        (q1, rest1), g1 = jax.lax.fori_loop(0, self.substeps, substep, (self._split(y0), g0))
+        (q1, rest1), g1 = _substep_loop(substep, self.substeps, (self._split(y0), g0), self.loop)
         y1 = (q1, *rest1)
         return y1, None, dict(y0=y0, y1=y1), g1, dfx.RESULTS.successful
 

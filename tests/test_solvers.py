@@ -10,11 +10,15 @@ error the work-precision benchmark measured (1.7e-8 of L on S4a), here bounded b
 import math
 from pathlib import Path
 
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jtether as jt
-from helpers import OMEGA, jacobian_eigenvalues, libration_scene
+from helpers import OMEGA, central_difference, jacobian_eigenvalues, libration_scene
 
 SCENES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
 
@@ -54,6 +58,33 @@ def test_rk4_refusals():
         jt.simulate(LINE, "bead:4", t1=T1, solver="rk4", ts=[0.5, 1.0])
     with pytest.raises(ValueError, match="substeps"):
         jt.SubsteppedRK4(0)
+
+
+def line_of(p):
+    """LINE with axial stiffness EA = p[0] [N] and end mass p[1] [kg]."""
+    return jt.Scene(field=LINE.field, tether=jt.Tether(100.0, 0.1, p[0], jt.Dashpot(1e-3)),
+                    end_body=jt.EndBody(p[1]), initial=LINE.initial)
+
+
+@pytest.mark.parametrize("name", ["rk4", "leapfrog"])
+def test_fixed_step_gradients_equal_central_differences(name):
+    # At a fixed substep count a run is a smooth map of the scene's values, and AD gives that map's derivative:
+    # reverse mode (the default adjoint) through rk4's checkpointed substep loop, forward mode (diffrax.ForwardMode)
+    # through the leapfrog's plain loop, d(platform tension at 1 s)/d(EA, end mass). Central differences at h = 1e-4
+    # relative differ from it by O(h²) ~ 1e-8 relative and by round-off / h ~ 1e-12: 1e-6 is a wrong gradient.
+    # The substep counts of the order tests above: the forward runs reuse their executable.
+    m = jt.Bead(4)
+    solver = jt.SubsteppedRK4(400) if name == "rk4" else leapfrog(m, 1000)
+    adjoint = None if name == "rk4" else dfx.ForwardMode()
+    differentiate = jax.grad if name == "rk4" else jax.jacfwd
+
+    def tension(p):
+        return jt.simulate(line_of(p), m, t1=T1, solver=solver, n_saves=2, adjoint=adjoint).tension_platform[-1]
+
+    p0 = np.array([1e5, 10.0])
+    grad = np.asarray(eqx.filter_jit(differentiate(tension))(jnp.asarray(p0)))
+    fd = central_difference(tension, p0)
+    assert np.all(np.abs(grad - fd) < 1e-6 * np.abs(fd)), (grad, fd)
 
 
 # ------------------------------------------------------------------------------------------------------ the leapfrog
@@ -112,11 +143,10 @@ def substep_spectral_radius(scene, model, h):
     rigid modes have zero frequency: the map has eigenvalue 1 in Jordan blocks, whose computed eigenvalues move by
     up to √(u·‖J‖) (u the unit round-off; a 2×2 block's perturbation), which differs between LAPACK kernels
     (1 + 1.6e-9 on an AMD EPYC, < 1 + 1e-9 on Intel). A growing mode must exceed that bound."""
-    import diffrax as dfx
-    import jax
     import jax.flatten_util
 
-    solver, term = leapfrog(model, 1), dfx.ODETerm(model.vector_field)
+    # The plain substep loop, which forward mode differentiates (the engine picks it under diffrax.ForwardMode).
+    solver, term = leapfrog(model, 1).for_adjoint(dfx.ForwardMode()), dfx.ODETerm(model.vector_field)
     y0 = model.initial_state(scene)
     z0, unravel = jax.flatten_util.ravel_pytree((y0, solver.init(term, 0.0, h, y0, scene)))
 
@@ -184,8 +214,6 @@ def test_leapfrog_refusals():
         jt.simulate(LINE, "bead:4", t1=T1, solver="leapfrog", ts=[0.5, 1.0])
     with pytest.raises(ValueError, match="substeps"):
         jt.SubsteppedLeapfrog(jt.Bead(4).drift, 0)
-    import jax
-
     uncertainty = jt.Uncertainty({"tether.EA": jt.Uniform(5e4, 2e5)})
     with pytest.raises(ValueError, match="stiffest sample"):
         jt.monte_carlo(LINE, "bead:4", uncertainty, 4, jax.random.PRNGKey(0), t1=T1, solver="leapfrog")
@@ -197,8 +225,6 @@ def test_leapfrog_refusals():
 def test_monte_carlo_refuses_a_step_sized_for_the_nominal_scene():
     # A sample stiffer than the nominal scene would run past RK4's stability limit (measured: EA up to 2× nominal
     # gave peak tensions 7× off, without a NaN): the sweep asks for a solver sized for its stiffest sample.
-    import jax
-
     uncertainty = jt.Uncertainty({"tether.EA": jt.Uniform(5e4, 2e5)})
     with pytest.raises(ValueError, match="stiffest sample"):
         jt.monte_carlo(LINE, "bead:4", uncertainty, 4, jax.random.PRNGKey(0), t1=T1, solver="rk4")
