@@ -1,7 +1,5 @@
-"""simulate, the trajectory file, the command line, and the models' equations against docs/references.md §3."""
-
-import subprocess
-import sys
+"""simulate, the trajectory file, and the models' equations against docs/references.md §3 (the command line's run
+of the default scene is checked with the README's examples, tests/test_readme.py)."""
 
 import jax
 import jax.numpy as jnp
@@ -123,20 +121,3 @@ def test_gradient_through_simulate():
     h = 1e-5
     fd = (final_theta(0.1 + h) - final_theta(0.1 - h)) / (2 * h)
     assert abs(grad / fd - 1) < 1e-6
-
-
-def test_cli_runs_default_scene(tmp_path):
-    out, fig = tmp_path / "run.npz", tmp_path / "run.png"
-    result = subprocess.run(
-        [sys.executable, "-m", "jtether.cli", "run", "-o", str(out), "--plot", str(fig), "--t1", "300",
-         "--model", "bead:4", "--n-saves", "21"],
-        capture_output=True, text=True, timeout=600,
-    )
-    assert result.returncode == 0, result.stderr
-    assert "steps" in result.stdout and "libration" in result.stdout and "peak at platform" in result.stdout
-    assert out.stat().st_size > 0 and fig.stat().st_size > 10_000
-    with np.load(out) as data:
-        assert data["t"][-1] == 300.0 and data["nodes"].shape == (21, 5, 3)
-    bad = subprocess.run([sys.executable, "-m", "jtether.cli", "run", "--rtol", "-1", "-o", str(out)],
-                         capture_output=True, text=True, timeout=600)
-    assert bad.returncode == 2 and "rtol" in bad.stderr
