@@ -35,7 +35,7 @@ HEAVY_GROUPS = {
     "test_controllers": 130, "test_hybrid": 75, "test_deployment": 100, "test_simulate": 100,
     "test_hard_cases": 85, "test_solvers": 72, "controllers_gradient": 75, "gradient_remeshing": 75,
     "hybrid_retrieval": 55, "test_montecarlo": 45, "test_ritz": 43, "test_gradients": 35,
-    "test_notebooks": 75, "test_readme": 75, "test_default_model": 28, "test_static": 28,
+    "test_notebooks": 75, "test_default_model": 28, "test_static": 28,
 }
 
 

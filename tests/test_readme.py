@@ -4,7 +4,9 @@ where `examples/` is the repository's. The output the README shows for `jtether 
 against what the command prints: the same kinds of line, in the same order, and the same model and solver; and
 what it wrote is read back.
 
-The install block (`pip install`, `pytest`) is what CI itself runs, so it is not run again here."""
+The install block (`pip install`, `pytest`) is what CI itself runs, so it is not run again here. The default run
+has `jtether run` (the default scene, and the output shown); the other blocks, a compile or more each (about
+80 s of CPU in all on the 2-core machine), run with `-m slow`."""
 
 import os
 import re
@@ -43,6 +45,7 @@ def test_the_readme_has_its_blocks():
     assert len(PYTHON) >= 6 and len(SHELL) >= 2 and SHOWN_RUN.startswith("scene")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("code", PYTHON, ids=[_first_line(code) for code in PYTHON])
 def test_python_block_runs(code, workdir, capsys):
     exec(compile(code, "README.md", "exec"), {"__name__": "__readme__"})
@@ -58,7 +61,8 @@ def _shell(code: str, cwd: Path) -> str:
     return proc.stdout
 
 
-@pytest.mark.parametrize("code", SHELL, ids=[code.split()[1] for code in SHELL])
+@pytest.mark.parametrize("code", [pytest.param(code, marks=[] if code.strip() == "jtether run" else pytest.mark.slow)
+                                  for code in SHELL], ids=[code.split()[1] for code in SHELL])
 def test_shell_block_runs(code, workdir):
     out = _shell(code, workdir)
     if code.strip() != "jtether run":
