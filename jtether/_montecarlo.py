@@ -244,17 +244,8 @@ def _key_data(key) -> list[int]:
     return [int(x) for x in np.asarray(raw).ravel()]
 
 
-def _global_value(a: jax.Array):
-    """`a` itself, or, when it is sharded over several processes (multi-host), its global value on every process."""
-    if a.is_fully_addressable:
-        return a
-    from jax.experimental import multihost_utils
-
-    return multihost_utils.process_allgather(a, tiled=True)
-
-
 def _mesh(devices) -> Mesh | None:
-    devices = list(jax.devices() if devices is None else devices)
+    devices = list(jax.local_devices() if devices is None else devices)
     if not devices:
         raise ValueError("devices must name at least one device")
     return Mesh(np.array(devices), (_AXIS,)) if len(devices) > 1 else None
@@ -317,7 +308,7 @@ def run_samples(
         padded = {p: jnp.concatenate([v, jnp.repeat(v[-1:], pad)]) for p, v in values.items()}
         out, compile_seconds, _ = compiled_call(_run_batch, (fn, batch, batch_size, mesh, scene, args, extra,
                                                              padded))
-        out = jax.tree_util.tree_map(lambda a: _global_value(a)[:n], out)
+        out = jax.tree_util.tree_map(lambda a: a[:n], out)
     run_seconds = time.perf_counter() - start - compile_seconds
     return MonteCarloResult(
         values={p: np.asarray(v) for p, v in values.items()},
@@ -384,8 +375,14 @@ def monte_carlo(
       resumes where it stopped, and its result equals an uninterrupted one. Other settings raise `ValueError`;
       the scene is compared parsed, not as text (a comment added to the file does not block a resume). The JSON
       files hold null for a missing number (a percentile over no successful sample), never a bare NaN.
-    - `devices`: the devices to shard the samples over (default: all of `jax.devices()`); with more than one,
-      each chunk is split over a `Mesh` of them along the sample axis (`shard_map`). 'loop' uses one device.
+    - `devices`: the devices to shard the samples over (default: this process's, `jax.local_devices()`: all of
+      them in a single process); with more than one, each chunk is split over a `Mesh` of them along the sample
+      axis. 'loop' uses one device.
+
+    Over several processes (after `jax.distributed.initialize`, e.g. `jtether mc --processes`): process i of P
+    runs chunks i, i + P, i + 2P, … and then reads the others' chunks from `out_dir` (required, and shared by
+    all), so every process returns the whole result; process 0 writes `summary.json`. A resumed distributed
+    sweep skips the chunks already written, as a single-process one does.
     - `progress`: a tqdm bar over the chunks.
     - `run_options`: `t0`, `n_saves`, `rtol`, `atol`, `dt0`, `max_steps`, `capacity`, `max_remesh`,
       `accuracy`, as in `simulate` (with its defaults).
@@ -406,6 +403,14 @@ def monte_carlo(
     uncertainty.check(base)
     if not isinstance(chunk_size, int) or isinstance(chunk_size, bool) or chunk_size < 1:
         raise ValueError(f"chunk_size must be an integer ≥ 1; got {chunk_size!r}")
+    processes, process = jax.process_count(), jax.process_index()
+    if processes > 1:
+        if out_dir is None:
+            raise ValueError(f"a sweep over {processes} processes (jax.distributed) shares its chunks through "
+                             "out_dir: pass one (a directory every process can read)")
+        if devices is not None and any(d.process_index != process for d in devices):
+            raise ValueError("in a sweep over several processes each runs its own chunks on its own devices: "
+                             "devices must come from jax.local_devices()")
     values = sample(key, uncertainty, n)
     scene_text = scene_file.text if scene_file else dump_scene(base)
     unknown = sorted(set(run_options) - _RUN_OPTIONS)
@@ -433,17 +438,18 @@ def monte_carlo(
             _write_json(settings_path, settings)
 
     n_chunks = -(-n // chunk_size)
-    chunks, stats = [], dict(compile_seconds=0.0, run_seconds=0.0, chunks_resumed=0)
-    indices = range(n_chunks)
+    chunks, stats = {}, dict(compile_seconds=0.0, run_seconds=0.0, chunks_resumed=0, chunks_of_others=0)
+    # Under jax.distributed, process i of P runs the chunks c ≡ i (mod P) and reads the others' from out_dir.
+    mine = range(process, n_chunks, processes)
     if progress:
         from tqdm import tqdm
 
-        indices = tqdm(indices, desc="monte carlo", unit="chunk")
-    for c in indices:
+        mine = tqdm(mine, desc="monte carlo", unit="chunk")
+    for c in mine:
         start, stop = c * chunk_size, min(n, (c + 1) * chunk_size)
         path = _chunk_path(out_dir, c) if out_dir is not None else None
         if path is not None and path.exists():
-            chunks.append(_read_chunk(path))
+            chunks[c] = _read_chunk(path)
             stats["chunks_resumed"] += 1
             continue
         part = run_samples(base, model, {p: v[start:stop] for p, v in values.items()}, t1=t1, solver=solver,
@@ -452,11 +458,16 @@ def monte_carlo(
         stats["run_seconds"] += part.stats["run_seconds"]
         if path is not None:
             _write_chunk(path, start, part)
-            chunks.append(_read_chunk(path))
+            chunks[c] = _read_chunk(path)
         else:
-            chunks.append(dict({"t": part.t, "theta": part.theta, "status": part.status, "code": part.code},
-                               **{f"value:{p}": v for p, v in part.values.items()},
-                               **{f"summary:{k}": v for k, v in part.summaries.items()}))
+            chunks[c] = dict({"t": part.t, "theta": part.theta, "status": part.status, "code": part.code},
+                             **{f"value:{p}": v for p, v in part.values.items()},
+                             **{f"summary:{k}": v for k, v in part.summaries.items()})
+    for c in range(n_chunks):
+        if c not in chunks:
+            chunks[c] = _read_chunk(_wait_for(_chunk_path(out_dir, c)))
+            stats["chunks_of_others"] += 1
+    chunks = [chunks[c] for c in range(n_chunks)]
     cat = {k: np.concatenate([ch[k] for ch in chunks]) for k in chunks[0] if k not in ("t", "index")}
     result = MonteCarloResult(
         values={k.split(":", 1)[1]: v for k, v in cat.items() if k.startswith("value:")},
@@ -464,6 +475,14 @@ def monte_carlo(
         t=chunks[0]["t"], theta=cat["theta"], status=cat["status"].astype(str), code=cat["code"],
         settings=settings, stats=stats,
     )
-    if out_dir is not None:
+    if out_dir is not None and process == 0:
         _write_json(out_dir / "summary.json", result.report())
     return result
+
+
+def _wait_for(path: Path, poll_seconds: float = 0.2) -> Path:
+    """`path` once another process of a distributed sweep has written it (atomically: it exists only whole). A
+    process that died stops the others through JAX's coordination service, so the wait does not hang."""
+    while not path.exists():
+        time.sleep(poll_seconds)
+    return path

@@ -124,9 +124,11 @@ class Scene(eqx.Module):
     field: AbstractField
     tether: Tether
     end_body: EndBody
-    platform: Platform = Platform()
-    initial: AbstractInitialCondition = Equilibrium()
-    deployer: AbstractDeployer = FixedLength()
+    # Built per scene, not at import: importing jtether must not start a JAX backend (jax.distributed.initialize
+    # has to come first in a distributed sweep).
+    platform: Platform = eqx.field(default_factory=Platform)
+    initial: AbstractInitialCondition = eqx.field(default_factory=Equilibrium)
+    deployer: AbstractDeployer = eqx.field(default_factory=FixedLength)
 
     @property
     def variable_length(self) -> bool:

@@ -60,6 +60,7 @@ class _Lazy:
 
 
 def _number(option: str, low: float, high: float | None = None, low_open: bool = True, integer: bool = False):
+    """An argparse type: a real in (low, high] (`low_open`) or [low, high], or an integer ≥ low."""
     interval = (f"{'(' if low_open else '['}{low:g}, {'inf)' if high is None else f'{high:g}]'}" if not integer
                 else f"an integer ≥ {low:g}")
 
@@ -69,7 +70,7 @@ def _number(option: str, low: float, high: float | None = None, low_open: bool =
         except ValueError:
             raise argparse.ArgumentTypeError(f"must be {'an integer' if integer else 'a number'} "
                                              f"{'≥ ' + format(low, 'g') if integer else 'in ' + interval}; got {text!r}")
-        bad = (not math.isfinite(value) or (value <= low if low_open else value < low)
+        bad = (not math.isfinite(value) or (value <= low if low_open and not integer else value < low)
                or (high is not None and value > high))
         if bad:
             raise argparse.ArgumentTypeError(f"must be {interval if integer else 'in ' + interval}; got {text}")
@@ -385,7 +386,30 @@ def _plot(args) -> int:
     return 0
 
 
+def _distributed(args) -> None:
+    """Join a sweep over `--processes` processes through JAX's distributed runtime, before anything touches a
+    device: process 0 hosts the coordination service at `--coordinator`."""
+    if args.processes == 1:
+        if args.process_id is not None or args.coordinator is not None:
+            raise UsageError("--process-id and --coordinator are for a sweep over several processes: give "
+                             "--processes too")
+        return
+    if args.process_id is None or args.coordinator is None:
+        raise UsageError(f"--processes {args.processes} needs --process-id (0 to {args.processes - 1}) and "
+                         "--coordinator HOST:PORT (where process 0 listens)")
+    if args.process_id >= args.processes:
+        raise UsageError(f"--process-id must lie in [0, {args.processes - 1}]; got {args.process_id}")
+    host, _, port = args.coordinator.rpartition(":")
+    if not host or not port.isdigit():
+        raise UsageError(f"--coordinator must be HOST:PORT; got {args.coordinator!r}")
+    import jax
+
+    jax.distributed.initialize(coordinator_address=args.coordinator, num_processes=args.processes,
+                               process_id=args.process_id)
+
+
 def _mc(args) -> int:
+    _distributed(args)
     out = check_output_directory("--out", args.out, "settings.json")
     scene_file = _scene(args.scene)
     if scene_file.uncertainty is None:
@@ -418,11 +442,16 @@ def _mc(args) -> int:
         except KeyboardInterrupt:
             done = len(list(out.glob("chunk_*.npz")))
             raise KeyboardInterrupt(f"{done} chunk(s) kept in {out}; the same command resumes the sweep") from None
+    s, st = result.settings, result.stats
+    if args.process_id:  # process 0 writes the summary and figures and prints the report
+        print(f"process   {args.process_id} of {args.processes}: {n_chunks - st['chunks_of_others']} of {n_chunks} "
+              f"chunks ({st['chunks_resumed']} resumed), {result.n_failed} of {result.n} samples failed in the "
+              "sweep; process 0 writes the report")
+        return EXIT_FAILED if result.n_failed else 0
     plot_histograms(result, out / "histograms.png", title=scene_file.name)
     plot_fan(result, out / "fan.png", title=scene_file.name)
     if int(result.ok.sum()):
         plot_scatter(result, "tension_max", out / "scatter.png", title=scene_file.name)
-    s, st = result.settings, result.stats
     lines = [
         f"scene     {scene_file.name or args.scene}",
         f"sweep     {result.n} samples of {', '.join(result.values)} (seed {args.seed})",
@@ -518,6 +547,12 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--solver", help="an adaptive solver ('auto', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3', "
                                      "'kvaerno5'; overrides run.solver)")
     _run_options(mc, "overrides")
+    mc.add_argument("--processes", type=_number("--processes", 1, integer=True), default=1,
+                    help="processes sharing the sweep (jax.distributed): start the same command once per process, "
+                         "each with its --process-id and the same --coordinator and --out; default 1")
+    mc.add_argument("--process-id", type=_number("--process-id", 0, integer=True),
+                    help="this process's index, 0 to --processes − 1 (process 0 reports the sweep)")
+    mc.add_argument("--coordinator", metavar="HOST:PORT", help="where process 0 hosts JAX's coordination service")
     mc.add_argument("-q", "--quiet", action="store_true", help="no progress output")
 
     plot = sub.add_parser("plot", help="redraw the figure of a saved run (a .npz of jtether run)")

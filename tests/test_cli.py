@@ -115,6 +115,35 @@ def test_given_options_reach_the_engine(scene_path, monkeypatch, tmp_path, no_so
                         max_steps=33)
 
 
+def test_the_least_accepted_values_are_accepted(scene_path, monkeypatch, tmp_path, no_solve):
+    # The bounds the messages give ("an integer ≥ 2", "≥ 1") are in the accepted range.
+    seen = {}
+
+    def prepare(scene, model, **options):
+        seen.update(options)
+        raise ValueError("stop here")
+
+    import jtether._prepare
+
+    monkeypatch.setattr(jtether._prepare, "prepare", prepare)
+    assert main(["run", str(scene_path), "-o", str(tmp_path / "r.npz"), "--n-saves", "2", "--max-steps", "1",
+                 "--model", "auto", "--accuracy", "1", "--rtol", "1"]) == 2
+    assert (seen["n_saves"], seen["max_steps"], seen["accuracy"], seen["rtol"]) == (2, 1, 1.0, 1.0)
+    assert main(["mc", str(scene_path), "--out", str(tmp_path / "mc"), "--n", "1", "--chunk-size", "1",
+                 "--batch-size", "1", "--processes", "1"]) == 2  # no [uncertainty]: refused after parsing
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--processes", "2"], "needs --process-id (0 to 1) and --coordinator HOST:PORT"),
+    (["--processes", "2", "--process-id", "2", "--coordinator", "localhost:1234"], "--process-id must lie in [0, 1]"),
+    (["--processes", "2", "--process-id", "0", "--coordinator", "localhost"], "--coordinator must be HOST:PORT"),
+    (["--process-id", "1"], "give --processes too"),
+])
+def test_distributed_options_are_checked_first(extra, message, scene_path, tmp_path, capsys, no_solve):
+    assert main(["mc", str(scene_path), "--out", str(tmp_path / "mc"), *extra]) == 2
+    assert message in capsys.readouterr().err
+
+
 def test_scene_file_errors_name_the_file(tmp_path, capsys, no_solve):
     # A non-UTF-8 file, a missing file and a bad key each name the file.
     bad = tmp_path / "latin1.toml"

@@ -1,5 +1,6 @@
 """Monte Carlo sweeps: reproducible sampling, distribution moments, batch modes agreeing with a loop, per-sample
-failures, resuming, bad [uncertainty] input, and the sharded sweep against the unsharded one.
+failures, resuming, bad [uncertainty] input, the sharded sweep against the unsharded one, and a sweep shared by two
+processes (jax.distributed).
 
 Every sweep here uses one scene file (`SCENE`: a 1 km, 100 kg station-keeping scene, elastic dumbbell, Tsit5,
 1000 s) with chunks of 4 samples, so that each batch mode compiles once for the whole module (the CLI test and the
@@ -272,6 +273,40 @@ def test_sharded_equals_unsharded(tmp_path):
         a = {k[2:]: d[k] for k in d.files if k.startswith("a:")}
         b = {k[2:]: d[k] for k in d.files if k.startswith("b:")}
         assert_same_to_solver_tolerance(d["theta_a"], a, d["theta_b"], b)
+
+
+def test_two_processes_share_a_resumed_sweep(sweep, tmp_path):
+    # `jtether mc --processes 2` as two local processes joined by JAX's distributed runtime, resuming the
+    # reference sweep's directory with its second chunk deleted: process 0 owns chunk 0 (resumed, not run) and
+    # process 1 chunk 1 (run again). Both return the whole sweep; process 0 writes the summary, which equals the
+    # reference's, and the rerun chunk equals the reference chunk (the same executable on the same samples).
+    import socket
+
+    reference, reference_dir = sweep
+    out = tmp_path / "mc"
+    shutil.copytree(reference_dir, out)
+    (out / "chunk_00001.npz").unlink()
+    (out / "summary.json").unlink()
+    path = tmp_path / "scene.toml"
+    path.write_text(SCENE)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = dict(os.environ, MPLBACKEND="Agg",
+               PYTHONPATH=os.pathsep.join([str(Path(jt.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+    command = [sys.executable, "-m", "jtether.cli", "mc", str(path), "--n", str(N), "--seed", "0", "--out", str(out),
+               "--batch", "map", "--batch-size", "2", "--chunk-size", str(CHUNK), "-q", "--processes", "2",
+               "--coordinator", f"127.0.0.1:{port}", "--process-id"]
+    procs = [subprocess.Popen(command + [str(i)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for i in (0, 1)]
+    outputs = [proc.communicate(timeout=300) for proc in procs]
+    for proc, (stdout, stderr) in zip(procs, outputs):
+        assert proc.returncode == 0, stdout + stderr[-3000:]
+    assert "1 chunk(s) resumed" in outputs[0][0] and "failed    0 of 8" in outputs[0][0]
+    assert "process   1 of 2: 1 of 2 chunks (0 resumed)" in outputs[1][0]
+    with np.load(out / "chunk_00001.npz") as chunk:
+        np.testing.assert_array_equal(chunk["theta"], reference.theta[CHUNK:])
+    assert json.loads((out / "summary.json").read_text()) == json.loads((reference_dir / "summary.json").read_text())
 
 
 @pytest.mark.slow
