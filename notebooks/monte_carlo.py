@@ -23,11 +23,10 @@
 import tempfile
 
 import jax
-import matplotlib.pyplot as plt
 
 import jtether as jt
 from _common import SMALL, show
-from jtether.plotting import plot_fan, plot_histograms
+from jtether.plotting import plot_fan, plot_histograms, plot_scatter
 
 # %% [markdown]
 # ## The scene and its uncertainty
@@ -104,12 +103,7 @@ show(plot_histograms(result), "mc_histograms")
 
 # %% [markdown]
 # ## What drives the peak tension?
-# Each sample's peak tension against its sampled parameters.
+# Each sample's peak tension against its sampled parameters, in their units (angles in degrees).
 
 # %%
-fig, axes = plt.subplots(1, 4, figsize=(15, 3.5), constrained_layout=True, sharey=True)
-for ax, (path, values) in zip(axes, result.values.items()):
-    ax.scatter(values, result.summaries["tension_max"], s=12)
-    ax.set(xlabel=path)
-axes[0].set(ylabel="peak tension [N]")
-show(fig, "mc_scatter")
+show(plot_scatter(result, "tension_max"), "mc_scatter")
