@@ -142,7 +142,8 @@ class SmoothProfile(AbstractProfile):
         check_positive("deployment.final_length", self.final_length)
         if self.coefficients.ndim != 1:
             raise ValueError("deployment.coefficients must be a 1-D array")
-        check_real("deployment.coefficients", self.coefficients)
+        if self.coefficients.size:  # none: the smoothstep c = (0, 0, 1, 1)
+            check_real("deployment.coefficients", self.coefficients)
 
     @classmethod
     def linear_like(cls, duration, final_length, n_coefficients: int = 4) -> "SmoothProfile":

@@ -132,3 +132,13 @@ def test_deployment_inputs():
         jt.parse_scene(GOOD + '\n[deployment]\nkind = "catapult"\n')
     with pytest.raises(ValueError, match="missing required key 'deployment.final_length'"):
         jt.parse_scene(GOOD + '\n[deployment]\nkind = "uniform"\nrate = 1.0\n')
+
+
+def test_smooth_profile_without_interior_coefficients_is_the_smoothstep():
+    # c = (0, 0, 1, 1): s(τ) = 3τ² − 2τ³, so at τ = 1/4 of a 100 m → 200 m profile over 100 s: L = 115.625 m,
+    # L̇ = 100·6τ(1 − τ)/100 = 1.125 m/s, L̈ = 100·(6 − 12τ)/100² = 0.03 m/s². A non-finite coefficient is still refused.
+    rates = jt.SmoothProfile(100.0, 200.0, []).rates(25.0, 100.0)
+    np.testing.assert_allclose(np.array(rates, float), [115.625, 1.125, 0.03], rtol=1e-14)
+    with pytest.raises(ValueError, match="deployment.coefficients must be a finite number"):
+        jt.SmoothProfile(100.0, 200.0, [0.5, float("nan")])
+
