@@ -173,7 +173,8 @@ def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps
 
 def failure_reason(result: RESULTS, scene, model, max_remesh) -> str:
     """Why a concrete solve failed, in words ('' if it did not)."""
-    return describe(int(code(result)), capacity=getattr(model, "max_active", None), max_remesh=max_remesh,
+    capacity = model.max_active if model.remeshes(scene) else None  # only a remeshing run can run out of rows
+    return describe(int(code(result)), capacity=capacity, max_remesh=max_remesh,
                     length_reason=model.length_limit_reason(scene) if result == RESULTS.length_limit_reached
                     else None)
 

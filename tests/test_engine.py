@@ -200,3 +200,17 @@ def test_bad_integer_settings_are_refused_alike():
             jt.simulate(scene, "bead:3", t1=10.0, **kwargs)
         with pytest.raises(ValueError, match=match):
             jt.run_samples(scene, "bead:3", {"end_body.mass": np.array([20.0])}, t1=10.0, **kwargs)
+
+
+def test_a_capacity_failure_names_the_node_rows():
+    # The message is built from the model's own `max_active` (a remeshing model's row count), read through the
+    # interface; a fixed-length model has no rows to run out of.
+    from jtether._solve import failure_reason
+
+    scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(100.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(100.0),
+                     deployer=jt.UniformRate(0.1, 600.0))
+    model = jt.DeployingBead.for_scene(scene, 3)
+    reason = failure_reason(jt.RESULTS.capacity_exceeded, scene, model, None)
+    assert f"capacity of {model.max_active} node rows" in reason
+    fixed = jt.Scene(scene.field, scene.tether, scene.end_body)
+    assert "capacity of" not in failure_reason(jt.RESULTS.capacity_exceeded, fixed, jt.Bead(3), None)
