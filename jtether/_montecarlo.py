@@ -248,6 +248,9 @@ def _mesh(devices) -> Mesh | None:
     devices = list(jax.local_devices() if devices is None else devices)
     if not devices:
         raise ValueError("devices must name at least one device")
+    if any(d.process_index != jax.process_index() for d in devices):
+        raise ValueError("devices must be this process's (jax.local_devices()): in a sweep over several processes "
+                         "each runs its own chunks on its own devices")
     return Mesh(np.array(devices), (_AXIS,)) if len(devices) > 1 else None
 
 
@@ -378,17 +381,18 @@ def monte_carlo(
     - `devices`: the devices to shard the samples over (default: this process's, `jax.local_devices()`: all of
       them in a single process); with more than one, each chunk is split over a `Mesh` of them along the sample
       axis. 'loop' uses one device.
-
-    Over several processes (after `jax.distributed.initialize`, e.g. `jtether mc --processes`): process i of P
-    runs chunks i, i + P, i + 2P, … and then reads the others' chunks from `out_dir` (required, and shared by
-    all), so every process returns the whole result; process 0 writes `summary.json`. A resumed distributed
-    sweep skips the chunks already written, as a single-process one does.
     - `progress`: a tqdm bar over the chunks.
     - `run_options`: `t0`, `n_saves`, `rtol`, `atol`, `dt0`, `max_steps`, `capacity`, `max_remesh`,
       `accuracy`, as in `simulate` (with its defaults).
 
     A sample whose solve fails (max_steps, step-size collapse, capacity exceeded, non-finite state) gets its
     status and reason in the result and NaN summaries; it does not stop or spoil the others.
+
+    Over several processes (after `jax.distributed.initialize`, e.g. `jtether mc --processes`): process i of P
+    runs chunks i, i + P, i + 2P, … and then reads the others' chunks from `out_dir` (required, and shared by
+    all), so every process returns the whole result; process 0 writes `settings.json` (the others check theirs
+    against it) and `summary.json`; `stats` count this process's share. A resumed distributed sweep skips the
+    chunks already written, as a single-process one does.
     """
     scene_file = scene if isinstance(scene, SceneFile) else None
     base = scene_file.scene if scene_file else scene
@@ -408,9 +412,6 @@ def monte_carlo(
         if out_dir is None:
             raise ValueError(f"a sweep over {processes} processes (jax.distributed) shares its chunks through "
                              "out_dir: pass one (a directory every process can read)")
-        if devices is not None and any(d.process_index != process for d in devices):
-            raise ValueError("in a sweep over several processes each runs its own chunks on its own devices: "
-                             "devices must come from jax.local_devices()")
     values = sample(key, uncertainty, n)
     scene_text = scene_file.text if scene_file else dump_scene(base)
     unknown = sorted(set(run_options) - _RUN_OPTIONS)
@@ -424,6 +425,10 @@ def monte_carlo(
     out_dir = Path(out_dir) if out_dir is not None else None
     if out_dir is not None:
         settings_path = out_dir / "settings.json"
+        if process > 0:
+            # Process 0 writes the settings of a new sweep; the others check theirs against them, so processes
+            # started with other arguments stop here rather than mix their chunks.
+            _wait_for(settings_path)
         if settings_path.exists():
             try:
                 previous = json.loads(settings_path.read_text())
@@ -482,7 +487,8 @@ def monte_carlo(
 
 def _wait_for(path: Path, poll_seconds: float = 0.2) -> Path:
     """`path` once another process of a distributed sweep has written it (atomically: it exists only whole). A
-    process that died stops the others through JAX's coordination service, so the wait does not hang."""
+    process that dies stops the others through JAX's coordination service (its heartbeat); one that ends with an
+    error leaves them waiting until the service's shutdown barrier aborts them (docs/montecarlo.md)."""
     while not path.exists():
         time.sleep(poll_seconds)
     return path

@@ -47,7 +47,8 @@ def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0
     if not isinstance(model, AbstractTetherModel):
         raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
     model = model.sized_for(scene, capacity)
-    concrete = is_concrete((scene, t0, t1, ts, rtol, atol))
+    # A traced solver (a substep count under vmap or grad) runs under the caller's trace, as a traced scene does.
+    concrete = is_concrete((scene, t0, t1, ts, rtol, atol, solver))
     check_integer("max_steps", max_steps, low=1)
     if ts is None:
         check_integer("n_saves", n_saves, low=2)
@@ -81,6 +82,10 @@ def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0
                          "sample: jt.stable_substep, jt.leapfrog_substep), or an adaptive solver")
     solver_name, solver = resolve_solver(solver, scene, model, ts, rtol, sweep=sweep, t0=t0, t1=t1)
     fixed_step = isinstance(solver, (SubsteppedRK4, SubsteppedLeapfrog))
+    if fixed_step and isinstance(adjoint, dfx.DirectAdjoint):
+        raise ValueError("the fixed-step solvers' substep loop (a traced count) differentiates in reverse mode under "
+                         "diffrax.RecursiveCheckpointAdjoint (the default) and in forward mode under "
+                         "diffrax.ForwardMode; diffrax.DirectAdjoint is not supported with them")
     if fixed_step and concrete:
         name = "rk4" if isinstance(solver, SubsteppedRK4) else "leapfrog"
         if scene.variable_length or model.remeshes(scene):

@@ -9,7 +9,8 @@ The substep count is an array, not a static field, so one executable serves ever
 refinement study, scenes of other stiffness). The substep loop is then a while loop, which reverse mode cannot
 differentiate as such: it is equinox's checkpointed while loop (recomputation from `CHECKPOINTS` saved states,
 as diffrax's own step loop) under diffrax's reverse-mode adjoints, and a plain while loop under
-`diffrax.ForwardMode`, which the engine selects (`for_adjoint`).
+`diffrax.ForwardMode`, which the engine selects (`for_adjoint`). Calling `diffeqsolve` directly with these solvers
+under `ForwardMode`, pass `solver.for_adjoint(adjoint)`; `DirectAdjoint` (both modes) is not supported.
 """
 
 import dataclasses
@@ -33,12 +34,16 @@ CHECKPOINTS = 32
 
 
 def _substep_count(substeps) -> Int[Array, ""]:
-    """`substeps` as an integer array; a concrete value must be an integer ≥ 1 (a traced one is taken as is)."""
+    """`substeps` as an integer array: an integer ≥ 1, checked now if concrete and when the run reaches it if
+    traced."""
     if is_concrete(substeps):
         value = np.asarray(substeps)
         if value.shape != () or value.dtype.kind not in "iu" or value < 1:
             raise ValueError(f"substeps must be an integer ≥ 1; got {substeps!r}")
-    return jnp.asarray(substeps, dtype=int)
+        return jnp.asarray(substeps, dtype=int)
+    if not jnp.issubdtype(jnp.result_type(substeps), jnp.integer):
+        raise ValueError(f"substeps must be an integer ≥ 1; got a traced {jnp.result_type(substeps)}")
+    return eqx.error_if(jnp.asarray(substeps, dtype=int), substeps < 1, "substeps must be an integer ≥ 1")
 
 
 def _substep_loop(substep, substeps, init, loop):
@@ -60,7 +65,8 @@ class _SubsteppedSolver(dfx.AbstractSolver):
     loop: eqx.AbstractVar[Literal["checkpointed", "lax"]]
 
     def for_adjoint(self, adjoint):
-        """This solver with the substep loop that `adjoint` can differentiate."""
+        """This solver with the substep loop that `adjoint` can differentiate: plain under `diffrax.ForwardMode`,
+        checkpointed otherwise (reverse mode; not forward mode, so not `diffrax.DirectAdjoint`'s jvp)."""
         loop = "lax" if isinstance(adjoint, dfx.ForwardMode) else "checkpointed"
         return self if loop == self.loop else dataclasses.replace(self, loop=loop)
 

@@ -390,10 +390,9 @@ def _distributed(args) -> None:
     """Join a sweep over `--processes` processes through JAX's distributed runtime, before anything touches a
     device: process 0 hosts the coordination service at `--coordinator`."""
     if args.processes == 1:
-        if args.process_id is not None or args.coordinator is not None:
-            raise UsageError("--process-id and --coordinator are for a sweep over several processes: give "
-                             "--processes too")
-        return
+        if args.process_id not in (None, 0):
+            raise UsageError(f"--process-id must lie in [0, 0] with --processes 1; got {args.process_id}")
+        return  # one process: nothing to join (a launcher may still pass --process-id 0 and --coordinator)
     if args.process_id is None or args.coordinator is None:
         raise UsageError(f"--processes {args.processes} needs --process-id (0 to {args.processes - 1}) and "
                          "--coordinator HOST:PORT (where process 0 listens)")
@@ -457,7 +456,8 @@ def _mc(args) -> int:
         f"sweep     {result.n} samples of {', '.join(result.values)} (seed {args.seed})",
         f"model     {s['model']}, solver {s['solver']}, rtol {s['rtol']:g}, atol {s['atol']:g}, batch {s['batch']}"
         + (f" (batch size {s['batch_size']})" if s["batch"] == "map" else "")
-        + f", {st['chunks_resumed']} chunk(s) resumed",
+        + f", {st['chunks_resumed']} chunk(s) resumed"
+        + (f" (process 0 of {args.processes}: its share; the others' in their reports)" if args.processes > 1 else ""),
         f"time      run {st['run_seconds']:.2f} s, compile {st['compile_seconds']:.1f} s",
         f"failed    {result.n_failed} of {result.n}",
     ]

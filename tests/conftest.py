@@ -10,7 +10,8 @@ follow in file order.
 Compiled executables are shared between the workers, and with the scripts and commands the tests start, through
 JAX's persistent compilation cache in a directory made afresh for each run and removed after it: many tests build
 the same computation again (a central difference, the same scene in another module or process), and the suite is
-bound by compiles. A fresh directory keeps every run's timing that of a fresh clone."""
+bound by compiles. A fresh directory keeps every run's timing that of a fresh clone. (With JAX_COMPILATION_CACHE_DIR
+already set, the run uses that cache as it is and leaves it in place.)"""
 
 import os
 import shutil
@@ -20,21 +21,26 @@ import jax
 import pytest
 
 CACHE_VARIABLE = "JAX_COMPILATION_CACHE_DIR"
-if CACHE_VARIABLE not in os.environ:  # the first process (the controller): workers and subprocesses inherit it
+if CACHE_VARIABLE not in os.environ:  # the first process (the controller): workers and subprocesses inherit these
     os.environ[CACHE_VARIABLE] = tempfile.mkdtemp(prefix="jtether-test-compiles-")
     os.environ["JTETHER_TEST_CACHE_OWNER"] = str(os.getpid())
+    # Measured: small compiles repeat too, so every entry is kept (in the run's own directory only; a cache the
+    # user set up keeps its own thresholds).
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+    os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "-1"
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_compilation_cache_dir", os.environ[CACHE_VARIABLE])
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)  # measured: small compiles repeat too
-jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+if "JTETHER_TEST_CACHE_OWNER" in os.environ:
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
 
 import jtether  # noqa: E402, F401
 
 # Measured seconds of each group on the 2-core CI machine (pytest --durations, with the other worker busy).
 HEAVY_GROUPS = {
-    "test_controllers": 130, "test_hybrid": 75, "test_deployment": 100, "test_simulate": 100,
-    "test_hard_cases": 85, "test_solvers": 72, "controllers_gradient": 75, "gradient_remeshing": 75,
-    "hybrid_retrieval": 55, "test_montecarlo": 45, "test_ritz": 43, "test_gradients": 35,
+    "test_controllers": 130, "test_hybrid": 75, "test_deployment": 100, "test_simulate": 85,
+    "test_hard_cases": 85, "test_solvers": 50, "controllers_gradient": 75, "gradient_remeshing": 75,
+    "hybrid_retrieval": 55, "test_montecarlo": 60, "test_ritz": 43, "test_gradients": 35, "test_readme": 15,
     "test_notebooks": 75, "test_default_model": 28, "test_static": 28,
 }
 

@@ -137,7 +137,7 @@ def test_the_least_accepted_values_are_accepted(scene_path, monkeypatch, tmp_pat
     (["--processes", "2"], "needs --process-id (0 to 1) and --coordinator HOST:PORT"),
     (["--processes", "2", "--process-id", "2", "--coordinator", "localhost:1234"], "--process-id must lie in [0, 1]"),
     (["--processes", "2", "--process-id", "0", "--coordinator", "localhost"], "--coordinator must be HOST:PORT"),
-    (["--process-id", "1"], "give --processes too"),
+    (["--process-id", "1"], "--process-id must lie in [0, 0] with --processes 1"),
 ])
 def test_distributed_options_are_checked_first(extra, message, scene_path, tmp_path, capsys, no_solve):
     assert main(["mc", str(scene_path), "--out", str(tmp_path / "mc"), *extra]) == 2

@@ -153,13 +153,7 @@ def test_every_solver_name_is_documented():
 # -- the error table ----------------------------------------------------------------------------------------------
 
 
-class Raw(str):
-    """TOML text written as is."""
-
-
 def _value(v) -> str:
-    if isinstance(v, Raw):
-        return str(v)
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -280,7 +274,6 @@ CASES = {
     "`coefficients = [[0.1, 0.5]]`": _with(deployment={**PROFILE, "coefficients": [[0.1, 0.5]]}),
     '`coefficients = ["a"]`': _with(deployment={**PROFILE, "coefficients": ["a"]}),
     "`coefficients = [inf]`": _with(deployment={**PROFILE, "coefficients": [math.inf]}),
-    "`coefficients = []`": _with(deployment={**PROFILE, "coefficients": Raw("[]")}),
     "`coefficients = [3.0, 3.0]`, length 100, final_length 50":
         _with(tether={"length": 100.0}, deployment={**PROFILE, "final_length": 50.0, "coefficients": [3.0, 3.0]}),
     'a deployment with `platform.kind = "free"`': _with(platform={"kind": "free", "mass": 500.0}, deployment=UNIFORM),

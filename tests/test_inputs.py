@@ -141,4 +141,3 @@ def test_smooth_profile_without_interior_coefficients_is_the_smoothstep():
     np.testing.assert_allclose(np.array(rates, float), [115.625, 1.125, 0.03], rtol=1e-14)
     with pytest.raises(ValueError, match="deployment.coefficients must be a finite number"):
         jt.SmoothProfile(100.0, 200.0, [0.5, float("nan")])
-

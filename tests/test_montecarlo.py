@@ -299,7 +299,11 @@ def test_two_processes_share_a_resumed_sweep(sweep, tmp_path):
                "--coordinator", f"127.0.0.1:{port}", "--process-id"]
     procs = [subprocess.Popen(command + [str(i)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for i in (0, 1)]
-    outputs = [proc.communicate(timeout=300) for proc in procs]
+    try:
+        outputs = [proc.communicate(timeout=300) for proc in procs]
+    finally:
+        for proc in procs:
+            proc.kill()  # a failed or hung pair must not outlive the test (a no-op on a finished process)
     for proc, (stdout, stderr) in zip(procs, outputs):
         assert proc.returncode == 0, stdout + stderr[-3000:]
     assert "1 chunk(s) resumed" in outputs[0][0] and "failed    0 of 8" in outputs[0][0]

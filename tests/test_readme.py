@@ -21,16 +21,17 @@ import jtether as jt
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
-BLOCKS = re.findall(r"```(\w*)\n(.*?)```", README, flags=re.S)
+BLOCKS = re.findall(r"^```(\w*)[ \t]*\n(.*?)^```[ \t]*$", README, flags=re.S | re.M)
 PYTHON = [code for lang, code in BLOCKS if lang == "python"]
 SHELL = [code for lang, code in BLOCKS if lang == "bash" and "pip install" not in code]
 # The block after `jtether run`'s: the output the README shows for it.
-SHOWN_RUN = next(code for (_, before), (lang, code) in zip(BLOCKS, BLOCKS[1:])
-                 if before.strip() == "jtether run" and lang == "")
+SHOWN_RUN = next((code for (_, before), (lang, code) in zip(BLOCKS, BLOCKS[1:])
+                  if before.strip() == "jtether run" and lang == ""), "")
 
 
-def _first_line(code: str) -> str:
-    return next(line for line in code.splitlines() if line.strip() and not line.startswith(("import", "#")))[:40]
+def _ids(blocks, lang):
+    """block 1, block 2, … in the README's order of all blocks, so an id names the same block while others change."""
+    return [f"block {i + 1}" for i, (kind, _) in enumerate(BLOCKS) if kind == lang]
 
 
 @pytest.fixture
@@ -46,7 +47,7 @@ def test_the_readme_has_its_blocks():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("code", PYTHON, ids=[_first_line(code) for code in PYTHON])
+@pytest.mark.parametrize("code", PYTHON, ids=_ids(BLOCKS, "python"))
 def test_python_block_runs(code, workdir, capsys):
     exec(compile(code, "README.md", "exec"), {"__name__": "__readme__"})
     assert capsys.readouterr().out.strip(), "a README example prints what it computed"
@@ -61,8 +62,9 @@ def _shell(code: str, cwd: Path) -> str:
     return proc.stdout
 
 
-@pytest.mark.parametrize("code", [pytest.param(code, marks=[] if code.strip() == "jtether run" else pytest.mark.slow)
-                                  for code in SHELL], ids=[code.split()[1] for code in SHELL])
+@pytest.mark.parametrize("code", [pytest.param(code, marks=[] if code.strip() == "jtether run" else pytest.mark.slow,
+                                               id="jtether run" if code.strip() == "jtether run" else f"shell {i + 1}")
+                                  for i, code in enumerate(SHELL)])
 def test_shell_block_runs(code, workdir):
     out = _shell(code, workdir)
     if code.strip() != "jtether run":

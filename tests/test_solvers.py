@@ -37,9 +37,13 @@ def end_error(traj, reference):
 
 
 def test_fourth_order(reference):
-    errors = [end_error(jt.simulate(LINE, "bead:4", t1=T1, solver=jt.SubsteppedRK4(n), n_saves=2), reference)
-              for n in (400, 800)]
+    runs = [jt.simulate(LINE, "bead:4", t1=T1, solver=jt.SubsteppedRK4(n), n_saves=2) for n in (400, 800)]
+    errors = [end_error(run, reference) for run in runs]
     assert 12.0 < errors[0] / errors[1] < 20.0, errors
+    # The substep count is traced: both refinements in one vmapped run, the same numbers as run one by one.
+    ends = jax.vmap(lambda n: jt.simulate(LINE, "bead:4", t1=T1, solver=jt.SubsteppedRK4(n),
+                                          n_saves=2).positions[-1, 0])(jnp.array([400, 800]))
+    np.testing.assert_allclose(np.asarray(ends), [np.asarray(run.positions[-1, 0]) for run in runs], rtol=1e-12)
 
 
 def test_default_step_is_stable_and_accurate(reference):
@@ -58,6 +62,8 @@ def test_rk4_refusals():
         jt.simulate(LINE, "bead:4", t1=T1, solver="rk4", ts=[0.5, 1.0])
     with pytest.raises(ValueError, match="substeps"):
         jt.SubsteppedRK4(0)
+    with pytest.raises(ValueError, match="DirectAdjoint is not supported"):
+        jt.simulate(LINE, "bead:4", t1=T1, solver=jt.SubsteppedRK4(4), n_saves=2, adjoint=dfx.DirectAdjoint())
 
 
 def line_of(p):
