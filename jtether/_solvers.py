@@ -64,6 +64,10 @@ class _SubsteppedSolver(dfx.AbstractSolver):
     substeps: eqx.AbstractVar[Int[Array, ""]]
     loop: eqx.AbstractVar[Literal["checkpointed", "lax"]]
 
+    def __check_init__(self):
+        if self.loop not in ("checkpointed", "lax"):
+            raise ValueError(f"loop must be 'checkpointed' or 'lax'; got {self.loop!r}")
+
     def for_adjoint(self, adjoint):
         """This solver with the substep loop that `adjoint` can differentiate: plain under `diffrax.ForwardMode`,
         checkpointed otherwise (reverse mode; not forward mode, so not `diffrax.DirectAdjoint`'s jvp)."""

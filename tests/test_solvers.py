@@ -62,6 +62,8 @@ def test_rk4_refusals():
         jt.simulate(LINE, "bead:4", t1=T1, solver="rk4", ts=[0.5, 1.0])
     with pytest.raises(ValueError, match="substeps"):
         jt.SubsteppedRK4(0)
+    with pytest.raises(ValueError, match="loop must be 'checkpointed' or 'lax'"):
+        jt.SubsteppedRK4(4, loop="bounded")
     with pytest.raises(ValueError, match="DirectAdjoint is not supported"):
         jt.simulate(LINE, "bead:4", t1=T1, solver=jt.SubsteppedRK4(4), n_saves=2, adjoint=dfx.DirectAdjoint())
 
