@@ -29,6 +29,16 @@ from ._fields import (  # noqa: E402
     HillFrame as HillFrame,
     UniformGravity as UniformGravity,
 )
+from ._forces import (  # noqa: E402
+    AbstractBodyForce as AbstractBodyForce,
+    BodyReading as BodyReading,
+    ConstantForce as ConstantForce,
+    LinearFeedback as LinearFeedback,
+    Saturated as Saturated,
+    ScheduledForce as ScheduledForce,
+    StateFeedback as StateFeedback,
+    SumOfForces as SumOfForces,
+)
 from ._laws import (  # noqa: E402
     AbstractTensionLaw as AbstractTensionLaw,
     Dashpot as Dashpot,

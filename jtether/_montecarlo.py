@@ -78,7 +78,7 @@ def _summaries(scene: Scene, out: dict) -> dict[str, jax.Array]:
     theta = jnp.arctan2(d[:, 0], d[:, 2])
     phi = jnp.arcsin(d[:, 1] / jnp.linalg.norm(d, axis=-1))
     segment = nodes.active[:, :-1] & nodes.active[:, 1:]
-    budget = out["energy"] + out["dissipated"] - out["deployer_work"] - out["remesh_energy"]
+    budget = out["energy"] + out["dissipated"] - out["deployer_work"] - out["force_work"] - out["remesh_energy"]
     t = out["t"]
     deployment_time = jnp.asarray(jnp.nan)
     final_length = getattr(scene.deployer, "final_length", None)

@@ -29,6 +29,7 @@ def energy_scale_terms(run, scene: Scene, xp=np) -> dict:
         "max |E|": xp.max(xp.abs(get("energy"))),
         "dissipated energy": xp.max(xp.abs(get("dissipated"))),
         "deployer work": xp.max(xp.abs(get("deployer_work"))),
+        "body forces' work": xp.max(xp.abs(get("force_work"))),
         "remesh energy": xp.max(xp.abs(get("remesh_energy"))),
     }
     platform_row = xp.sum(nodes.active, -1) - 1
@@ -46,7 +47,8 @@ def energy_scale_terms(run, scene: Scene, xp=np) -> dict:
 def energy_scale(traj, scene: Scene) -> tuple[float, str]:
     """The energy [J] the budget is measured against, and what it is.
 
-    The largest over the run of |E| (the Jacobi energy), the dissipated energy, |deployer work|, |remesh energy|,
+    The largest over the run of |E| (the Jacobi energy), the dissipated energy, |deployer work|, |body forces'
+    work|, |remesh energy|,
     the peak kinetic energy of the end body relative to the platform, and a potential-energy scale of the scene:
     (M + m)·g·L for uniform gravity, (M + m)·3n²L² (the gravity-gradient potential) in orbit, where M is the end
     mass, m the tether mass and L the longest deployed length. |E(0)| alone can vanish (a line released level
@@ -58,7 +60,8 @@ def energy_scale(traj, scene: Scene) -> tuple[float, str]:
 
 
 def energy_budget(traj, scene: Scene) -> dict:
-    """The budget B = E + dissipated − deployer work − remesh energy [J] (conserved up to the solver's error):
+    """The budget B = E + dissipated − deployer work − body forces' work − remesh energy [J] (conserved up to
+    the solver's error):
     `change` B(t1) − B(0), `worst` the largest |B(t) − B(0)|, both [J] and relative to `scale` [J] (`energy_scale`,
     named by `scale_name`)."""
     budget = _a(traj.budget)

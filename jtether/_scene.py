@@ -9,6 +9,7 @@ from ._controllers import AbstractLengthDynamics
 from ._custom_types import Array, Float, Scalar
 from ._deployers import AbstractDeployer, AbstractProfile, Exponential, FixedLength, UniformRate
 from ._fields import AbstractField, HillFrame
+from ._forces import AbstractBodyForce, check_body_force
 from ._laws import AbstractTensionLaw, Hooke
 from ._validation import check_nonnegative, check_positive, check_real, is_concrete
 
@@ -40,23 +41,31 @@ class Tether(eqx.Module):
 
 class Platform(eqx.Module):
     """The platform (deployer) satellite: fixed at the origin (the seed's heavy-platform assumption) or a free
-    point mass of `mass` [kg]."""
+    point mass of `mass` [kg], on which a free platform's `force` (a body force, e.g. its thrust; None: none)
+    acts."""
 
     fixed: bool = eqx.field(static=True, default=True)
     mass: Scalar = eqx.field(converter=jnp.asarray, default=jnp.inf)
+    force: AbstractBodyForce | None = None
 
     def __check_init__(self):
         if not self.fixed:
             check_positive("platform.mass", self.mass)
+        check_body_force("platform.force", self.force)
+        if self.fixed and self.force is not None:
+            raise ValueError("platform.force needs platform.kind = 'free' (a fixed platform does not move)")
 
 
 class EndBody(eqx.Module):
-    """The end body (capture robot, sub-satellite): a point mass of `mass` [kg], > 0."""
+    """The end body (capture robot, sub-satellite): a point mass of `mass` [kg], > 0, on which `force` (a body
+    force: its thrusters, a tug; None: none) acts."""
 
     mass: Scalar = eqx.field(converter=jnp.asarray)
+    force: AbstractBodyForce | None = None
 
     def __check_init__(self):
         check_positive("end_body.mass", self.mass)
+        check_body_force("end_body.force", self.force)
 
 
 class AbstractInitialCondition(eqx.Module):

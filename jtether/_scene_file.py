@@ -13,6 +13,7 @@ from ._fields import FreeSpace, HillFrame, UniformGravity
 from ._laws import Dashpot, Hooke, KelvinVoigt, Smoothed
 from ._controllers import BrakeTorque, LinearRateController, Reel, TensionLaw
 from ._deployers import Exponential, FixedLength, SmoothProfile, UniformRate
+from ._forces import ConstantForce, LinearFeedback, Saturated, ScheduledForce
 from ._scene import EndBody, Equilibrium, ExplicitNodes, Platform, Scene, StraightLine, Tether
 from ._uncertainty import Uncertainty, parse_uncertainty
 
@@ -26,8 +27,8 @@ _SCHEMA: dict[str, dict[str | None, tuple[set[str], set[str]]]] = {
         "free_space": (set(), set()),
     },
     "tether": {None: ({"length", "density", "EA"}, {"law", "alpha", "eps0", "T0"})},
-    "platform": {"fixed": (set(), set()), "free": ({"mass"}, set())},
-    "end_body": {None: ({"mass"}, set())},
+    "platform": {"fixed": (set(), set()), "free": ({"mass"}, {"force"})},
+    "end_body": {None: ({"mass"}, {"force"})},
     "initial": {
         "equilibrium": (set(), {"theta_deg", "phi_deg", "theta_rate", "phi_rate"}),
         "straight": ({"direction"}, {"strain", "velocity"}),
@@ -44,6 +45,12 @@ _SCHEMA: dict[str, dict[str | None, tuple[set[str], set[str]]]] = {
                         {"initial_rate", "mass", "c", "d"}),
     },
     "run": {None: (set(), {"t1", "orbits", "n_saves", "model", "accuracy", "solver", "rtol", "atol", "max_steps"})},
+}
+# The body forces, [end_body.force] and [platform.force] (a free platform's): kind -> (required, optional keys).
+_FORCE_SCHEMA: dict[str, tuple[set[str], set[str]]] = {
+    "constant": ({"force"}, {"limit"}),
+    "schedule": ({"times", "forces"}, {"limit"}),
+    "feedback": ({"position_gain", "velocity_gain"}, {"reference", "reference_rate", "of", "limit"}),
 }
 _REQUIRED_SECTIONS = {"field", "tether", "end_body"}
 # [uncertainty] maps scene paths to distributions, so it has no fixed keys: _uncertainty.parse_uncertainty checks it.
@@ -104,35 +111,38 @@ def _vector(key, value, shape):
     return arr
 
 
-def _check_section(data: dict, section: str) -> tuple[str | None, dict]:
+def _check_section(data: dict, section: str, kinds=None, name: str | None = None) -> tuple[str | None, dict]:
+    """The kind and table of `data[section]`, checked against `kinds` (default: the section's schema); `name`
+    is what messages call it (default: the section)."""
+    name = name or section
     table = data.get(section, {})
     if not isinstance(table, dict):
-        raise ValueError(f"[{section}] must be a table")
-    kinds = _SCHEMA[section]
+        raise ValueError(f"[{name}] must be a table")
+    kinds = _SCHEMA[section] if kinds is None else kinds
     if None in kinds:
         kind = None
         if "kind" in table:
-            raise ValueError(f"unknown key '{section}.kind': [{section}] has no kinds")
+            raise ValueError(f"unknown key '{name}.kind': [{name}] has no kinds")
     else:
-        default = {"platform": "fixed", "initial": "equilibrium", "deployment": "fixed"}.get(section)
+        default = {"platform": "fixed", "initial": "equilibrium", "deployment": "fixed"}.get(name)
         kind = table.get("kind", default)
         if kind is not None and not isinstance(kind, str):
-            raise ValueError(f"{section}.kind must be a string, one of {sorted(k for k in kinds)}; got {kind!r}")
+            raise ValueError(f"{name}.kind must be a string, one of {sorted(k for k in kinds)}; got {kind!r}")
         if kind is None:
-            raise ValueError(f"missing required key '{section}.kind' (one of {sorted(kinds)})")
+            raise ValueError(f"missing required key '{name}.kind' (one of {sorted(kinds)})")
         if kind not in kinds:
-            raise ValueError(f"{section}.kind must be one of {sorted(kinds)}; got {kind!r}")
+            raise ValueError(f"{name}.kind must be one of {sorted(kinds)}; got {kind!r}")
     required, optional = kinds[kind]
     allowed = required | optional | ({"kind"} if kind is not None else set())
     for key in table:
         if key not in allowed:
             raise ValueError(
-                f"unknown key '{section}.{key}'" + (f" for kind {kind!r}" if kind else "") + f"; accepted keys: "
+                f"unknown key '{name}.{key}'" + (f" for kind {kind!r}" if kind else "") + f"; accepted keys: "
                 f"{sorted(allowed)}"
             )
     for key in sorted(required):
         if key not in table:
-            raise ValueError(f"missing required key '{section}.{key}'")
+            raise ValueError(f"missing required key '{name}.{key}'")
     return kind, table
 
 
@@ -147,6 +157,40 @@ def _parse_field(table, kind):
     if kind == "uniform_gravity":
         return UniformGravity(_number("field.g", table.get("g", 9.80665), low=0.0, low_open=True))
     return FreeSpace()
+
+
+def _gain(key, value):
+    if isinstance(value, _NUMBER) and not isinstance(value, bool):
+        return _number(key, value, low=0.0)
+    return _vector(key, value, (3, 3))
+
+
+def _parse_force(section, table):
+    """A body force from its sub-table [`section`] (e.g. 'end_body.force'), or None without one."""
+    if "force" not in table:
+        return None
+    kind, force_table = _check_section(table, "force", _FORCE_SCHEMA, section)
+    key = lambda name: f"{section}.{name}"  # noqa: E731
+    if kind == "constant":
+        force = ConstantForce(_vector(key("force"), force_table["force"], (3,)))
+    elif kind == "schedule":
+        times = _vector(key("times"), force_table["times"], (None,))
+        forces = _vector(key("forces"), force_table["forces"], (times.shape[0], 3))
+        if times.shape[0] < 1 or np.any(np.diff(times) <= 0):
+            raise ValueError(f"{key('times')} must be one or more strictly increasing times [s]; got {times.tolist()}")
+        force = ScheduledForce(times, forces)
+    else:
+        of = force_table.get("of", "chord")
+        if of not in ("chord", "position"):
+            raise ValueError(f"{key('of')} must be 'chord' or 'position'; got {of!r}")
+        force = LinearFeedback(_gain(key("position_gain"), force_table["position_gain"]),
+                               _gain(key("velocity_gain"), force_table["velocity_gain"]),
+                               _vector(key("reference"), force_table.get("reference", [0.0, 0.0, 0.0]), (3,)),
+                               _vector(key("reference_rate"), force_table.get("reference_rate", [0.0, 0.0, 0.0]), (3,)),
+                               of)
+    if "limit" in force_table:
+        force = Saturated(force, _number(key("limit"), force_table["limit"], low=0.0, low_open=True))
+    return force
 
 
 def _parse_law(table):
@@ -282,10 +326,12 @@ def parse_scene(text: str) -> SceneFile:
     platform = (
         Platform()
         if platform_kind == "fixed"
-        else Platform(False, _number("platform.mass", platform_table["mass"], low=0.0, low_open=True))
+        else Platform(False, _number("platform.mass", platform_table["mass"], low=0.0, low_open=True),
+                      _parse_force("platform.force", platform_table))
     )
     _, end_table = _check_section(data, "end_body")
-    end_body = EndBody(_number("end_body.mass", end_table["mass"], low=0.0, low_open=True))
+    end_body = EndBody(_number("end_body.mass", end_table["mass"], low=0.0, low_open=True),
+                       _parse_force("end_body.force", end_table))
     initial_kind, initial_table = _check_section(data, "initial")
     initial = _parse_initial(initial_table, initial_kind)
     deployment_kind, deployment_table = _check_section(data, "deployment")
@@ -318,6 +364,22 @@ def _toml_value(value) -> str:
     return "[" + ", ".join(_toml_value(v) for v in arr) + "]"
 
 
+def _force_table(force) -> dict[str, Any] | str:
+    """A body force as its scene-file table, or a note for a force that has none (a `StateFeedback`, a sum)."""
+    limit = {}
+    if isinstance(force, Saturated):
+        limit, force = {"limit": float(np.asarray(force.limit))}, force.force
+    if isinstance(force, ConstantForce):
+        return {"kind": "constant", "force": np.asarray(force.force), **limit}
+    if isinstance(force, ScheduledForce):
+        return {"kind": "schedule", "times": np.asarray(force.times), "forces": np.asarray(force.forces), **limit}
+    if isinstance(force, LinearFeedback):
+        return {"kind": "feedback", "position_gain": np.asarray(force.position_gain),
+                "velocity_gain": np.asarray(force.velocity_gain), "reference": np.asarray(force.reference),
+                "reference_rate": np.asarray(force.reference_rate), "of": force.of, **limit}
+    return f"{type(force).__name__}, a force a scene file cannot describe (not written)"
+
+
 def dump_scene(scene: Scene, run: RunSettings | None = None, name: str = "") -> str:
     """Write `scene` (and optional run settings) as TOML text that `parse_scene` reads back to the same scene."""
     f = lambda x: float(np.asarray(x))  # noqa: E731
@@ -339,7 +401,11 @@ def dump_scene(scene: Scene, run: RunSettings | None = None, name: str = "") -> 
         sections["tether"].update(eps0=f(law.eps0), T0=f(law.T0))
     sections["platform"] = {"kind": "fixed"} if scene.platform.fixed else {"kind": "free",
                                                                           "mass": f(scene.platform.mass)}
+    if scene.platform.force is not None:
+        sections["platform.force"] = _force_table(scene.platform.force)
     sections["end_body"] = {"mass": f(scene.end_body.mass)}
+    if scene.end_body.force is not None:
+        sections["end_body.force"] = _force_table(scene.end_body.force)
     ic = scene.initial
     if isinstance(ic, Equilibrium):
         sections["initial"] = {"kind": "equilibrium", "theta_deg": math.degrees(f(ic.theta)),
@@ -382,6 +448,9 @@ def dump_scene(scene: Scene, run: RunSettings | None = None, name: str = "") -> 
         sections["run"] = {k: v for k, v in dataclasses.asdict(run).items() if v is not None}
     lines = [f"name = {_toml_value(name)}"] if name else []
     for section, table in sections.items():
+        if isinstance(table, str):  # what a scene file cannot say, said as a comment
+            lines.append(f"\n# [{section}]: {table}")
+            continue
         lines.append(f"\n[{section}]")
         lines.extend(f"{key} = {_toml_value(value)}" for key, value in table.items())
     return "\n".join(lines).lstrip() + "\n"

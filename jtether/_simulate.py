@@ -93,7 +93,8 @@ def simulate(
         t=out["t"], positions=nodes.positions, velocities=nodes.velocities, active=nodes.active,
         tensions=nodes.tensions, tension_platform=out["tension_platform"], tension_end_body=out["tension_end_body"],
         length=out["length"], energy=out["energy"], dissipated=out["dissipated"],
-        deployer_work=out["deployer_work"], remesh_energy=out["remesh_energy"], tether_mass=out["tether_mass"],
+        deployer_work=out["deployer_work"], force_work=out["force_work"], remesh_energy=out["remesh_energy"],
+        tether_mass=out["tether_mass"],
         stats=stats, settings=settings,
         scene_toml=(scene_file.text if scene_file else dump_scene(scene)) if plan.concrete else "",
     )

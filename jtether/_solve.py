@@ -54,6 +54,7 @@ def diagnostics(model, ts, ys, args):
         platform, end_body = model.end_tensions(t, y, a)
         return dict(nodes=model.observe(t, y, a), energy=model.energy(t, y, a),
                     dissipated=model.dissipated(t, y, a), deployer_work=model.deployer_work(t, y, a),
+                    force_work=model.force_work(t, y, a),
                     length=jnp.asarray(model.deployed_length(t, y, a), float),
                     tether_mass=jnp.asarray(model.tether_mass(t, y, a), float),
                     tension_platform=jnp.asarray(platform, float), tension_end_body=jnp.asarray(end_body, float))

@@ -24,9 +24,10 @@ class Trajectory(eqx.Module):
       end body, as the model has them (a continuum model's tension at its ends, not a segment's mean).
     - `length`: unstretched deployed length [m].
     - `energy`: Jacobi energy [J] (docs/references.md §2); `dissipated`: energy [J] lost to tether damping since t0;
-      `deployer_work`: work [J] done by the deployer since t0; `remesh_energy`: the sum of the energy jumps [J] at
-      bead insertions and removals (a discretisation error, reported rather than hidden). The budget
-      `energy + dissipated − deployer_work − remesh_energy` is conserved.
+      `deployer_work`: work [J] done by the deployer since t0; `force_work`: work [J] done by the body forces
+      (`end_body.force`, `platform.force`) since t0; `remesh_energy`: the sum of the energy jumps [J] at bead
+      insertions and removals (a discretisation error, reported rather than hidden). The budget
+      `energy + dissipated − deployer_work − force_work − remesh_energy` is conserved.
     - `tether_mass`: deployed tether mass [kg] as the model carries it.
     - `stats`: solver statistics (steps, compile and run times); `settings`: the model, solver and tolerances;
       `scene_toml`: the scene as a TOML scene file.
@@ -43,6 +44,7 @@ class Trajectory(eqx.Module):
     energy: Float[Array, " times"]
     dissipated: Float[Array, " times"]
     deployer_work: Float[Array, " times"]
+    force_work: Float[Array, " times"]
     remesh_energy: Float[Array, " times"]
     tether_mass: Float[Array, " times"]
     stats: dict[str, Any] = eqx.field(static=True, default_factory=dict)
@@ -81,12 +83,12 @@ class Trajectory(eqx.Module):
         return jnp.arcsin(d[:, 1] / jnp.linalg.norm(d, axis=-1))
 
     _ARRAYS = ("t", "positions", "velocities", "active", "tensions", "tension_platform", "tension_end_body", "length",
-               "energy", "dissipated", "deployer_work", "remesh_energy", "tether_mass")
+               "energy", "dissipated", "deployer_work", "force_work", "remesh_energy", "tether_mass")
 
     @property
     def budget(self) -> Float[Array, " times"]:
-        """energy + dissipated − deployer_work − remesh_energy: constant up to the solver's error."""
-        return self.energy + self.dissipated - self.deployer_work - self.remesh_energy
+        """energy + dissipated − deployer_work − force_work − remesh_energy: constant up to the solver's error."""
+        return self.energy + self.dissipated - self.deployer_work - self.force_work - self.remesh_energy
 
     def save(self, path: str | Path) -> None:
         """Write the run to `path` (.npz) atomically: arrays under their names plus `nodes` (= positions),
@@ -110,8 +112,10 @@ class Trajectory(eqx.Module):
     @classmethod
     def load(cls, path: str | Path) -> "Trajectory":
         with np.load(path) as data:
-            # Files written before `tension_end_body` was recorded read it as NaN.
-            arrays = {name: jnp.asarray(data[name]) if name in data.files else jnp.full(data["t"].shape, jnp.nan)
-                      for name in cls._ARRAYS}
+            # Files written before `tension_end_body` was recorded read it as NaN; before body forces, their work
+            # as zero (there were none).
+            missing = {"force_work": 0.0}
+            arrays = {name: jnp.asarray(data[name]) if name in data.files
+                      else jnp.full(data["t"].shape, missing.get(name, jnp.nan)) for name in cls._ARRAYS}
             return cls(**arrays, stats=json.loads(str(data["stats_json"])),
                        settings=json.loads(str(data["settings_json"])), scene_toml=str(data["scene_toml"]))

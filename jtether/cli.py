@@ -249,7 +249,9 @@ def summary_lines(traj, scene_file, requested_solver=None) -> list[str]:
     lines.append(f"tension   peak at platform {float(np.max(np.asarray(traj.tension_platform))):.6g} N, peak in "
                  f"tether {float(np.max(np.asarray(traj.tensions))):.6g} N")
     b = energy_budget(traj, scene)
-    lines.append(f"energy    budget E + dissipated − deployer work − remesh energy changed by {b['change']:+.3g} J "
+    forces = " − body forces' work" if scene.end_body.force is not None or scene.platform.force is not None else ""
+    lines.append(f"energy    budget E + dissipated − deployer work{forces} − remesh energy changed by "
+                 f"{b['change']:+.3g} J "
                  f"(at most {b['worst']:.3g} J): {b['relative_change']:+.2e} of the energy scale "
                  f"{b['scale']:.4g} J ({b['scale_name']})")
     sl = slack(traj)

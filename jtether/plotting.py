@@ -96,6 +96,8 @@ def plot_run(traj: Trajectory, path: str | Path, title: str = "", scene=None) ->
     work, remesh = np.asarray(traj.deployer_work), np.asarray(traj.remesh_energy)
     if np.any(work != 0):
         ax.plot(hours, -work / s, label="− deployer work")
+    if np.any(np.asarray(traj.force_work) != 0):
+        ax.plot(hours, -np.asarray(traj.force_work) / s, label="− body forces' work")
     if np.any(remesh != 0):
         ax.plot(hours, -remesh / s, label="− remesh energy")
     budget = np.asarray(traj.budget)

@@ -214,9 +214,11 @@ def _fake_run(t, distance, length, tensions, **extra):
     arrays = dict(t=np.asarray(t, float), positions=pos, velocities=np.zeros_like(pos),
                   active=np.ones((n, 3), bool), tensions=np.asarray(tensions, float),
                   length=np.broadcast_to(np.asarray(length, float), (n,)), tether_mass=np.full(n, 1.0),
-                  energy=np.zeros(n), dissipated=np.zeros(n), deployer_work=np.zeros(n), remesh_energy=np.zeros(n))
+                  energy=np.zeros(n), dissipated=np.zeros(n), deployer_work=np.zeros(n), force_work=np.zeros(n),
+                  remesh_energy=np.zeros(n))
     arrays.update(extra)
-    arrays["budget"] = arrays["energy"] + arrays["dissipated"] - arrays["deployer_work"] - arrays["remesh_energy"]
+    arrays["budget"] = (arrays["energy"] + arrays["dissipated"] - arrays["deployer_work"] - arrays["force_work"]
+                        - arrays["remesh_energy"])
     return types.SimpleNamespace(**arrays)
 
 

@@ -29,7 +29,7 @@ def _sections(doc: str) -> dict[str, str]:
     out: dict[str, str] = {}
     for part in re.split(r"(?m)^(?=## )", doc):
         header = part.split("\n", 1)[0]
-        m = re.match(r"## `\[(\w+)\]`", header)
+        m = re.match(r"## `\[([\w.]+)\]`", header)
         if m:
             out[m.group(1)] = part
         elif header.startswith("## Top level"):
@@ -96,6 +96,14 @@ def test_every_schema_key_is_documented(section, kind, key):
     documented = _documented_for_kind(SECTIONS.get(section, ""), kind)
     where = f"[{section}]" + (f" kind {kind!r}" if kind else "")
     assert key in documented, f"docs/scenes.md does not document the key {section}.{key} for {where}"
+
+
+@pytest.mark.parametrize("kind,key", [(k, key) for k, (req, opt) in _scene_file._FORCE_SCHEMA.items()
+                                      for key in sorted(req | opt)])
+def test_every_force_key_is_documented(kind, key):
+    documented = _documented_for_kind(SECTIONS.get("end_body.force", ""), kind)
+    assert key in documented, f"docs/scenes.md does not document the key force.{key} for force kind {kind!r}"
+    assert kind in _ticked(SECTIONS["end_body.force"]), f"docs/scenes.md does not list force kind {kind!r}"
 
 
 @pytest.mark.parametrize("section,kind", [(s, k) for s, ks in _scene_file._SCHEMA.items() for k in ks if k])
@@ -215,6 +223,11 @@ TENSION_LAW = {"kind": "tension_law", "a": 4.0, "b": 2.0, "target_length": 500.0
                "stored_length": 5000.0, "min_length": 5.0}
 
 # The "change" column of the error table -> the input(s); one input per message of the row's " / " list.
+def _with_force(body: str, table: str):
+    """The base scene with a `[body.force]` sub-table of the given TOML lines."""
+    return lambda: _toml(_base()) + (f"\n[{body}]\n" if body not in _base() else "") + f"\n[{body}.force]\n{table}\n"
+
+
 CASES = {
     "`version = 2` at the top": _with(version=2),
     "a `[deployer]` section (the section is `[deployment]`)": _with(deployer={"kind": "uniform"}),
@@ -279,6 +292,13 @@ CASES = {
     'a deployment with `platform.kind = "free"`': _with(platform={"kind": "free", "mass": 500.0}, deployment=UNIFORM),
     "`deployment = 3` at the top": _with(deployment=3),
     "broken TOML (`[run` without `]`, on line 1)": lambda: "[run\n",
+    "`force = [1.0, 2.0]` in `[end_body.force]`": _with_force("end_body", 'kind = "constant"\nforce = [1.0, 2.0]'),
+    '`kind = "thrust"` in `[end_body.force]`': _with_force("end_body", 'kind = "thrust"'),
+    "`limit = 0.0` in `[end_body.force]`":
+        _with_force("end_body", 'kind = "constant"\nforce = [1.0, 0.0, 0.0]\nlimit = 0.0'),
+    "`times = [1.0, 0.0]` in `[end_body.force]`":
+        _with_force("end_body", 'kind = "schedule"\ntimes = [1.0, 0.0]\nforces = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]'),
+    "`[platform.force]` on a fixed platform": _with_force("platform", 'kind = "constant"\nforce = [1.0, 0.0, 0.0]'),
 }
 
 

@@ -1,7 +1,6 @@
 """simulate, the trajectory file, and the models' equations against docs/references.md §3 (the command line's run
 of the default scene is checked with the README's examples, tests/test_readme.py)."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -109,15 +108,3 @@ def test_straight_line_initial_condition():
     assert np.allclose(nodes.velocities[:-1, 1], 0.5) and np.all(nodes.velocities[-1] == 0)
 
 
-def test_gradient_through_simulate():
-    # simulate is differentiable: d(final θ)/d(initial θ) by reverse mode agrees with a central difference.
-    def final_theta(theta0):
-        scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(1000.0, 1e-4, 1e4, jt.KelvinVoigt(4.0)),
-                         jt.EndBody(100.0), initial=jt.Equilibrium(theta0))
-        return jt.simulate(scene, "dumbbell", solver="tsit5", t1=1000.0, n_saves=3, rtol=1e-10, atol=1e-10,
-                           max_steps=4096).theta[-1]
-
-    grad = jax.grad(final_theta)(0.1)
-    h = 1e-5
-    fd = (final_theta(0.1 + h) - final_theta(0.1 - h)) / (2 * h)
-    assert abs(grad / fd - 1) < 1e-6

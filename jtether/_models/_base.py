@@ -105,6 +105,11 @@ class AbstractTetherModel(eqx.Module):
         """Work [J] done on the system by the deployer since t0 (zero at fixed length)."""
         return jnp.asarray(0.0)
 
+    def force_work(self, t: Scalar, y: PyTree[Array], args) -> Scalar:
+        """Work [J] done on the system by the body forces (`end_body.force`, `platform.force`) since t0 (zero
+        without them)."""
+        return jnp.asarray(0.0)
+
     def end_tensions(self, t: Scalar, y: PyTree[Array], args) -> tuple[Scalar, Scalar]:
         """(tension at the platform, tension at the end body) [N]. By default the first and last active
         segments of `observe`: exact for lumped chains, whose segments carry one tension each."""

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from .._forces import body_forces, has_body_forces
 from .._scene import Equilibrium, ExplicitNodes, Scene, StraightLine
 from ._base import AbstractTetherModel, Nodes
 
@@ -42,8 +43,9 @@ def direction(theta, phi):
 class AbstractChain(AbstractTetherModel):
     """A chain of point masses, node 0 the end body, the last node the platform.
 
-    State (scaled): `(q, p, w)` with q = r/L and p = v·T/L the free nodes' positions and velocities, and w the
-    dissipated energy in units of the end body's m(L/T)² (present only for damped laws).
+    State (scaled): `(q, p, w, f)` with q = r/L and p = v·T/L the free nodes' positions and velocities, w the
+    dissipated energy (present only for damped laws) and f the body forces' work (present only with body forces),
+    both in units of the end body's m(L/T)².
     """
 
     n_segments: eqx.AbstractVar[int]
@@ -108,18 +110,24 @@ class AbstractChain(AbstractTetherModel):
         n_free = self._n_free(scene)
         masses = self.node_masses(scene)[:n_free]
         accel = force[:n_free] / masses[:, None] + scene.field.acceleration(r[:n_free], v[:n_free])
-        dq = y[1] / time
-        dp = accel * (time / length)
-        if not scene.tether.law.damped:
-            return dq, dp
-        law = scene.tether.law
-        ell0 = self.segment_lengths(scene)
-        damping = tension - law.elastic_tension(strain, scene.tether.EA)
-        power = jnp.sum(damping * ell0 * strain_rate)
-        return dq, dp, power / self.energy_scale(scene)
+        forced = has_body_forces(scene)
+        if forced:
+            on_end, on_platform, force_power = body_forces(scene, t, r[0], v[0], r[-1], v[-1])
+            accel = accel.at[0].add(on_end / masses[0])
+            if not scene.platform.fixed:
+                accel = accel.at[-1].add(on_platform / masses[-1])
+        derivative = (y[1] / time, accel * (time / length))
+        if scene.tether.law.damped:
+            law = scene.tether.law
+            ell0 = self.segment_lengths(scene)
+            damping = tension - law.elastic_tension(strain, scene.tether.EA)
+            derivative = derivative + (jnp.sum(damping * ell0 * strain_rate) / self.energy_scale(scene),)
+        if forced:
+            derivative = derivative + (force_power / self.energy_scale(scene),)
+        return derivative
 
     def drift(self, rest, scene):
-        """dq/dt from the rest of the state `rest = (p, [w])`: the hook of `SubsteppedLeapfrog` (the first
+        """dq/dt from the rest of the state `rest = (p, [w], [f])`: the hook of `SubsteppedLeapfrog` (the first
         output of `vector_field`, which depends on p alone and linearly)."""
         _, time = self.scales(scene)
         return rest[0] / time
@@ -144,6 +152,9 @@ class AbstractChain(AbstractTetherModel):
             return jnp.asarray(0.0)
         return y[2] * self.energy_scale(scene)
 
+    def force_work(self, t, y, scene):
+        return y[-1] * self.energy_scale(scene) if has_body_forces(scene) else jnp.asarray(0.0)
+
     def max_frequency(self, scene):
         masses = np.asarray(self.node_masses(scene))[: self._n_free(scene)]
         ell0 = float(scene.tether.length) / self.n_segments
@@ -160,6 +171,8 @@ class AbstractChain(AbstractTetherModel):
         n_free = self._n_free(scene)
         state = (r[:n_free] / length, v[:n_free] * (time / length))
         if scene.tether.law.damped:
+            state = state + (jnp.asarray(0.0),)
+        if has_body_forces(scene):
             state = state + (jnp.asarray(0.0),)
         return state
 

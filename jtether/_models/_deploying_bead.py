@@ -8,6 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._controllers import DeployerReading
+from .._forces import body_forces, has_body_forces
 from .._scene import Scene
 from . import _length_state as length_state
 from ._base import AbstractTetherModel, Lumping, Nodes, scales_at
@@ -43,8 +44,8 @@ class DeployingBead(AbstractTetherModel):
     is neglected and only the end body moves.
 
     State (scaled by L_max and the slow time T): `(q, p, energy)`, plus `(L, L̇T)/L_max` under length dynamics,
-    with q, p of shape (capacity, 3) and `energy` = (dissipated, deployer work) in units of the end body's
-    m(L_max/T)².
+    with q, p of shape (capacity, 3) and `energy` = (dissipated, deployer work[, body forces' work]) in units of
+    the end body's m(L_max/T)² (the forces' work only with body forces).
     """
 
     n_segments: int = eqx.field(static=True)
@@ -190,7 +191,7 @@ class DeployingBead(AbstractTetherModel):
         pad = ((0, self.capacity - n), (0, 0))
         q = jnp.pad(r[:n] / length, pad)
         p = jnp.pad(v[:n] * (time / length), pad)
-        y0 = (q, p, jnp.zeros(2)) + length_state.initial_entry(scene, length, time)
+        y0 = (q, p, jnp.zeros(3 if has_body_forces(scene) else 2)) + length_state.initial_entry(scene, length, time)
         return y0, n
 
     def vector_field(self, t, y, args):
@@ -202,6 +203,11 @@ class DeployingBead(AbstractTetherModel):
         masses, _ = self.masses(n_active, eta, scene)
         free_r, free_v = r[:-1], v[:-1]
         accel = force / masses[:, None] + scene.field.acceleration(free_r, free_v)
+        powers = []
+        if has_body_forces(scene):  # the end body is row 0; the platform is fixed
+            on_end, _, force_power = body_forces(scene, t, r[0], v[0], jnp.zeros(3), jnp.zeros(3))
+            accel = accel.at[0].add(on_end / masses[0])
+            powers = [force_power]
         active = (jnp.arange(self.capacity) < n_active)[:, None]
         dq = jnp.where(active, y[1] / time, 0.0)
         dp = jnp.where(active, accel * (time / length), 0.0)
@@ -217,7 +223,7 @@ class DeployingBead(AbstractTetherModel):
         eps, n_last = strain[last_row], tension[last_row]
         strain_term = law.elastic_energy(eps, EA) - n_last * (1.0 + eps)
         deployer_power = mass_rate * kinetic_potential + rate * strain_term
-        dy = (dq, dp, jnp.stack([dissipation, deployer_power]) / self.energy_scale(scene))
+        dy = (dq, dp, jnp.stack([dissipation, deployer_power, *powers]) / self.energy_scale(scene))
         if not length_state.has_length_dynamics(scene):
             return dy
         reading = DeployerReading(t, eta + (n_active - 1) * self.segment_length, rate, r[0], v[0], accel[0], n_last,
@@ -244,6 +250,9 @@ class DeployingBead(AbstractTetherModel):
 
     def deployer_work(self, t, y, args):
         return y[2][1] * self.energy_scale(args[0])
+
+    def force_work(self, t, y, args):
+        return y[2][2] * self.energy_scale(args[0]) if has_body_forces(args[0]) else jnp.asarray(0.0)
 
     def deployed_length(self, t, y, args):
         return self.length_rates(t, y, args[0])[0]

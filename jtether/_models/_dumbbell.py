@@ -4,6 +4,7 @@ The tether's mass is neglected; only the end body moves."""
 import jax.numpy as jnp
 
 from .._controllers import DeployerReading
+from .._forces import body_forces, has_body_forces
 from .._scene import Equilibrium, ExplicitNodes, StraightLine
 from .._validation import is_concrete
 from . import _length_state as length_state
@@ -58,6 +59,9 @@ class RigidDumbbell(AbstractTetherModel):
 
     Under a deployer with length dynamics, (L, L̇T)/L₀ is a sixth component and L̈ = α + β T from the deployer
     with T = m(f·e + L(φ̇² + cos²φ θ̇²) − L̈), so L̈ = (α + β m g_r)/(1 + β m), g_r = T/m at L̈ = 0.
+
+    A force F on the end body enters as f + F/m; its work is a component after the deployer's (before the
+    length component).
     """
 
     @property
@@ -107,10 +111,12 @@ class RigidDumbbell(AbstractTetherModel):
         return (alpha + beta * mass * radial) / (1.0 + beta * mass)
 
     def initial_state(self, scene):
-        angles = self._initial_angles(scene)
-        if not scene.variable_length:
-            return angles
-        return angles + (jnp.asarray(0.0),) + length_state.initial_entry(scene, *self.scales(scene))
+        state = self._initial_angles(scene)
+        if scene.variable_length:
+            state = state + (jnp.asarray(0.0),)
+        if has_body_forces(scene):
+            state = state + (jnp.asarray(0.0),)
+        return state + length_state.initial_entry(scene, *self.scales(scene))
 
     def _initial_angles(self, scene):
         _, time = self.scales(scene)
@@ -140,6 +146,9 @@ class RigidDumbbell(AbstractTetherModel):
         r = length * e
         v = rate * e + length * (theta_rate * de_dtheta + phi_rate * de_dphi)
         f = scene.field.acceleration(r[None], v[None])[0]
+        if has_body_forces(scene):
+            on_end, _, _ = body_forces(scene, t, r, v, jnp.zeros(3), jnp.zeros(3))
+            f = f + on_end / scene.end_body.mass
         return theta, phi, theta_rate, phi_rate, e, de_dtheta, de_dphi, r, v, f, length, rate
 
     def vector_field(self, t, y, scene):
@@ -152,11 +161,14 @@ class RigidDumbbell(AbstractTetherModel):
         theta_acc = theta_acc - 2 * (rate / length) * theta_rate
         phi_acc = jnp.dot(f, de_dphi) / length - sin_phi * cos_phi * theta_rate**2 - 2 * (rate / length) * phi_rate
         derivative = (y[2] / time, y[3] / time, theta_acc * time, phi_acc * time)
-        if not scene.variable_length:
-            return derivative
-        accel = self._length_acceleration(t, y, kinematics, scene)
-        work_rate = -self._tension(t, kinematics, accel, scene) * rate
-        derivative = derivative + (work_rate / self.energy_scale(scene),)
+        if scene.variable_length:
+            accel = self._length_acceleration(t, y, kinematics, scene)
+            work_rate = -self._tension(t, kinematics, accel, scene) * rate
+            derivative = derivative + (work_rate / self.energy_scale(scene),)
+        if has_body_forces(scene):
+            r, v = kinematics[7], kinematics[8]
+            _, _, force_power = body_forces(scene, t, r, v, jnp.zeros(3), jnp.zeros(3))
+            derivative = derivative + (force_power / self.energy_scale(scene),)
         if length_state.has_length_dynamics(scene):
             derivative = derivative + length_state.derivative(rate, accel, scale, time)
         return derivative
@@ -185,6 +197,11 @@ class RigidDumbbell(AbstractTetherModel):
 
     def deployer_work(self, t, y, scene):
         return y[4] * self.energy_scale(scene) if scene.variable_length else jnp.asarray(0.0)
+
+    def force_work(self, t, y, scene):
+        if not has_body_forces(scene):
+            return jnp.asarray(0.0)
+        return y[5 if scene.variable_length else 4] * self.energy_scale(scene)
 
     def deployed_length(self, t, y, scene):
         return self._lengths(t, y, scene)[0]

@@ -12,6 +12,7 @@ from numpy.polynomial import legendre
 
 from .._controllers import DeployerReading
 from .._deployers import AbstractProfile
+from .._forces import body_forces, has_body_forces
 from .._scene import Equilibrium, Scene
 from .._validation import is_concrete
 from . import _length_state as length_state
@@ -62,7 +63,7 @@ class Hybrid(AbstractTetherModel):
     Build it with `Hybrid.for_scene(scene, order, n_segments)`: ℓ = L_max/n_segments.
 
     State (scaled by L_max and the field's slow time T): `(q, p, rb, pb, w)`: the Ritz coefficients (order, 3), the
-    bead rows (capacity_beads, 3), w = (dissipated, deployer work) in units of M(L_max/T)²; plus `(L, L̇T)/L_max`
+    bead rows (capacity_beads, 3), w = (dissipated, deployer work[, body forces' work]) in units of M(L_max/T)²; plus `(L, L̇T)/L_max`
     under length dynamics.
 
     `observe` rows: the n beads (end body first), then the Ritz curve sampled at σ = 1 − k/`n_samples`
@@ -193,8 +194,9 @@ class Hybrid(AbstractTetherModel):
         tension = jnp.where(active, law.tension(strain, strain_rate, EA), 0.0)
         return tangent, strain, strain_rate, tension, active
 
-    def _forces(self, q, qd, rb, vb, n, lengths, scene, static=False):
-        """Ritz generalised force (m, 3) [N] and bead accelerations (capacity_beads, 3) [m/s²]."""
+    def _forces(self, q, qd, rb, vb, n, lengths, scene, static=False, end_force=None):
+        """Ritz generalised force (m, 3) [N] and bead accelerations (capacity_beads, 3) [m/s²]; `end_force` [N]
+        acts on the end body (row 0)."""
         half_link = 0.5 * scene.tether.density * self.segment_length
         tangent, strain, _, tension, active = self._links(q, qd, rb, vb, n, scene)
         if static:
@@ -206,6 +208,8 @@ class Hybrid(AbstractTetherModel):
         masses = self._bead_masses(n, scene)
         velocity = jnp.zeros_like(vb) if static else vb
         accel = on_beads / masses[:, None] + scene.field.acceleration(rb, velocity)
+        if end_force is not None:
+            accel = accel.at[0].add(end_force / masses[0])
         accel = jnp.where((jnp.arange(self.capacity_beads) < n)[:, None], accel, 0.0)
         return ritz_force, accel
 
@@ -217,14 +221,18 @@ class Hybrid(AbstractTetherModel):
         q, qd, rb, vb = self._unscale(y, scene)
         lengths = self._lengths(t, y, n, scene)
         dynamic = length_state.has_length_dynamics(scene)
+        end_force, powers = None, []
+        if has_body_forces(scene):  # the end body is bead row 0; the platform is fixed
+            end_force, _, force_power = body_forces(scene, t, rb[0], vb[0], jnp.zeros(3), jnp.zeros(3))
+            powers = [force_power]
         if dynamic:
             # L̈ = α + βN(σ = 0); the deployer reads the end body (a bead: its acceleration does not involve L̈).
             exit = self.ritz.at(q, qd, lengths, scene, np.zeros(1))
-            _, accel = self._forces(q, qd, rb, vb, n, lengths, scene)
+            _, accel = self._forces(q, qd, rb, vb, n, lengths, scene, end_force=end_force)
             reading = DeployerReading(t, lengths[0] + n * self.segment_length, lengths[1], rb[0], vb[0], accel[0],
                                       exit["tension"][0], exit["strain"][0])
             lengths = (lengths[0], lengths[1], length_state.acceleration(reading, scene))
-        ritz_force, accel = self._forces(q, qd, rb, vb, n, lengths, scene)
+        ritz_force, accel = self._forces(q, qd, rb, vb, n, lengths, scene, end_force=end_force)
         half_link = 0.5 * scene.tether.density * self.segment_length
         qdd = jnp.linalg.solve(self.ritz.mass_matrix(lengths[0], scene).at[0, 0].add(half_link
                                                                                     - scene.end_body.mass),
@@ -237,7 +245,7 @@ class Hybrid(AbstractTetherModel):
                        + self.ritz.segment_dissipation(q, qd, lengths, scene))
         deployer = self.ritz.exit_power(q, qd, lengths, scene) if scene.variable_length else jnp.asarray(0.0)
         dy = (y[1] / time, qdd * (time / length), jnp.where(active, y[3] / time, 0.0), accel * (time / length),
-              jnp.stack([dissipation, deployer]) / self.energy_scale(scene))
+              jnp.stack([dissipation, deployer, *powers]) / self.energy_scale(scene))
         if dynamic:
             dy = dy + length_state.derivative(lengths[1], lengths[2], length, time)
         return dy
@@ -290,6 +298,10 @@ class Hybrid(AbstractTetherModel):
 
     def deployer_work(self, t, y, args):
         return y[4][1] * self.energy_scale(self._split(args)[0])
+
+    def force_work(self, t, y, args):
+        scene = self._split(args)[0]
+        return y[4][2] * self.energy_scale(scene) if has_body_forces(scene) else jnp.asarray(0.0)
 
     def deployed_length(self, t, y, args):
         scene, n = self._split(args)
@@ -361,7 +373,8 @@ class Hybrid(AbstractTetherModel):
         qd = qd + (rate / eta0) * q
         distance = eta0 + (n0 - jnp.arange(self.capacity_beads)) * ell
         vb = vb + jnp.where((jnp.arange(self.capacity_beads) < n0)[:, None], rate * rb / distance[:, None], 0.0)
-        y0 = (q / length, qd * (time / length), rb / length, vb * (time / length), jnp.zeros(2))
+        y0 = (q / length, qd * (time / length), rb / length, vb * (time / length),
+              jnp.zeros(3 if has_body_forces(scene) else 2))  # dissipated, deployer and force work
         y0 = y0 + length_state.initial_entry(scene, length, time)
         return (y0, n0) if scene.variable_length else y0
 

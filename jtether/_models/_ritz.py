@@ -21,6 +21,7 @@ from numpy.polynomial import legendre
 from .._custom_types import Array, Float, Scalar
 from .._controllers import AbstractLengthDynamics, DeployerReading
 from .._deployers import AbstractProfile
+from .._forces import body_forces, has_body_forces
 from .._scene import Equilibrium, ExplicitNodes, Scene
 from . import _length_state as length_state
 from ._base import AbstractTetherModel, Nodes
@@ -69,8 +70,8 @@ class Ritz(AbstractTetherModel):
     ε = 0 (use `Smoothed` for slack-prone runs; a global polynomial cannot represent a slack loop anyway).
 
     State (scaled by the initial length L0 and the field's slow time T, as the bead model): `(q, p, w)` with
-    q = (q_i)/L0 and p = (q̇_i)T/L0 of shape (order, 3), and w = (dissipated energy, deployer work) in units of
-    M(L0/T)².
+    q = (q_i)/L0 and p = (q̇_i)T/L0 of shape (order, 3), and w = (dissipated energy, deployer work[, body forces' work]) in
+    units of M(L0/T)² (the forces' work only with body forces).
 
     `observe` samples the curve at σ_k = 1 − k/`n_samples`, k = 0..n_samples (row 0 the end body, the last row the
     platform at the origin), with the material velocity there; segment k's tension is N at its midpoint
@@ -220,8 +221,10 @@ class Ritz(AbstractTetherModel):
         length, time = self.scales(scene)
         return y[0] * length, y[1] * (length / time)
 
-    def _accelerations(self, q, qd, lengths, scene):
+    def _accelerations(self, q, qd, lengths, scene, end_force=None):
         force = self.segment_force(q, qd, lengths, scene, scene.end_body.mass)
+        if end_force is not None:
+            force = force.at[0].add(end_force)
         return jnp.linalg.solve(self.mass_matrix(lengths[0], scene), force)
 
     def vector_field(self, t, y, scene):
@@ -229,19 +232,25 @@ class Ritz(AbstractTetherModel):
         q, qd = self._unscale(y, scene)
         lengths = self._lengths(t, y, scene)
         dynamic = length_state.has_length_dynamics(scene)
+        # The end body is the curve's end σ = 1, q_1 (φ_i(1) = δ_i1), moving at q̇_1 (the transport speed is zero
+        # there); the platform is fixed.
+        end_force, powers = None, []
+        if has_body_forces(scene):
+            end_force, _, force_power = body_forces(scene, t, q[0], qd[0], jnp.zeros(3), jnp.zeros(3))
+            powers = [force_power]
         if dynamic:
             # ℓ̈ = α + β N(σ = 0): the exit tension and the end body's acceleration at ℓ̈ = 0 (q̈ is affine in ℓ̈
             # through the transport term alone) are what the deployer reads.
             exit = self.at(q, qd, lengths, scene, np.zeros(1))
             reading = DeployerReading(t, lengths[0], lengths[1], q[0], qd[0],
-                                      self._accelerations(q, qd, lengths, scene)[0], exit["tension"][0],
+                                      self._accelerations(q, qd, lengths, scene, end_force)[0], exit["tension"][0],
                                       exit["strain"][0])
             lengths = (lengths[0], lengths[1], length_state.acceleration(reading, scene))
-        qdd = self._accelerations(q, qd, lengths, scene)
+        qdd = self._accelerations(q, qd, lengths, scene, end_force)
         dissipation = self.segment_dissipation(q, qd, lengths, scene)
         deployer = self.exit_power(q, qd, lengths, scene) if scene.variable_length else jnp.asarray(0.0)
         dy = (y[1] / time, qdd * (time / length_scale),
-              jnp.stack([dissipation, deployer]) / self.energy_scale(scene))
+              jnp.stack([dissipation, deployer, *powers]) / self.energy_scale(scene))
         if dynamic:
             dy = dy + length_state.derivative(lengths[1], lengths[2], length_scale, time)
         return dy
@@ -274,6 +283,9 @@ class Ritz(AbstractTetherModel):
 
     def deployer_work(self, t, y, scene):
         return y[2][1] * self.energy_scale(scene)
+
+    def force_work(self, t, y, scene):
+        return y[2][2] * self.energy_scale(scene) if has_body_forces(scene) else jnp.asarray(0.0)
 
     def deployed_length(self, t, y, scene):
         return self._lengths(t, y, scene)[0]
@@ -323,7 +335,8 @@ class Ritz(AbstractTetherModel):
             qd = jnp.linalg.solve(self.mass_matrix(ell, scene), moment)[:, None] * ic.velocity
         # A tether paying out at ℓ̇(0) slides out of the deployer: v = ℓ̇ r_s along the line, i.e. q̇ = (ℓ̇/ℓ) q.
         qd = qd + (rate / ell) * q
-        return (q / length, qd * (time / length), jnp.zeros(2)) + length_state.initial_entry(scene, length, time)
+        accumulators = jnp.zeros(3 if has_body_forces(scene) else 2)  # dissipated, deployer and force work
+        return (q / length, qd * (time / length), accumulators) + length_state.initial_entry(scene, length, time)
 
 
 register("ritz", "ritz:m", "m global shape functions (integrated Legendre) on the deployed length, fixed "
