@@ -25,6 +25,7 @@ from ._deployers import (  # noqa: E402
 )
 from ._fields import (  # noqa: E402
     AbstractField as AbstractField,
+    ExponentialAtmosphere as ExponentialAtmosphere,
     FreeSpace as FreeSpace,
     HillFrame as HillFrame,
     UniformGravity as UniformGravity,

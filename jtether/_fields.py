@@ -10,11 +10,12 @@ import math
 import equinox as eqx
 import jax.numpy as jnp
 
-from ._custom_types import NodeArray, Scalar
-from ._validation import check_positive
+from ._custom_types import Array, Float, NodeArray, Scalar
+from ._validation import check_positive, check_real
 
 EARTH_MU = 3.986004418e14  # m^3/s^2, Earth's gravitational parameter (WGS-84)
 EARTH_RADIUS = 6378137.0  # m, Earth's equatorial radius (WGS-84)
+EARTH_ROTATION = 7.2921159e-5  # rad/s, the Earth's sidereal rotation rate
 
 
 class AbstractField(eqx.Module):
@@ -110,3 +111,31 @@ class FreeSpace(AbstractField):
     @property
     def has_vertical_gradient(self):
         return False
+
+
+class ExponentialAtmosphere(eqx.Module):
+    """An exponential atmosphere about the reference orbit of a `HillFrame`: air density ρ_a = `density`·exp(z/H)
+    [kg/m³] (`density` at the orbit's altitude, H = `scale_height` [m]; z points down, so the altitude is the
+    orbit's minus z), co-rotating with the Earth: in the orbit frame the air turns at ω − `corotation` about the
+    orbit normal (−y), so it streams past at (ω − ω_E cos i)·(R − z) along −x, R the orbit radius (`corotation`
+    = ω_E cos i, by default the Earth's rate: an equatorial prograde orbit)."""
+
+    density: Scalar = eqx.field(converter=jnp.asarray)
+    scale_height: Scalar = eqx.field(converter=jnp.asarray)
+    corotation: Scalar = eqx.field(converter=jnp.asarray, default=EARTH_ROTATION)
+
+    def __check_init__(self):
+        check_positive("atmosphere.density", self.density)
+        check_positive("atmosphere.scale_height", self.scale_height)
+        check_real("atmosphere.corotation", self.corotation)
+
+    def air_density(self, r: NodeArray) -> Float[Array, " nodes"]:
+        return self.density * jnp.exp(r[..., 2] / self.scale_height)
+
+    def wind(self, r: NodeArray, v: NodeArray, field: "HillFrame") -> NodeArray:
+        """Velocity [m/s] of points at `r` moving at `v` relative to the air, in the frame of `field`."""
+        w = field.mean_motion
+        radius = (EARTH_MU / w**2) ** (1.0 / 3.0)
+        # (ω − c) ŷ × (r − R ẑ) = (ω − c)(r_z − R, 0, −r_x)
+        air = (w - self.corotation) * jnp.stack([r[..., 2] - radius, jnp.zeros_like(r[..., 0]), -r[..., 0]], -1)
+        return v - air

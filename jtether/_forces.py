@@ -171,17 +171,34 @@ def check_body_force(name: str, force) -> None:
                          f"StateFeedback, Saturated, SumOfForces) or None; got {force!r}")
 
 
+def _has_drag(scene, body) -> bool:
+    return scene.atmosphere is not None and body.drag_area is not None
+
+
 def has_body_forces(scene) -> bool:
-    """Whether `scene` has a force on either body (static: the state then carries the forces' work)."""
-    return scene.end_body.force is not None or scene.platform.force is not None
+    """Whether `scene` has a force on either body, a body force or drag (static: the state then carries the
+    forces' work)."""
+    return any(body.force is not None or _has_drag(scene, body) for body in (scene.end_body, scene.platform))
+
+
+def _drag(scene, body, position, velocity):
+    """−½ ρ_a C_d A |w| w [N], w the body's velocity relative to the air."""
+    wind = scene.atmosphere.wind(position, velocity, scene.field)
+    rho = scene.atmosphere.air_density(position)
+    return -0.5 * rho * body.drag_area * jnp.linalg.norm(wind) * wind
+
+
+def _on(scene, body, reading):
+    force = jnp.zeros(3) if body.force is None else body.force(reading)
+    if _has_drag(scene, body):
+        force = force + _drag(scene, body, reading.position, reading.velocity)
+    return force
 
 
 def body_forces(scene, t, end_position, end_velocity, platform_position, platform_velocity):
-    """(force on the end body, force on the platform, their power) [N, N, W]: zero for a body without one."""
+    """(force on the end body, force on the platform, their power) [N, N, W]: each body's force and drag, zero for
+    a body without either."""
     chord, chord_rate = end_position - platform_position, end_velocity - platform_velocity
-    zero = jnp.zeros(3)
-    end = zero if scene.end_body.force is None else scene.end_body.force(
-        BodyReading(t, end_position, end_velocity, chord, chord_rate))
-    platform = zero if scene.platform.force is None else scene.platform.force(
-        BodyReading(t, platform_position, platform_velocity, chord, chord_rate))
+    end = _on(scene, scene.end_body, BodyReading(t, end_position, end_velocity, chord, chord_rate))
+    platform = _on(scene, scene.platform, BodyReading(t, platform_position, platform_velocity, chord, chord_rate))
     return end, platform, jnp.dot(end, end_velocity) + jnp.dot(platform, platform_velocity)

@@ -8,7 +8,7 @@ import numpy as np
 from ._controllers import AbstractLengthDynamics
 from ._custom_types import Array, Float, Scalar
 from ._deployers import AbstractDeployer, AbstractProfile, Exponential, FixedLength, UniformRate
-from ._fields import AbstractField, HillFrame
+from ._fields import AbstractField, ExponentialAtmosphere, HillFrame
 from ._forces import AbstractBodyForce, check_body_force
 from ._laws import AbstractTensionLaw, Hooke
 from ._validation import check_nonnegative, check_positive, check_real, is_concrete
@@ -39,33 +39,45 @@ class Tether(eqx.Module):
             raise ValueError(f"tether.law must be a tension law; got {self.law!r}")
 
 
+def _optional_array(x):
+    return None if x is None else jnp.asarray(x)
+
+
 class Platform(eqx.Module):
     """The platform (deployer) satellite: fixed at the origin (the seed's heavy-platform assumption) or a free
     point mass of `mass` [kg], on which a free platform's `force` (a body force, e.g. its thrust; None: none)
-    acts."""
+    acts, and, in a scene with an atmosphere, its drag of area `drag_area` = C_d·A [m²] (None: none)."""
 
     fixed: bool = eqx.field(static=True, default=True)
     mass: Scalar = eqx.field(converter=jnp.asarray, default=jnp.inf)
     force: AbstractBodyForce | None = None
+    drag_area: Scalar | None = eqx.field(converter=_optional_array, default=None)
 
     def __check_init__(self):
         if not self.fixed:
             check_positive("platform.mass", self.mass)
         check_body_force("platform.force", self.force)
-        if self.fixed and self.force is not None:
-            raise ValueError("platform.force needs platform.kind = 'free' (a fixed platform does not move)")
+        if self.fixed and (self.force is not None or self.drag_area is not None):
+            raise ValueError("platform.force and platform.drag_area need platform.kind = 'free' (a fixed platform "
+                             "does not move)")
+        if self.drag_area is not None:
+            check_nonnegative("platform.drag_area", self.drag_area)
 
 
 class EndBody(eqx.Module):
     """The end body (capture robot, sub-satellite): a point mass of `mass` [kg], > 0, on which `force` (a body
-    force: its thrusters, a tug; None: none) acts."""
+    force: its thrusters, a tug; None: none) acts, and, in a scene with an atmosphere, its drag of area
+    `drag_area` = C_d·A [m²] (None: none)."""
 
     mass: Scalar = eqx.field(converter=jnp.asarray)
     force: AbstractBodyForce | None = None
+    drag_area: Scalar | None = eqx.field(converter=_optional_array, default=None)
 
     def __check_init__(self):
         check_positive("end_body.mass", self.mass)
         check_body_force("end_body.force", self.force)
+        if self.drag_area is not None:
+            check_nonnegative("end_body.drag_area", self.drag_area)
 
 
 class AbstractInitialCondition(eqx.Module):
@@ -138,12 +150,18 @@ class Scene(eqx.Module):
     platform: Platform = eqx.field(default_factory=Platform)
     initial: AbstractInitialCondition = eqx.field(default_factory=Equilibrium)
     deployer: AbstractDeployer = eqx.field(default_factory=FixedLength)
+    atmosphere: ExponentialAtmosphere | None = None
 
     @property
     def variable_length(self) -> bool:
         return not isinstance(self.deployer, FixedLength)
 
     def __check_init__(self):
+        if self.atmosphere is not None and not isinstance(self.atmosphere, ExponentialAtmosphere):
+            raise ValueError(f"atmosphere must be a jtether.ExponentialAtmosphere or None; got {self.atmosphere!r}")
+        if self.atmosphere is not None and not isinstance(self.field, HillFrame):
+            raise ValueError("an atmosphere needs field.kind = 'hill' (its wind is the orbit's speed through the "
+                             f"air); the field is {type(self.field).__name__}")
         if not isinstance(self.deployer, AbstractDeployer):
             raise ValueError(f"deployer must be a jtether deployer; got {self.deployer!r}")
         if isinstance(self.deployer, AbstractProfile) and is_concrete((self.deployer, self.tether.length)):

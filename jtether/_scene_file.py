@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from . import _defaults
-from ._fields import FreeSpace, HillFrame, UniformGravity
+from ._fields import ExponentialAtmosphere, FreeSpace, HillFrame, UniformGravity
 from ._laws import Dashpot, Hooke, KelvinVoigt, Smoothed
 from ._controllers import BrakeTorque, LinearRateController, Reel, TensionLaw
 from ._deployers import Exponential, FixedLength, SmoothProfile, UniformRate
@@ -27,8 +27,9 @@ _SCHEMA: dict[str, dict[str | None, tuple[set[str], set[str]]]] = {
         "free_space": (set(), set()),
     },
     "tether": {None: ({"length", "density", "EA"}, {"law", "alpha", "eps0", "T0"})},
-    "platform": {"fixed": (set(), set()), "free": ({"mass"}, {"force"})},
-    "end_body": {None: ({"mass"}, {"force"})},
+    "platform": {"fixed": (set(), set()), "free": ({"mass"}, {"force", "drag_area"})},
+    "end_body": {None: ({"mass"}, {"force", "drag_area"})},
+    "atmosphere": {None: ({"density", "scale_height"}, {"corotation"})},
     "initial": {
         "equilibrium": (set(), {"theta_deg", "phi_deg", "theta_rate", "phi_rate"}),
         "straight": ({"direction"}, {"strain", "velocity"}),
@@ -193,6 +194,10 @@ def _parse_force(section, table):
     return force
 
 
+def _drag_area(section, table):
+    return _number(f"{section}.drag_area", table["drag_area"], low=0.0) if "drag_area" in table else None
+
+
 def _parse_law(table):
     name = table.get("law", "hooke")
     if not isinstance(name, str) or name not in _LAWS:
@@ -327,17 +332,26 @@ def parse_scene(text: str) -> SceneFile:
         Platform()
         if platform_kind == "fixed"
         else Platform(False, _number("platform.mass", platform_table["mass"], low=0.0, low_open=True),
-                      _parse_force("platform.force", platform_table))
+                      _parse_force("platform.force", platform_table), _drag_area("platform", platform_table))
     )
     _, end_table = _check_section(data, "end_body")
     end_body = EndBody(_number("end_body.mass", end_table["mass"], low=0.0, low_open=True),
-                       _parse_force("end_body.force", end_table))
+                       _parse_force("end_body.force", end_table), _drag_area("end_body", end_table))
+    atmosphere = None
+    if "atmosphere" in data:
+        _, air = _check_section(data, "atmosphere")
+        if field_kind != "hill":
+            raise ValueError("[atmosphere] needs field.kind = 'hill' (its wind is the orbit's speed through the air)")
+        atmosphere = ExponentialAtmosphere(
+            _number("atmosphere.density", air["density"], low=0.0, low_open=True),
+            _number("atmosphere.scale_height", air["scale_height"], low=0.0, low_open=True),
+            *([_number("atmosphere.corotation", air["corotation"])] if "corotation" in air else []))
     initial_kind, initial_table = _check_section(data, "initial")
     initial = _parse_initial(initial_table, initial_kind)
     deployment_kind, deployment_table = _check_section(data, "deployment")
     deployer = _parse_deployment(deployment_table, deployment_kind)
     _, run_table = _check_section(data, "run")
-    scene = Scene(field, tether, end_body, platform, initial, deployer)
+    scene = Scene(field, tether, end_body, platform, initial, deployer, atmosphere)
     name = data.get("name", "")
     for key in _TOP_LEVEL:
         if not isinstance(data.get(key, ""), str):
@@ -401,11 +415,19 @@ def dump_scene(scene: Scene, run: RunSettings | None = None, name: str = "") -> 
         sections["tether"].update(eps0=f(law.eps0), T0=f(law.T0))
     sections["platform"] = {"kind": "fixed"} if scene.platform.fixed else {"kind": "free",
                                                                           "mass": f(scene.platform.mass)}
+    if scene.platform.drag_area is not None:
+        sections["platform"]["drag_area"] = f(scene.platform.drag_area)
     if scene.platform.force is not None:
         sections["platform.force"] = _force_table(scene.platform.force)
     sections["end_body"] = {"mass": f(scene.end_body.mass)}
+    if scene.end_body.drag_area is not None:
+        sections["end_body"]["drag_area"] = f(scene.end_body.drag_area)
     if scene.end_body.force is not None:
         sections["end_body.force"] = _force_table(scene.end_body.force)
+    if scene.atmosphere is not None:
+        air = scene.atmosphere
+        sections["atmosphere"] = {"density": f(air.density), "scale_height": f(air.scale_height),
+                                  "corotation": f(air.corotation)}
     ic = scene.initial
     if isinstance(ic, Equilibrium):
         sections["initial"] = {"kind": "equilibrium", "theta_deg": math.degrees(f(ic.theta)),

@@ -299,6 +299,9 @@ CASES = {
     "`times = [1.0, 0.0]` in `[end_body.force]`":
         _with_force("end_body", 'kind = "schedule"\ntimes = [1.0, 0.0]\nforces = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]'),
     "`[platform.force]` on a fixed platform": _with_force("platform", 'kind = "constant"\nforce = [1.0, 0.0, 0.0]'),
+    '`[atmosphere]` with `field.kind = "uniform_gravity"`':
+        _with(field={"kind": "uniform_gravity", "altitude": None}, atmosphere={"density": 1e-11, "scale_height": 5e4}),
+    "`scale_height = 0.0` in `[atmosphere]`": _with(atmosphere={"density": 1e-11, "scale_height": 0.0}),
 }
 
 

@@ -149,16 +149,28 @@ def test_along_track_force_tilts_the_dumbbell_by_its_closed_form():
     assert abs(float(np.max(traj.theta)) - theta_max) < 1e-3, (float(np.max(traj.theta)), theta_max)
 
 
+AIR = jt.ExponentialAtmosphere(density=5e-11, scale_height=5e4)  # kg/m³ at the orbit, m: ~250 km
+
+
+def drag(r, v, drag_area, air=AIR, omega=OMEGA):
+    """−½ρ_a C_dA |w| w (docs/references.md §9): w = v − (ω − ω_E)(z − R, 0, −x), ρ_a = ρ₀ exp(z/H)."""
+    radius = (3.986004418e14 / omega**2) ** (1 / 3)
+    w = v - (omega - 7.2921159e-5) * jnp.stack([r[2] - radius, 0.0 * r[0], -r[0]])
+    return -0.5 * air.density * jnp.exp(r[2] / air.scale_height) * drag_area * jnp.linalg.norm(w) * w
+
+
 def _forced(model_spec):
     """A scene per model where forces do work: a scheduled along-track push and a velocity feedback (saturated)
-    on the end body of a damped orbiting line; a deployment for the remeshing and length-state models."""
+    on the end body of a damped orbiting line, and the end body's drag; a deployment for the remeshing and
+    length-state models."""
     push = jt.ScheduledForce([0.0, 1000.0, 2000.0], [[0.0, 0.0, 0.0], [0.02, 0.0, 0.01], [0.0, 0.0, 0.0]])
     brake = jt.Saturated(jt.LinearFeedback(0.0, 5.0, of="position"), 0.002)
     force = jt.SumOfForces((push, brake))
     variable = model_spec in ("bead:3", "dumbbell")
     deployer = jt.UniformRate(0.25, 1500.0) if variable else jt.FixedLength()
-    return jt.Scene(jt.HillFrame(OMEGA), jt.Tether(1000.0, 1e-3, 1e5, jt.KelvinVoigt(1.0)), jt.EndBody(50.0, force),
-                    initial=jt.Equilibrium(0.05), deployer=deployer)
+    return jt.Scene(jt.HillFrame(OMEGA), jt.Tether(1000.0, 1e-3, 1e5, jt.KelvinVoigt(1.0)),
+                    jt.EndBody(50.0, force, drag_area=2.0), initial=jt.Equilibrium(0.05), deployer=deployer,
+                    atmosphere=AIR)
 
 
 MODELS = ["dumbbell", "dumbbell:elastic", "bead:3", "ritz:2", "hybrid:2,4"]
@@ -177,7 +189,7 @@ def test_force_power_is_accumulated_and_a_zero_force_changes_nothing(spec):
     # - a force that is zero adds its work to the state but changes no motion: every node's acceleration (the
     #   rate of the node view's velocities along the vector field) equals the force-free scene's to round-off.
     pushed = eqx.tree_at(lambda s: s.initial, _forced(spec), jt.Equilibrium(0.05, theta_rate=2e-3))
-    zero = eqx.tree_at(lambda s: s.end_body.force, pushed, jt.ConstantForce([0.0, 0.0, 0.0]))
+    zero = eqx.tree_at(lambda s: s.end_body, pushed, jt.EndBody(50.0, jt.ConstantForce([0.0, 0.0, 0.0])))
     model = jt.model_from_spec(spec, pushed).sized_for(pushed)
     t = 700.0
 
@@ -196,7 +208,7 @@ def test_force_power_is_accumulated_and_a_zero_force_changes_nothing(spec):
     last = int(np.sum(np.asarray(nodes.active))) - 1
     r, v = nodes.positions[0], nodes.velocities[0]
     reading = jt.BodyReading(jnp.asarray(t), r, v, r - nodes.positions[last], v - nodes.velocities[last])
-    power = float(jnp.dot(pushed.end_body.force(reading), v))
+    power = float(jnp.dot(pushed.end_body.force(reading) + drag(r, v, 2.0), v))
     assert abs(power) > 1e-4  # the force works here
     assert abs(float(rate) - power) < 1e-12 * abs(power), (float(rate), power)
     forced, free = np.asarray(forced), np.asarray(free)
@@ -204,7 +216,8 @@ def test_force_power_is_accumulated_and_a_zero_force_changes_nothing(spec):
     assert np.max(np.abs(forced - free)) < 1e-13 * np.max(np.abs(free))
 
 
-@pytest.mark.parametrize("model", [pytest.param(m, marks=[] if m == "bead:3" else [pytest.mark.slow]) for m in MODELS])
+@pytest.mark.slow  # 5 solves, 60 s of CPU; the default run checks each model's accumulated power above
+@pytest.mark.parametrize("model", MODELS)
 def test_force_work_closes_the_energy_budget(model):
     # E + dissipated − deployer work − force work is conserved: the forces' work (0.4–5 J here) is what closes it,
     # to the solver's tolerance (rtol 1e-9: drift below 1e-6 of the work; measured 2e-9–1e-8). The rigid dumbbell and the bead chain
@@ -220,6 +233,37 @@ def test_force_work_closes_the_energy_budget(model):
     assert np.max(np.abs(budget - budget[0])) < 1e-6 * np.max(np.abs(work)), (budget - budget[0], work)
     without = budget + work  # the same run's budget with the forces' work left out does not close
     assert np.max(np.abs(without - without[0])) > 1e-2 * np.max(np.abs(work))
+
+
+def test_drag_tilts_the_dumbbell_by_its_closed_form():
+    # Rigid dumbbell in orbit, a drag plate on the end body (C_dA = 10 m² in an air density of 5e-11 kg/m³, ~250
+    # km): at rest in the frame the body meets the wind w = (ω − ω_E)(R − z, 0, x), and the balance across the
+    # link, 3mω²L sin θ cos θ = F·ê_θ = −½ρ_a(z)C_dA|w|(ω − ω_E)(R cos θ − L), puts it behind the vertical
+    # (docs/references.md §9; solved for θ* by bisection). Started there it stays (1e-8 rad over a period), and
+    # the line is taut.
+    from scipy.optimize import brentq
+
+    m, L, area = 50.0, 1000.0, 10.0
+    radius = (3.986004418e14 / OMEGA**2) ** (1 / 3)
+
+    w = OMEGA - 7.2921159e-5
+
+    def balance(theta):  # the closed form: 3mω²L sin θ cos θ − F·ê_θ
+        c, s = np.cos(theta), np.sin(theta)
+        rho = AIR.density * np.exp(L * c / AIR.scale_height)
+        return 3 * m * OMEGA**2 * L * s * c + 0.5 * rho * area * w**2 * np.hypot(radius - L * c, L * s) * (radius * c - L)
+
+    theta_star = brentq(balance, -0.5, 0.0, xtol=1e-15)
+    assert -0.2 < theta_star < -0.02  # the drag matters here, and the end body trails
+    r = jnp.array([L * np.sin(theta_star), 0.0, L * np.cos(theta_star)])  # the test's drag agrees with the form
+    tangential = float(jnp.dot(drag(r, jnp.zeros(3), area), jnp.array([np.cos(theta_star), 0.0, -np.sin(theta_star)])))
+    assert abs(3 * m * OMEGA**2 * L * np.sin(theta_star) * np.cos(theta_star) - tangential) < 1e-12 * abs(tangential)
+    scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(L, 1e-4, 1e4), jt.EndBody(m, drag_area=area),
+                     initial=jt.Equilibrium(theta_star), atmosphere=AIR)
+    period = 2 * np.pi / (np.sqrt(3) * OMEGA)
+    traj = jt.simulate(scene, "dumbbell", t1=period, n_saves=9, rtol=1e-10, atol=1e-10)
+    assert np.max(np.abs(np.asarray(traj.theta) - theta_star)) < 1e-8
+    assert float(np.min(np.asarray(traj.tension_end_body))) > 0
 
 
 def test_saturation_is_smooth_and_bounded():
@@ -268,12 +312,16 @@ def test_gradient_through_a_feedback_law():
 
 
 def test_forces_are_checked_before_anything_runs():
-    with pytest.raises(ValueError, match="platform.force needs platform.kind = 'free'"):
+    with pytest.raises(ValueError, match="platform.force and platform.drag_area need platform.kind = 'free'"):
         jt.Platform(True, force=jt.ConstantForce([1.0, 0.0, 0.0]))
     with pytest.raises(ValueError, match="end_body.force must be a jtether body force"):
         jt.EndBody(1.0, force=lambda reading: jnp.zeros(3))
     with pytest.raises(ValueError, match="force.times must increase strictly"):
         jt.ScheduledForce([0.0, 0.0], [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    with pytest.raises(ValueError, match="an atmosphere needs field.kind = 'hill'"):
+        jt.Scene(jt.UniformGravity(), jt.Tether(10.0, 0.1, 1e3), jt.EndBody(1.0, drag_area=1.0), atmosphere=AIR)
+    with pytest.raises(ValueError, match="end_body.drag_area must lie in"):
+        jt.EndBody(1.0, drag_area=-1.0)
     with pytest.raises(ValueError, match="force.limit must lie in"):
         jt.Saturated(jt.ConstantForce([1.0, 0.0, 0.0]), 0.0)
     with pytest.raises(ValueError, match="must be a finite number"):

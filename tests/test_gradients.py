@@ -20,8 +20,11 @@ from helpers import OMEGA, assert_gradient_matches
 TOL = dict(rtol=1e-9, atol=1e-9, max_steps=8192)
 
 
+@pytest.mark.slow
 def test_gradient_station_keeping():
-    # d(final in-plane angle)/d(θ0, EA, end mass) for a soft fixed-length bead chain.
+    # d(final in-plane angle)/d(θ0, EA, end mass) for a soft fixed-length bead chain. Slow (24 s): reverse mode
+    # through Kvaerno5 stays in the default run through the remeshing bead below and the closed-loop retrieval of
+    # tests/test_controllers.py, the fixed-length bead's vector field in every bead test.
     def final_theta(p):
         theta0, EA, mass = p[0], p[1], p[2]
         scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(1000.0, 1e-3, EA, jt.KelvinVoigt(2.0)), jt.EndBody(mass),

@@ -31,6 +31,7 @@ def test_notebook_reads_as_a_notebook(name):
     assert all(not cell.get("outputs") for cell in nb.cells if cell.cell_type == "code")
 
 
+@pytest.mark.slow  # 41 s of CPU at the small size; like the README's Python blocks (tests/test_readme.py)
 @pytest.mark.parametrize("name", sorted(FIGURES))
 def test_notebook_runs(name, tmp_path):
     env = dict(os.environ, JTETHER_NOTEBOOK_SIZE="small", JTETHER_NOTEBOOK_FIGURES=str(tmp_path), MPLBACKEND="Agg",
