@@ -18,8 +18,9 @@ Vector = Float[Array, "3"]
 
 class BodyReading(NamedTuple):
     """What a body force sees at time `t` [s]: the body's own `position` [m] and `velocity` [m/s] in the frame
-    (the platform at the origin when it is fixed), and the end body relative to the platform, `chord` [m] and
-    `chord_rate` [m/s] (the same for both bodies)."""
+    (the platform at the origin when it is fixed), and the body relative to the other one, `chord` [m] and
+    `chord_rate` [m/s] (the end body minus the platform for the end body, the reverse for the platform: a feedback
+    −K(chord − reference) restores either)."""
 
     t: Scalar
     position: Vector
@@ -36,6 +37,15 @@ class AbstractBodyForce(eqx.Module):
         """The force [N] at `reading`."""
 
 
+def _float_array(x):
+    return jnp.asarray(x, float)
+
+
+def _gain(k):
+    k = jnp.asarray(k, float)
+    return k * jnp.eye(3) if k.ndim == 0 else k
+
+
 def _vector3(name, value):
     value = jnp.asarray(value, float)
     if value.shape != (3,):
@@ -47,7 +57,7 @@ def _vector3(name, value):
 class ConstantForce(AbstractBodyForce):
     """A constant force `force` [N]."""
 
-    force: Vector = eqx.field(converter=jnp.asarray)
+    force: Vector = eqx.field(converter=_float_array)
 
     def __check_init__(self):
         _vector3("force", self.force)
@@ -60,8 +70,8 @@ class ScheduledForce(AbstractBodyForce):
     """A force linear between its values `forces` [N] (k, 3) at increasing `times` [s] (k ≥ 1), held at the first
     before them and at the last after them."""
 
-    times: Float[Array, " k"] = eqx.field(converter=jnp.asarray)
-    forces: Float[Array, "k 3"] = eqx.field(converter=jnp.asarray)
+    times: Float[Array, " k"] = eqx.field(converter=_float_array)
+    forces: Float[Array, "k 3"] = eqx.field(converter=_float_array)
 
     def __check_init__(self):
         if self.times.ndim != 1 or self.times.shape[0] < 1:
@@ -80,14 +90,14 @@ class ScheduledForce(AbstractBodyForce):
 
 
 class LinearFeedback(AbstractBodyForce):
-    """F = −K_p (x − x_ref) − K_d (ẋ − ẋ_ref) on the chord (`of="chord"`: the end body relative to the platform)
-    or on the body's own position in the frame (`of="position"`). Gains [N/m], [N·s/m] are scalars or 3 × 3
-    matrices."""
+    """F = −K_p (x − x_ref) − K_d (ẋ − ẋ_ref) on the chord (`of="chord"`: the body relative to the other one) or
+    on the body's own position in the frame (`of="position"`). Gains [N/m], [N·s/m] are scalars or 3 × 3
+    matrices (positive definite ones restore; any real values are accepted)."""
 
-    position_gain: Float[Array, "3 3"] = eqx.field(converter=lambda k: _gain(k))
-    velocity_gain: Float[Array, "3 3"] = eqx.field(converter=lambda k: _gain(k))
-    reference: Vector = eqx.field(converter=jnp.asarray, default=(0.0, 0.0, 0.0))
-    reference_rate: Vector = eqx.field(converter=jnp.asarray, default=(0.0, 0.0, 0.0))
+    position_gain: Float[Array, "3 3"] = eqx.field(converter=_gain)
+    velocity_gain: Float[Array, "3 3"] = eqx.field(converter=_gain)
+    reference: Vector = eqx.field(converter=_float_array, default=(0.0, 0.0, 0.0))
+    reference_rate: Vector = eqx.field(converter=_float_array, default=(0.0, 0.0, 0.0))
     of: str = eqx.field(static=True, default="chord")
 
     def __check_init__(self):
@@ -105,20 +115,15 @@ class LinearFeedback(AbstractBodyForce):
         return -self.position_gain @ (x - self.reference) - self.velocity_gain @ (v - self.reference_rate)
 
 
-def _gain(k):
-    k = jnp.asarray(k, float)
-    return k * jnp.eye(3) if k.ndim == 0 else k
-
-
 class StateFeedback(AbstractBodyForce):
     """A feedback law of any shape: F = `force_scale` · law(ρ/`length_scale`, ρ̇·`time_scale`/`length_scale`),
     where ρ, ρ̇ are the chord and its rate and `law` is any callable equinox module from a 6-vector to a 3-vector
     (e.g. `eqx.nn.MLP(6, 3, width, depth, key=...)`), its weights the parameters to tune."""
 
     law: Callable
-    length_scale: Scalar = eqx.field(converter=jnp.asarray)
-    time_scale: Scalar = eqx.field(converter=jnp.asarray)
-    force_scale: Scalar = eqx.field(converter=jnp.asarray)
+    length_scale: Scalar = eqx.field(converter=_float_array)
+    time_scale: Scalar = eqx.field(converter=_float_array)
+    force_scale: Scalar = eqx.field(converter=_float_array)
 
     def __check_init__(self):
         check_positive("force.length_scale", self.length_scale)
@@ -136,7 +141,7 @@ class Saturated(AbstractBodyForce):
     direction, differentiable everywhere, and F itself for |F| ≪ F_lim)."""
 
     force: AbstractBodyForce
-    limit: Scalar = eqx.field(converter=jnp.asarray)
+    limit: Scalar = eqx.field(converter=_float_array)
 
     def __check_init__(self):
         check_positive("force.limit", self.limit)
@@ -200,5 +205,5 @@ def body_forces(scene, t, end_position, end_velocity, platform_position, platfor
     a body without either."""
     chord, chord_rate = end_position - platform_position, end_velocity - platform_velocity
     end = _on(scene, scene.end_body, BodyReading(t, end_position, end_velocity, chord, chord_rate))
-    platform = _on(scene, scene.platform, BodyReading(t, platform_position, platform_velocity, chord, chord_rate))
+    platform = _on(scene, scene.platform, BodyReading(t, platform_position, platform_velocity, -chord, -chord_rate))
     return end, platform, jnp.dot(end, end_velocity) + jnp.dot(platform, platform_velocity)

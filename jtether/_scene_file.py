@@ -162,7 +162,7 @@ def _parse_field(table, kind):
 
 def _gain(key, value):
     if isinstance(value, _NUMBER) and not isinstance(value, bool):
-        return _number(key, value, low=0.0)
+        return _number(key, value)
     return _vector(key, value, (3, 3))
 
 
@@ -176,9 +176,9 @@ def _parse_force(section, table):
         force = ConstantForce(_vector(key("force"), force_table["force"], (3,)))
     elif kind == "schedule":
         times = _vector(key("times"), force_table["times"], (None,))
-        forces = _vector(key("forces"), force_table["forces"], (times.shape[0], 3))
         if times.shape[0] < 1 or np.any(np.diff(times) <= 0):
             raise ValueError(f"{key('times')} must be one or more strictly increasing times [s]; got {times.tolist()}")
+        forces = _vector(key("forces"), force_table["forces"], (times.shape[0], 3))
         force = ScheduledForce(times, forces)
     else:
         of = force_table.get("of", "chord")
@@ -395,7 +395,9 @@ def _force_table(force) -> dict[str, Any] | str:
 
 
 def dump_scene(scene: Scene, run: RunSettings | None = None, name: str = "") -> str:
-    """Write `scene` (and optional run settings) as TOML text that `parse_scene` reads back to the same scene."""
+    """Write `scene` (and optional run settings) as TOML text that `parse_scene` reads back to the same scene
+    (but for a body force a scene file cannot describe, a `StateFeedback` or a `SumOfForces`, which it names in a
+    comment and leaves out)."""
     f = lambda x: float(np.asarray(x))  # noqa: E731
     sections: dict[str, dict[str, Any]] = {}
     field = scene.field

@@ -172,6 +172,9 @@ _RANGES = {
     "g": (0.0, True, math.inf, True),
     "final_length": (0.0, True, math.inf, True),
     "duration": (0.0, True, math.inf, True),
+    "limit": (0.0, True, math.inf, True),
+    "drag_area": (0.0, False, math.inf, True),
+    "scale_height": (0.0, True, math.inf, True),
     "theta": (-math.pi, False, math.pi, False),
     "phi": (-math.pi / 2, True, math.pi / 2, True),
 }

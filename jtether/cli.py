@@ -249,7 +249,7 @@ def summary_lines(traj, scene_file, requested_solver=None) -> list[str]:
     lines.append(f"tension   peak at platform {float(np.max(np.asarray(traj.tension_platform))):.6g} N, peak in "
                  f"tether {float(np.max(np.asarray(traj.tensions))):.6g} N")
     b = energy_budget(traj, scene)
-    forces = " − body forces' work" if scene.end_body.force is not None or scene.platform.force is not None else ""
+    forces = " − body forces' work" if np.any(np.asarray(traj.force_work) != 0) else ""
     lines.append(f"energy    budget E + dissipated − deployer work{forces} − remesh energy changed by "
                  f"{b['change']:+.3g} J "
                  f"(at most {b['worst']:.3g} J): {b['relative_change']:+.2e} of the energy scale "

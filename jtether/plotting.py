@@ -32,7 +32,8 @@ def _length_unit(extent: float) -> tuple[float, str]:
 def plot_run(traj: Trajectory, path: str | Path, title: str = "", scene=None) -> None:
     """Write a four-panel summary of `traj` to `path` (any matplotlib format: .png, .pdf, .svg, …): the tether's
     shape at nine times, the angles of the end body about the platform, the tension at the platform, and the
-    energy budget (E + dissipated − deployer work − remesh energy, conserved up to the solver's error) relative to
+    energy budget (E + dissipated − deployer work − body forces' work − remesh energy, conserved up to the
+    solver's error) relative to
     the run's energy scale (`jtether._run_report.energy_scale`). `scene` (default: parsed from the run's
     `scene_toml`) names the axes: orbit plane or vertical plane, in m or km as the run's size asks."""
     import matplotlib
