@@ -1,6 +1,6 @@
 """What each physics term costs in the bead model's vector field, to check that a term a scene leaves out costs
 nothing: the field (free space, uniform gravity, Hill/Clohessy–Wiltshire), the tension law (Hooke, Kelvin–Voigt,
-dashpot, smoothed) and a free platform.
+dashpot, smoothed), a free platform, a force on the end body (a saturated feedback law) and its aerodynamic drag.
 
 For each variant of one bead:20 scene: the number of equations in the vector field's jaxpr (what is traced: a term
 left out should add none) and the time per evaluation, from a compiled `lax.fori_loop` of `--evaluations` calls
@@ -40,6 +40,13 @@ def variants():
         tether = jt.Tether(1000.0, 1e-3, 1e5, law)
         out[f"hill, {law_name}, fixed platform"] = jt.Scene(field=fields["hill"], **{**base, "tether": tether})
     out["hill, hooke, free platform"] = jt.Scene(field=fields["hill"], platform=jt.Platform(False, 1000.0), **base)
+    thrust = jt.Saturated(jt.LinearFeedback(1e-4, 0.02), 0.05)
+    air = jt.ExponentialAtmosphere(5e-11, 5e4)
+    out["hill, hooke, end-body thrust"] = jt.Scene(field=fields["hill"], **{**base, "end_body": jt.EndBody(10.0, thrust)})
+    out["hill, hooke, end-body drag"] = jt.Scene(field=fields["hill"], atmosphere=air,
+                                                 **{**base, "end_body": jt.EndBody(10.0, drag_area=2.0)})
+    out["hill, hooke, thrust and drag"] = jt.Scene(field=fields["hill"], atmosphere=air,
+                                                   **{**base, "end_body": jt.EndBody(10.0, thrust, drag_area=2.0)})
     return out
 
 
