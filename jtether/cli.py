@@ -225,6 +225,42 @@ def _spells_text(spells) -> str:
     return f"t = {first:.4g} s to {last:.4g} s{many}"
 
 
+def _force_text(force) -> str:
+    """A body force in a few words, for the summary."""
+    import numpy as np
+
+    from ._forces import ConstantForce, LinearFeedback, Saturated, ScheduledForce, SumOfForces
+
+    if isinstance(force, Saturated):
+        return f"{_force_text(force.force)} limited to {float(force.limit):.3g} N"
+    if isinstance(force, SumOfForces):
+        return " + ".join(_force_text(f) for f in force.forces)
+    if isinstance(force, ConstantForce):
+        return f"constant {float(np.linalg.norm(np.asarray(force.force))):.3g} N"
+    if isinstance(force, ScheduledForce):
+        peak = float(np.max(np.linalg.norm(np.asarray(force.forces), axis=-1)))
+        return f"scheduled over {float(force.times[0]):g}–{float(force.times[-1]):g} s, at most {peak:.3g} N"
+    if isinstance(force, LinearFeedback):
+        return f"linear feedback on its {force.of}"
+    return type(force).__name__
+
+
+def _forces_line(traj, scene) -> str | None:
+    """What acts on the bodies besides the tether and the field, and the work it did; None for nothing."""
+    import numpy as np
+
+    parts = []
+    for name, body in (("end body", scene.end_body), ("platform", scene.platform)):
+        acting = [_force_text(body.force)] if body.force is not None else []
+        if scene.atmosphere is not None and body.drag_area is not None:
+            acting.append(f"drag C_dA = {float(body.drag_area):.3g} m²")
+        if acting:
+            parts.append(f"{name}: " + ", ".join(acting))
+    if not parts:
+        return None
+    return f"forces    {'; '.join(parts)}; their work {float(np.asarray(traj.force_work)[-1]):+.4g} J"
+
+
 def summary_lines(traj, scene_file, requested_solver=None) -> list[str]:
     """The text summary of a run (also used by `jtether plot`)."""
     import numpy as np
@@ -248,6 +284,9 @@ def summary_lines(traj, scene_file, requested_solver=None) -> list[str]:
                                                                                                   "vertical)"))
     lines.append(f"tension   peak at platform {float(np.max(np.asarray(traj.tension_platform))):.6g} N, peak in "
                  f"tether {float(np.max(np.asarray(traj.tensions))):.6g} N")
+    forces_line = _forces_line(traj, scene)
+    if forces_line:
+        lines.append(forces_line)
     b = energy_budget(traj, scene)
     forces = " − body forces' work" if np.any(np.asarray(traj.force_work) != 0) else ""
     lines.append(f"energy    budget E + dissipated − deployer work{forces} − remesh energy changed by "

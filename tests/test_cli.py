@@ -311,3 +311,19 @@ def test_without_a_terminal_a_line_says_the_command_is_alive(monkeypatch, capsys
     with cli._Heartbeat(types.SimpleNamespace(quiet=True), "quiet"):
         time.sleep(0.15)
     assert capsys.readouterr().err == ""
+
+
+def test_the_summary_says_what_forces_act_and_their_work():
+    import equinox as eqx
+
+    push = jt.Saturated(jt.SumOfForces((jt.ConstantForce([3.0, 4.0, 0.0]), jt.LinearFeedback(0.0, 1.0))), 2.0)
+    scene = jt.Scene(jt.HillFrame(1e-3), jt.Tether(10.0, 0.1, 1e3), jt.EndBody(1.0, push, drag_area=0.5),
+                     jt.Platform(False, 5.0, jt.ScheduledForce([0.0, 10.0], [[0.0, 0.0, 0.0], [0.0, 0.0, 2.0]])),
+                     initial=jt.StraightLine(np.array([0.0, 0.0, 1.0])),
+                     atmosphere=jt.ExponentialAtmosphere(1e-11, 5e4))
+    run = types.SimpleNamespace(force_work=np.array([0.0, -1.25]))
+    assert cli._forces_line(run, scene) == (
+        "forces    end body: constant 5 N + linear feedback on its chord limited to 2 N, drag C_dA = 0.5 m²; "
+        "platform: scheduled over 0–10 s, at most 2 N; their work -1.25 J")
+    plain = eqx.tree_at(lambda s: (s.end_body, s.platform), scene, (jt.EndBody(1.0), jt.Platform(False, 5.0)))
+    assert cli._forces_line(run, plain) is None
