@@ -126,6 +126,9 @@ class StateFeedback(AbstractBodyForce):
     force_scale: Scalar = eqx.field(converter=_float_array)
 
     def __check_init__(self):
+        if not callable(self.law):
+            raise ValueError(f"force.law must be a callable (an equinox module from a 6-vector to a 3-vector); got "
+                             f"{self.law!r}")
         check_positive("force.length_scale", self.length_scale)
         check_positive("force.time_scale", self.time_scale)
         check_positive("force.force_scale", self.force_scale)
@@ -144,6 +147,8 @@ class Saturated(AbstractBodyForce):
     limit: Scalar = eqx.field(converter=_float_array)
 
     def __check_init__(self):
+        if not isinstance(self.force, AbstractBodyForce):
+            raise ValueError(f"Saturated limits a jtether body force; got {self.force!r}")
         check_positive("force.limit", self.limit)
 
     def __call__(self, reading):

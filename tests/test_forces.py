@@ -352,3 +352,7 @@ def test_forces_are_checked_before_anything_runs():
         jt.Saturated(jt.ConstantForce([1.0, 0.0, 0.0]), 0.0)
     with pytest.raises(ValueError, match="must be a finite number"):
         jt.ConstantForce([np.nan, 0.0, 0.0])
+    with pytest.raises(ValueError, match="Saturated limits a jtether body force"):
+        jt.Saturated(3.0, 1.0)
+    with pytest.raises(ValueError, match="force.law must be a callable"):
+        jt.StateFeedback("mlp", 1.0, 1.0, 1.0)
