@@ -49,7 +49,7 @@ def _gain(k):
 def _vector3(name, value):
     value = jnp.asarray(value, float)
     if value.shape != (3,):
-        raise ValueError(f"{name} must be a 3-vector [N]; got shape {value.shape}")
+        raise ValueError(f"{name} must be a 3-vector; got shape {value.shape}")
     check_real(name, value)
     return value
 
