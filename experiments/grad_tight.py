@@ -22,7 +22,6 @@ import numpy as np
 
 jax.config.update("jax_enable_x64", True)
 import jtether as jt  # noqa: E402
-from jtether._choice import SOLVERS  # noqa: E402
 
 OMEGA = float(jt.HillFrame.from_altitude(400e3).mean_motion)
 P0 = np.array([-0.1, 100.0])
@@ -53,9 +52,9 @@ def theta(rate, rtol, solver, max_steps, adjoint=None):
 def gradient_fn(name, mode, max_steps):
     """(θ, dθ/d rate): the primal is returned too, or the failure check it carries would be dropped."""
     if mode == "rev":
-        return eqx.filter_jit(jax.value_and_grad(lambda r, tol: theta(r, tol, SOLVERS[name](), max_steps)))
+        return eqx.filter_jit(jax.value_and_grad(lambda r, tol: theta(r, tol, name, max_steps)))
     return eqx.filter_jit(lambda r, tol: jax.jvp(
-        lambda x: theta(x, tol, SOLVERS[name](), max_steps, dfx.ForwardMode()), (r,), (jnp.ones(()),)))
+        lambda x: theta(x, tol, name, max_steps, dfx.ForwardMode()), (r,), (jnp.ones(()),)))
 
 
 def central_differences(solver, tols=(1e-13, 1e-12), steps=(1e-3, 3e-4, 1e-4)):

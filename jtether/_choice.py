@@ -5,8 +5,11 @@ values. docs/benchmark.md, "The automatic choice", gives the measurements behind
 import math
 
 import diffrax as dfx
+import jax
+import lineax as lx
 import numpy as np
 
+from ._block_solve import BorderedBlockTridiagonal
 from ._defaults import RTOL
 from ._models import AbstractTetherModel
 from ._models._base import scales
@@ -57,22 +60,44 @@ DOPRI8_RTOL = 1.0e-9
 SLOW_FREQUENCY_FACTOR = 2.0
 
 
-def _newton_kvaerno(cls):
-    # diffrax's default VeryChord root finder misreads slow Newton convergence as divergence on tether chains
-    # and rejects many steps (measured: 526 steps against 69 on a 5-bead chain); a full Newton solve at the
-    # step-size controller's tolerances does not. It stops on the size of its update alone (`StageNewton`):
-    # optimistix's Newton also asks the residual to be below atol, which round-off cannot meet at rtol ≤ 1e-10
-    # on a stiff chain, so steps were rejected and cut for nothing (jtether/_newton.py has the measurements).
-    return cls(root_finder=dfx.with_stepsize_controller_tols(StageNewton)())
+# The fewest node blocks at which the implicit solvers' Newton steps use the structured solve of the model's
+# `jacobian_layout` rather than a dense LU (experiments/implicit_cost.py).
+STRUCTURED_MIN_BLOCKS = 8
+
+_IMPLICIT = {"kvaerno3": dfx.Kvaerno3, "kvaerno5": dfx.Kvaerno5}
+SOLVERS = ("tsit5", "dopri5", "dopri8", *_IMPLICIT)
 
 
-SOLVERS = {
-    "tsit5": dfx.Tsit5,
-    "dopri5": dfx.Dopri5,
-    "dopri8": dfx.Dopri8,
-    "kvaerno3": lambda: _newton_kvaerno(dfx.Kvaerno3),
-    "kvaerno5": lambda: _newton_kvaerno(dfx.Kvaerno5),
-}
+def newton_kvaerno(cls, linear_solver: lx.AbstractLinearSolver = lx.AutoLinearSolver(well_posed=None)):
+    """`cls` (a diffrax Kvaerno solver) whose stages are solved by `StageNewton` at the step-size controller's
+    tolerances, with `linear_solver` for its Newton steps.
+
+    diffrax's default VeryChord root finder misreads slow Newton convergence as divergence on tether chains
+    and rejects many steps (measured: 526 steps against 69 on a 5-bead chain); a full Newton solve at the
+    step-size controller's tolerances does not. It stops on the size of its update alone (`StageNewton`):
+    optimistix's Newton also asks the residual to be below atol, which round-off cannot meet at rtol ≤ 1e-10
+    on a stiff chain, so steps were rejected and cut for nothing (jtether/_newton.py has the measurements)."""
+    return cls(root_finder=dfx.with_stepsize_controller_tols(StageNewton)(linear_solver=linear_solver))
+
+
+def linear_solver_for(scene: Scene, model: AbstractTetherModel) -> lx.AbstractLinearSolver:
+    """The Newton steps' linear solver for this model: the structured block-tridiagonal solve of its
+    `jacobian_layout` when it declares one with at least `STRUCTURED_MIN_BLOCKS` node blocks, else dense LU."""
+    layout = model.jacobian_layout(scene)
+    if layout is not None:
+        state = jax.eval_shape(model.initial_state, scene)
+        blocks, _ = layout.indices(state[0] if model.remeshes(scene) else state)
+        if blocks.shape[0] >= STRUCTURED_MIN_BLOCKS:
+            return BorderedBlockTridiagonal(layout)
+    return lx.AutoLinearSolver(well_posed=None)
+
+
+def named_solver(name: str, scene: Scene, model: AbstractTetherModel) -> dfx.AbstractSolver:
+    """The solver `name` (one of `SOLVERS`) for this model: the implicit ones with `newton_kvaerno` and
+    `linear_solver_for`."""
+    if name in _IMPLICIT:
+        return newton_kvaerno(_IMPLICIT[name], linear_solver_for(scene, model))
+    return {"tsit5": dfx.Tsit5, "dopri5": dfx.Dopri5, "dopri8": dfx.Dopri8}[name]()
 
 
 def max_rate(scene: Scene, model: AbstractTetherModel) -> float:
@@ -187,7 +212,7 @@ def default_solver(scene: Scene, model: AbstractTetherModel, ts=None, rtol: floa
     name = _auto_name(scene, model, ts, rtol, sweep)
     if name == "rk4":
         return resolve_solver("rk4", scene, model, ts, rtol)
-    return name, SOLVERS[name]()
+    return name, named_solver(name, scene, model)
 
 
 def _auto_name(scene, model, ts, rtol, sweep):
@@ -244,7 +269,7 @@ def resolve_solver(solver, scene, model, ts=None, rtol=RTOL, sweep=False, t0=Non
     if isinstance(solver, str):
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; accepted: 'auto', 'rk4', 'leapfrog', {', '.join(map(repr, SOLVERS))}")
-        return solver, SOLVERS[solver]()
+        return solver, named_solver(solver, scene, model)
     if isinstance(solver, dfx.AbstractSolver):
         return type(solver).__name__, solver
     raise ValueError(f"solver must be a name or a diffrax solver; got {solver!r}")

@@ -8,6 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import PyTree
 
+from .._block_solve import BlockLayout
 from .._custom_types import Array, Bool, Float, Scalar
 from .._scene import Scene
 
@@ -53,7 +54,8 @@ class AbstractTetherModel(eqx.Module):
     - `has_drift`: the state is (q, *rest) with dq/dt = `drift(rest)` (what the leapfrog needs);
     - `lumping`: what the default model's error estimates read (None: no estimate);
     - `length_limits`, `length_limit_reason`: the deployed lengths a run may reach, and why it stopped at one;
-    - `end_tensions`: the tension at the platform and at the end body, as the model itself has them.
+    - `end_tensions`: the tension at the platform and at the end body, as the model itself has them;
+    - `jacobian_layout`: where the nodes are in the state, for the implicit solvers' O(N) linear solve.
     """
 
     # The number of segments of the node view: `observe` returns capacity + 1 node rows, platform included.
@@ -143,6 +145,12 @@ class AbstractTetherModel(eqx.Module):
 
     @property
     def lumping(self) -> Lumping | None:
+        return None
+
+    def jacobian_layout(self, scene: Scene) -> BlockLayout | None:
+        """The state's node leaves and the nodes that couple beyond their neighbours (`BlockLayout`), so that an
+        implicit solver's Newton steps solve a block-tridiagonal system with a border in O(N); None (the
+        default): the Jacobian is taken as dense."""
         return None
 
     def length_limits(self, scene: Scene) -> tuple[Scalar, Scalar]:

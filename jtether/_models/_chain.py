@@ -9,7 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from .._forces import body_forces
+from .._block_solve import BlockLayout
+from .._forces import body_forces, has_body_forces
 from .._tether_loads import (has_external_work, has_tether_loads, points_per_segment, segment_loads,
                              tether_current)
 from .._scene import Equilibrium, ExplicitNodes, Scene, StraightLine
@@ -64,6 +65,11 @@ class AbstractChain(AbstractTetherModel):
     @property
     def has_drift(self):
         return True
+
+    def jacobian_layout(self, scene):
+        """Node rows of q and p; the end body and a free platform join the border where a force on one reads
+        the other, or a tether current reads both (every segment's load then depends on them)."""
+        return BlockLayout((0, 1), end_rows(scene, self._n_free(scene)))
 
     def segment_lengths(self, scene: Scene) -> jax.Array:
         return jnp.full(self.n_segments, scene.tether.length / self.n_segments)
@@ -184,6 +190,18 @@ class AbstractChain(AbstractTetherModel):
         if has_external_work(scene):
             state = state + (jnp.asarray(0.0),)
         return state
+
+
+def end_rows(scene: Scene, n_free: int) -> tuple[int, ...]:
+    """The rows (end body first, a free platform last of `n_free`) whose state reaches beyond their neighbours:
+    every segment's electrodynamic load reads the current, which may read both ends; a free platform's body
+    force may read the end body and the end body's the platform."""
+    free_platform = not scene.platform.fixed
+    if scene.tether.current is not None:
+        return (0, n_free - 1) if free_platform else (0,)
+    if free_platform and has_body_forces(scene):
+        return (0, n_free - 1)
+    return ()
 
 
 def vertical_equilibrium(scene: Scene, masses: jax.Array, ell0: jax.Array) -> jax.Array:

@@ -7,6 +7,7 @@ import math
 import equinox as eqx
 import jax.numpy as jnp
 
+from .._block_solve import BlockLayout
 from .._controllers import DeployerReading
 from .._forces import body_forces
 from .._tether_loads import (has_external_work, has_tether_loads, points_per_segment, segment_loads,
@@ -14,7 +15,7 @@ from .._tether_loads import (has_external_work, has_tether_loads, points_per_seg
 from .._scene import Scene
 from . import _length_state as length_state
 from ._base import AbstractTetherModel, Lumping, Nodes, scales_at
-from ._chain import initial_nodes, segment_state
+from ._chain import end_rows, initial_nodes, segment_state
 
 
 def _ell0(n_active, eta, ell, capacity):
@@ -118,6 +119,11 @@ class DeployingBead(AbstractTetherModel):
 
     def remeshes(self, scene):
         return True
+
+    def jacobian_layout(self, scene):
+        """Node rows of q and p (padding rows included: their equations are zero); the length states and the
+        energies are the border, and the end body joins it under a tether current."""
+        return BlockLayout((0, 1), end_rows(scene, self.capacity))
 
     def check_scene(self, scene):
         if not scene.variable_length:

@@ -1,0 +1,215 @@
+"""The linear solve of the implicit (Kvaerno) stage Newton for chain models in O(N): a block-tridiagonal matrix
+with a dense border, assembled from a coloured Jacobian and solved by block elimination.
+
+A chain's node couples only to its neighbours (the links), so the Jacobian of its vector field, ordered node by
+node, is block tridiagonal with blocks of the node's variables (position and velocity: 6). A few states couple to
+everything: the accumulated energies (rows that read every node), the deployed length and its rate (columns every
+node reads), an end body and platform whose forces read each other. These form the border:
+
+    [A  B] [x]   [f]
+    [C  D] [z] = [g],   A block tridiagonal (n blocks of b × b), B n·b × m, C m × n·b, D m × m.
+
+Assembly costs 3b Jacobian-vector products (the node columns in three colours: columns of nodes three apart
+share a product, because no row reads both) and m of each kind for the border (its columns by JVPs, its rows by
+VJPs, since a coloured product sums the border rows over all nodes of a colour): 3b + 2m evaluations of the
+linearised vector field, each O(N), where the dense Jacobian takes n·b + m. The solve eliminates the border by its
+Schur complement S = D − C A⁻¹B and runs block Thomas elimination (forward, then back substitution) on A: O(n b³
++ n b m + m³). A dense LU is O((n b)³) — at bead:100 (600 states) the LU and the dense Jacobian were 30× the
+cost of bead:20 for 5× the nodes (issue 13).
+
+Block elimination without pivoting between blocks (partial pivoting inside each block's inverse) is stable for
+the stage matrices I − h·a·∂f/∂y of chains: eliminating the velocities leaves I + h·a·C + (h·a)²·K with C, K the
+damping and stiffness matrices, positive semi-definite, so the node blocks are block diagonally dominant up to
+the small Coriolis and tidal terms.
+
+A `BlockLayout` says which state leaves are node arrays (leading axis: the node) and which nodes join the border;
+the model declares it (`AbstractTetherModel.jacobian_layout`), and a test checks the declaration against the dense
+Jacobian of every scene kind."""
+
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+import lineax as lx
+import numpy as np
+from jaxtyping import Array, Float, PyTree
+
+
+class BlockLayout(eqx.Module):
+    """Where the nodes are in a state pytree.
+
+    - `node_leaves`: indices (in `jax.tree_util.tree_leaves` order) of the leaves whose leading axis is the node,
+      all with the same number of rows; a node's block is its row of each, in this order.
+    - `border_rows`: node rows that couple beyond their neighbours (e.g. an end body whose force reads the
+      platform); they join the border with every leaf not in `node_leaves`.
+    """
+
+    node_leaves: tuple[int, ...] = eqx.field(static=True)
+    border_rows: tuple[int, ...] = eqx.field(static=True, default=())
+
+    def indices(self, structure: PyTree) -> tuple[np.ndarray, np.ndarray]:
+        """(blocks, border): the flat indices (leaves concatenated in order, as lineax ravels them) of the node
+        blocks, shape (n, b), and of the border, shape (m,)."""
+        leaves = jax.tree_util.tree_leaves(structure)
+        sizes = [int(np.prod(leaf.shape)) for leaf in leaves]
+        offsets = np.concatenate([[0], np.cumsum(sizes)])
+        rows = {leaves[i].shape[0] for i in self.node_leaves}
+        if len(rows) != 1:
+            raise ValueError(f"node leaves must share their number of rows; got {sorted(rows)}")
+        (n_rows,) = rows
+        per_leaf = []
+        for i in self.node_leaves:
+            width = sizes[i] // n_rows
+            per_leaf.append(offsets[i] + np.arange(n_rows)[:, None] * width + np.arange(width)[None, :])
+        all_blocks = np.concatenate(per_leaf, axis=1)
+        kept = [r for r in range(n_rows) if r not in set(self.border_rows)]
+        blocks = all_blocks[kept]
+        border = np.setdiff1d(np.arange(offsets[-1]), blocks.ravel())
+        return blocks, border
+
+
+class _Factors(eqx.Module):
+    # The matrix's blocks (kept so that the transpose can be factored) and its block-Thomas factors.
+    lower: Float[Array, "n b b"]  # lower[i] = A[i, i − 1] (lower[0] unused, zero)
+    diag: Float[Array, "n b b"]
+    upper: Float[Array, "n b b"]  # upper[i] = A[i, i + 1] (upper[n − 1] unused, zero)
+    border_cols: Float[Array, "n b m"]  # B
+    border_rows: Float[Array, "m n b"]  # C
+    corner: Float[Array, "m m"]  # D
+    pivot_inverse: Float[Array, "n b b"]  # Ŝ_i⁻¹, Ŝ_i = A_ii − A_i,i−1 W_{i−1}
+    back: Float[Array, "n b b"]  # W_i = Ŝ_i⁻¹ A_i,i+1
+    border_solution: Float[Array, "n b m"]  # A⁻¹B
+    schur_lu: tuple[Array, Array]  # LU of D − C A⁻¹B
+
+
+def _factor(lower, diag, upper, border_cols, border_rows, corner) -> _Factors:
+    def forward(previous_back, blocks):
+        low, dia, up = blocks
+        pivot_inverse = jnp.linalg.inv(dia - low @ previous_back)
+        back = pivot_inverse @ up
+        return back, (pivot_inverse, back)
+
+    _, (pivot_inverse, back) = jax.lax.scan(forward, jnp.zeros_like(diag[0]), (lower, diag, upper))
+    factors = _Factors(lower, diag, upper, border_cols, border_rows, corner, pivot_inverse, back,
+                       jnp.zeros_like(border_cols), (jnp.zeros_like(corner), jnp.zeros(corner.shape[0], int)))
+    if corner.shape[0] == 0:
+        return factors
+    border_solution = _thomas(factors, border_cols)
+    schur = corner - jnp.einsum("rib,ibk->rk", border_rows, border_solution)
+    return eqx.tree_at(lambda f: (f.border_solution, f.schur_lu), factors,
+                       (border_solution, jsl.lu_factor(schur)))
+
+
+def _thomas(factors: _Factors, rhs: Float[Array, "n b *k"]) -> Float[Array, "n b *k"]:
+    """A⁻¹ rhs by the stored block-Thomas factors."""
+    def forward(previous, blocks):
+        low, pivot_inverse, r = blocks
+        y = pivot_inverse @ (r - low @ previous)
+        return y, y
+
+    _, ys = jax.lax.scan(forward, jnp.zeros_like(rhs[0]), (factors.lower, factors.pivot_inverse, rhs))
+
+    def backward(following, blocks):
+        back, y = blocks
+        x = y - back @ following
+        return x, x
+
+    _, xs = jax.lax.scan(backward, jnp.zeros_like(rhs[0]), (factors.back, ys), reverse=True)
+    return xs
+
+
+def _solve(factors: _Factors, f: Float[Array, "n b"], g: Float[Array, " m"]):
+    y = _thomas(factors, f)
+    if g.shape[0] == 0:
+        return y, g
+    z = jsl.lu_solve(factors.schur_lu, g - jnp.einsum("rib,ib->r", factors.border_rows, y))
+    return y - factors.border_solution @ z, z
+
+
+class BorderedBlockTridiagonal(lx.AbstractLinearSolver):
+    """A lineax solver for square operators whose matrix, in the node order of `layout`, is block tridiagonal
+    with a dense border (module docstring). The operator is read only through matrix-vector products (`mv`, and
+    its transpose for the border rows), so it suits the `FunctionLinearOperator` of a Newton step. Entries
+    outside the declared structure are not read: the layout must cover the operator's sparsity."""
+
+    layout: BlockLayout
+
+    def init(self, operator: lx.AbstractLinearOperator, options: dict[str, Any]):
+        del options
+        if operator.in_size() != operator.out_size():
+            raise ValueError("BorderedBlockTridiagonal needs a square operator")
+        blocks, border = self.layout.indices(operator.in_structure())
+        n, b = blocks.shape
+        m = border.shape[0]
+        size = operator.in_size()
+        flat_in = _Ravel(operator.in_structure())
+        flat_out = _Ravel(operator.out_structure())
+
+        def mv(x):
+            return flat_out.ravel(operator.mv(flat_in.unravel(x)))
+
+        # Node columns in three colours: seed (c, j) is column j of every node i ≡ c (mod 3).
+        seeds = np.zeros((3, b, size))
+        for i in range(n):
+            seeds[i % 3, np.arange(b), blocks[i]] = 1.0
+        products = jax.vmap(mv)(jnp.asarray(seeds.reshape(3 * b, size))).reshape(3, b, size)
+        at_nodes = products[:, :, blocks]  # (colour, column j, node i, row)
+        colour = np.arange(n) % 3
+        node = np.arange(n)
+        diag = jnp.swapaxes(at_nodes[colour, :, node, :], 1, 2)
+        lower = jnp.swapaxes(at_nodes[np.roll(colour, 1), :, node, :], 1, 2).at[0].set(0.0)
+        upper = jnp.swapaxes(at_nodes[np.roll(colour, -1), :, node, :], 1, 2).at[n - 1].set(0.0)
+        if m:
+            unit = jnp.asarray(np.eye(size)[border])
+            columns = jax.vmap(mv)(unit)  # columns[k] = J[:, border[k]]
+            transpose = operator.transpose()
+            flat_t_in, flat_t_out = _Ravel(transpose.in_structure()), _Ravel(transpose.out_structure())
+            rows = jax.vmap(lambda x: flat_t_out.ravel(transpose.mv(flat_t_in.unravel(x))))(unit)
+            border_cols = jnp.transpose(columns[:, blocks], (1, 2, 0))
+            border_rows = rows[:, blocks]
+            corner = columns[:, border].T
+        else:
+            border_cols, border_rows, corner = jnp.zeros((n, b, 0)), jnp.zeros((0, n, b)), jnp.zeros((0, 0))
+        return _factor(lower, diag, upper, border_cols, border_rows, corner), flat_in, flat_out
+
+    def compute(self, state, vector, options):
+        del options
+        factors, flat_in, flat_out = state
+        blocks, border = self.layout.indices(flat_out.structure)
+        v = flat_out.ravel(vector)
+        x, z = _solve(factors, v[blocks], v[border])
+        solution = jnp.zeros_like(v).at[blocks].set(x).at[border].set(z)
+        return flat_in.unravel(solution), lx.RESULTS.successful, {}
+
+    def transpose(self, state, options):
+        factors, flat_in, flat_out = state
+        f = factors
+        swap = lambda a: jnp.swapaxes(a, -1, -2)  # noqa: E731
+        # (Aᵀ)_i,i−1 = (A_i−1,i)ᵀ and (Aᵀ)_i,i+1 = (A_i+1,i)ᵀ; the border's rows and columns trade places.
+        lower = jnp.concatenate([jnp.zeros_like(f.upper[:1]), swap(f.upper[:-1])])
+        upper = jnp.concatenate([swap(f.lower[1:]), jnp.zeros_like(f.lower[:1])])
+        transposed = _factor(lower, swap(f.diag), upper, jnp.transpose(f.border_rows, (1, 2, 0)),
+                             jnp.transpose(f.border_cols, (2, 0, 1)), f.corner.T)
+        return (transposed, flat_out, flat_in), options
+
+    def conj(self, state, options):
+        return state, options  # real operators only
+
+    def assume_full_rank(self):
+        return True
+
+
+class _Ravel(eqx.Module):
+    # A pytree structure and its flattening in leaf order (lineax's own order).
+    structure: PyTree = eqx.field(static=True)
+
+    def ravel(self, tree):
+        return jnp.concatenate([jnp.reshape(leaf, -1) for leaf in jax.tree_util.tree_leaves(tree)])
+
+    def unravel(self, flat):
+        leaves, treedef = jax.tree_util.tree_flatten(self.structure)
+        sizes = np.cumsum([int(np.prod(leaf.shape)) for leaf in leaves[:-1]])
+        parts = jnp.split(flat, sizes)
+        return jax.tree_util.tree_unflatten(treedef, [p.reshape(leaf.shape) for p, leaf in zip(parts, leaves)])
