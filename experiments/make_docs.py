@@ -117,7 +117,8 @@ def t_machines(_=None):
              ("fixed_step.json", "python -m experiments.bench fixed-step"),
              ("leapfrog_check.json", "python experiments/leapfrog_check.py"),
              ("model_resolution.json", "python experiments/model_resolution.py"),
-             ("term_cost.json", "python experiments/term_cost.py")]
+             ("term_cost.json", "python experiments/term_cost.py"),
+             ("implicit_cost.json", "python experiments/implicit_cost.py")]
     rows = []
     for name, command in files:
         d = load(name)
@@ -505,6 +506,31 @@ def t_term_cost(_=None):
                    r["jaxpr_equations"], f"{r['microseconds_per_evaluation']:.3g}"] for r in d["rows"]])
 
 
+def t_implicit_per_step(_=None):
+    d = load("implicit_cost.json")
+    by = {}
+    for r in d["per_step"]:
+        by.setdefault(r["nodes"], {})[r["linear_solve"]] = r
+    rows = []
+    for n, runs in sorted(by.items()):
+        dense, structured = runs.get("dense LU"), runs.get("structured")
+        cell = lambda r: "—" if r is None else f"{r['ms_per_step']:.3g} ({r['steps']})"  # noqa: E731
+        gain = "—" if dense is None or structured is None else f"{dense['ms_per_step'] / structured['ms_per_step']:.2g}×"
+        rows.append([f"bead:{n}", 6 * n + 1, cell(dense), cell(structured), gain])
+    return table(["model", "states", "dense LU: ms/step (steps)", "structured: ms/step (steps)", "gain"], rows)
+
+
+def t_implicit_scenes(_=None):
+    d = load("implicit_cost.json")
+    rows = []
+    for part in ("s4a_20s", "s1_stiff"):
+        for r in d[part]:
+            name = r["solver"] if r["solver"] == r["chosen"] else f"{r['solver']} ({r['chosen']})"
+            rows.append([SCENE_LABEL.get(r["scene"], r["scene"]) + f", {r['model']}, {r['t1']:g} s", f"{r['rtol']:g}",
+                         name, thousands(r["steps"]), f"{r['seconds']:.3g}", f"{r['end_body_error_over_length']:.1e}"])
+    return table(["scene", "rtol", "solver", "diffrax steps", "run [s] (median)", "end-body error / L"], rows)
+
+
 MODEL_COLUMNS = ("dumbbell", "dumbbell:elastic", "bead:2", "bead:4", "bead:8", "bead:16", "bead:32", "bead:64")
 
 
@@ -585,6 +611,8 @@ TABLES = {
     "model_resolution_cost": lambda _=None: model_resolution_cost(load("model_resolution.json")),
     "model_resolution_held_out": lambda _=None: model_resolution_held_out(load("model_resolution.json")),
     "term_cost": t_term_cost,
+    "implicit_per_step": t_implicit_per_step,
+    "implicit_scenes": t_implicit_scenes,
 }
 
 

@@ -13,12 +13,11 @@ Assembly costs 3b Jacobian-vector products (the node columns in three colours: c
 share a product, because no row reads both) and m of each kind for the border (its columns by JVPs, its rows by
 VJPs, since a coloured product sums the border rows over all nodes of a colour): 3b + 2m evaluations of the
 linearised vector field, each O(N), where the dense Jacobian takes n·b + m. The solve eliminates the border by its
-Schur complement S = D − C A⁻¹B and solves with A by block cyclic reduction: O(n b³ + n b m + m³) work in
-log₂ n levels of batched block operations. A dense LU is O((n b)³) — at bead:100 (600 states) the LU and the dense Jacobian were 30× the
+Schur complement S = D − C A⁻¹B and runs block Thomas elimination (forward, then back substitution) on A: O(n b³
++ n b m + m³). A dense LU is O((n b)³) — at bead:100 (600 states) the LU and the dense Jacobian were 30× the
 cost of bead:20 for 5× the nodes (issue 13).
 
-Cyclic reduction is block Gaussian elimination in odd-even order, without pivoting (the Schur complement of
-the border is solved with partial pivoting): stable for
+Block elimination without pivoting between blocks (partial pivoting inside each block's inverse) is stable for
 the stage matrices I − h·a·∂f/∂y of chains: eliminating the velocities leaves I + h·a·C + (h·a)²·K with C, K the
 damping and stiffness matrices, positive semi-definite, so the node blocks are block diagonally dominant up to
 the small Coriolis and tidal terms.
@@ -71,114 +70,73 @@ class BlockLayout(eqx.Module):
         return blocks, border
 
 
-class _Level(eqx.Module):
-    # One level of cyclic reduction, for its even-indexed blocks e (eliminated there) and odd-indexed blocks o
-    # (kept): how the even equations fold into the odd ones, f_o ← f_o + [M_o,o−1 | M_o,o+1]·[f_o−1; f_o+1] with
-    # M_o,e = −A_o,e (A_e,e)⁻¹, and how each even unknown follows from the odd ones,
-    # x_e = (A_e,e)⁻¹·[I | −A_e,e−1 | −A_e,e+1]·[f_e; x_e−1; x_e+1].
-    fold: Float[Array, "o b 2*b"]
-    substitute: Float[Array, "e b 3*b"]
-
-
 class _Factors(eqx.Module):
-    # The matrix's blocks (kept so that the transpose can be factored) and its factors.
+    # The matrix's blocks (kept so that the transpose can be factored) and its block-Thomas factors.
     lower: Float[Array, "n b b"]  # lower[i] = A[i, i − 1] (lower[0] unused, zero)
     diag: Float[Array, "n b b"]
     upper: Float[Array, "n b b"]  # upper[i] = A[i, i + 1] (upper[n − 1] unused, zero)
     border_cols: Float[Array, "n b m"]  # B
     border_rows: Float[Array, "m n b"]  # C
     corner: Float[Array, "m m"]  # D
-    levels: tuple[_Level, ...]
-    last_inverse: Float[Array, "1 b b"]
+    pivot_inverse: Float[Array, "n b b"]  # Ŝ_i⁻¹, Ŝ_i = A_ii − A_i,i−1 W_{i−1}
+    back: Float[Array, "n b b"]  # W_i = Ŝ_i⁻¹ A_i,i+1
     border_solution: Float[Array, "n b m"]  # A⁻¹B
     schur_lu: tuple[Array, Array]  # LU of D − C A⁻¹B
 
 
-def _mm(a: Float[Array, "n i k"], b: Float[Array, "n k j"]) -> Float[Array, "n i j"]:
-    """Blockwise products as a sum of outer products: one elementwise loop, which XLA fuses with its
-    neighbours. Measured on 63 blocks of 6 × 6 (CPU): 3.8 µs, against 18 µs for a batched `dot` and 36 µs for
-    a multiply and `sum`, which XLA hands to a library kernel."""
-    out = a[..., :, :1] * b[..., :1, :]
-    for k in range(1, a.shape[-1]):
-        out = out + a[..., :, k : k + 1] * b[..., k : k + 1, :]
-    return out
-
-
-def _inverse(blocks: Float[Array, "n b b"]) -> Float[Array, "n b b"]:
-    """Inverses of a batch of small blocks by Gauss–Jordan elimination without pivoting: b row operations,
-    where a batched LAPACK inverse is a library call a level (measured 2–3× slower). The stage matrices' node
-    blocks have pivots ≥ 1 (module docstring); a zero pivot gives a non-finite solve, which fails the Newton
-    iteration and so the step, never a silent result."""
-    b = blocks.shape[-1]
-    augmented = jnp.concatenate([blocks, jnp.broadcast_to(jnp.eye(b), blocks.shape)], axis=-1)
+def _inverse(block: Float[Array, "b b"]) -> Float[Array, "b b"]:
+    """The inverse of a small block by Gauss–Jordan elimination without pivoting: b fused row operations, where
+    `jnp.linalg.inv` is a LAPACK call of its own inside the sweep. The stage matrices' node blocks have pivots
+    ≥ 1 (module docstring); a zero pivot gives a non-finite solve, which fails the Newton iteration and so the
+    step, never a silent result."""
+    b = block.shape[-1]
+    augmented = jnp.concatenate([block, jnp.eye(b)], axis=-1)
     rows = np.arange(b)[:, None]
     for j in range(b):
         # Row j becomes itself over its pivot, every other row i loses a_ij times that.
-        factor = augmented[:, :, j : j + 1] - (rows == j)
-        augmented = augmented - factor * (augmented[:, j : j + 1, :] / augmented[:, j : j + 1, j : j + 1])
-    return augmented[:, :, b:]
-
-
-def _padded(lower, diag, upper):
-    # Pad to 2^k − 1 blocks with identity blocks that couple to nothing, so that every level of the reduction
-    # eliminates the even blocks and keeps the odd ones, each odd block with an even block on both sides.
-    n, b, _ = diag.shape
-    extra = 2 ** int(np.ceil(np.log2(n + 1))) - 1 - n
-    pad = lambda a, fill: jnp.concatenate([a, jnp.broadcast_to(fill, (extra, b, b))])  # noqa: E731
-    return pad(lower, 0.0), pad(diag, jnp.eye(b)), pad(upper, 0.0)
+        factor = augmented[:, j : j + 1] - (rows == j)
+        augmented = augmented - factor * (augmented[j : j + 1] / augmented[j, j])
+    return augmented[:, b:]
 
 
 def _factor(lower, diag, upper, border_cols, border_rows, corner) -> _Factors:
-    """Block cyclic reduction of the tridiagonal part (log₂ n levels of batched block operations, where a
-    sequential block-Thomas sweep costs a small inverse per block in turn: measured 2× slower at n = 100), then
-    the border's Schur complement."""
-    low, dia, up = _padded(lower, diag, upper)
-    b = dia.shape[-1]
-    levels = []
-    while dia.shape[0] > 1:
-        even_inverse = _inverse(dia[0::2])
-        low_even, up_even = low[0::2], up[0::2]
-        left = -_mm(low[1::2], even_inverse[:-1])
-        right = -_mm(up[1::2], even_inverse[1:])
-        fold = jnp.concatenate([left, right], axis=-1)
-        eye = jnp.broadcast_to(jnp.eye(b), even_inverse.shape)
-        substitute = _mm(even_inverse, jnp.concatenate([eye, -low_even, -up_even], axis=-1))
-        levels.append(_Level(fold, substitute))
-        dia = dia[1::2] + _mm(fold, jnp.concatenate([up_even[:-1], low_even[1:]], axis=-2))
-        low, up = _mm(left, low_even[:-1]), _mm(right, up_even[1:])
-    m = corner.shape[0]
-    factors = _Factors(lower, diag, upper, border_cols, border_rows, corner, tuple(levels), _inverse(dia),
-                       jnp.zeros_like(border_cols), (jnp.zeros_like(corner), jnp.zeros(m, int)))
-    if m == 0:
+    def forward(previous_back, blocks):
+        low, dia, up = blocks
+        pivot_inverse = _inverse(dia - low @ previous_back)
+        back = pivot_inverse @ up
+        return back, (pivot_inverse, back)
+
+    _, (pivot_inverse, back) = jax.lax.scan(forward, jnp.zeros_like(diag[0]), (lower, diag, upper))
+    factors = _Factors(lower, diag, upper, border_cols, border_rows, corner, pivot_inverse, back,
+                       jnp.zeros_like(border_cols), (jnp.zeros_like(corner), jnp.zeros(corner.shape[0], int)))
+    if corner.shape[0] == 0:
         return factors
-    border_solution = _tridiagonal_solve(factors, border_cols)
+    border_solution = _thomas(factors, border_cols)
     schur = corner - jnp.einsum("rib,ibk->rk", border_rows, border_solution)
     return eqx.tree_at(lambda f: (f.border_solution, f.schur_lu), factors,
                        (border_solution, jsl.lu_factor(schur)))
 
 
-def _tridiagonal_solve(factors: _Factors, rhs: Float[Array, "n b k"]) -> Float[Array, "n b k"]:
-    """A⁻¹ rhs by the stored reduction: fold the even equations into the odd ones level by level, solve the
-    last block, and substitute back."""
-    n = rhs.shape[0]
-    f = jnp.concatenate([rhs, jnp.zeros((2 ** (len(factors.levels) + 1) - 1 - n, *rhs.shape[1:]))])
-    evens = []
-    for level in factors.levels:
-        f_even = f[0::2]
-        evens.append(f_even)
-        f = f[1::2] + _mm(level.fold, jnp.concatenate([f_even[:-1], f_even[1:]], axis=-2))
-    x = _mm(factors.last_inverse, f)
-    for level, f_even in zip(reversed(factors.levels), reversed(evens)):
-        zero = jnp.zeros_like(x[:1])
-        x_left, x_right = jnp.concatenate([zero, x]), jnp.concatenate([x, zero])
-        x_even = _mm(level.substitute, jnp.concatenate([f_even, x_left, x_right], axis=-2))
-        x = jnp.stack([x_even[:-1], x], axis=1).reshape(-1, *x.shape[1:])
-        x = jnp.concatenate([x, x_even[-1:]])
-    return x[:n]
+def _thomas(factors: _Factors, rhs: Float[Array, "n b *k"]) -> Float[Array, "n b *k"]:
+    """A⁻¹ rhs by the stored block-Thomas factors."""
+    def forward(previous, blocks):
+        low, pivot_inverse, r = blocks
+        y = pivot_inverse @ (r - low @ previous)
+        return y, y
+
+    _, ys = jax.lax.scan(forward, jnp.zeros_like(rhs[0]), (factors.lower, factors.pivot_inverse, rhs))
+
+    def backward(following, blocks):
+        back, y = blocks
+        x = y - back @ following
+        return x, x
+
+    _, xs = jax.lax.scan(backward, jnp.zeros_like(rhs[0]), (factors.back, ys), reverse=True)
+    return xs
 
 
 def _solve(factors: _Factors, f: Float[Array, "n b"], g: Float[Array, " m"]):
-    y = _tridiagonal_solve(factors, f[..., None])[..., 0]
+    y = _thomas(factors, f)
     if g.shape[0] == 0:
         return y, g
     z = jsl.lu_solve(factors.schur_lu, g - jnp.einsum("rib,ib->r", factors.border_rows, y))

@@ -1,0 +1,122 @@
+"""What an implicit (Kvaerno5) step costs on a bead chain with the dense LU of the stage Newton and with the
+structured block-tridiagonal solve (jtether/_block_solve.py), and where implicit solvers stand against explicit
+ones on the stiff scenes of issue 13.
+
+1. Per-step cost against the node count: a 1 km Kelvin–Voigt chain (α = 0.05 s, EA 5e4 N, 10 g/m, a 50 kg end
+   body) librating 0.1 rad in a 400 km orbit, 2000 s at rtol = atol = 1e-8, bead:N for N in `--nodes`; wall time
+   of a compiled run over its steps, median of `--repeats` (each solver compiled once, before timing).
+2. S4a (examples/scenes/s4a_swing.toml) run for 20 s at 1e-8: Kvaerno5 (structured) against Tsit5, Dopri8 and the
+   automatic choice, each scored by its end-body error over the run against Dopri8 at 1e-12.
+3. S1-stiff (examples/scenes/s1_stiff.toml, bead:10, one orbit) at 1e-6: the same, plus the leapfrog.
+
+Run:  python experiments/implicit_cost.py [--quick]      Writes results/implicit_cost.json.
+"""
+
+import argparse
+import json
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import diffrax as dfx
+import lineax as lx
+import numpy as np
+
+import jtether as jt
+from jtether._block_solve import BorderedBlockTridiagonal
+from jtether._choice import newton_kvaerno
+from work_precision import machine_info
+
+RESULTS = Path(__file__).parent / "results"
+SCENES = Path(__file__).parent.parent / "examples" / "scenes"
+OMEGA = float(jt.HillFrame.from_altitude(400e3).mean_motion)
+
+
+def chain_scene():
+    return jt.Scene(field=jt.HillFrame(OMEGA), tether=jt.Tether(1000.0, 0.01, 5e4, jt.KelvinVoigt(0.05)),
+                    end_body=jt.EndBody(50.0), initial=jt.Equilibrium(theta=0.1))
+
+
+def timed(scene, model, solver, repeats, **run):
+    jt.simulate(scene, model, solver=solver, **run)  # compile
+    seconds = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        traj = jt.simulate(scene, model, solver=solver, **run)
+        seconds.append(time.perf_counter() - start)
+    return traj, statistics.median(seconds), seconds
+
+
+def per_step(nodes, repeats, t1):
+    scene = chain_scene()
+    rows = []
+    for n in nodes:
+        model = jt.Bead(n)
+        solvers = {"dense LU": newton_kvaerno(dfx.Kvaerno5, lx.AutoLinearSolver(well_posed=None)),
+                   "structured": newton_kvaerno(dfx.Kvaerno5, BorderedBlockTridiagonal(model.jacobian_layout(scene)))}
+        ends = {}
+        for name, solver in solvers.items():
+            if name == "dense LU" and n > 100:
+                continue
+            traj, seconds, all_seconds = timed(scene, model, solver, repeats, t1=t1, n_saves=5, rtol=1e-8,
+                                               atol=1e-8)
+            steps = int(traj.stats["num_steps"])
+            ends[name] = np.asarray(traj.positions[-1, 0])
+            rows.append(dict(nodes=n, linear_solve=name, steps=steps, seconds=seconds, all_seconds=all_seconds,
+                             ms_per_step=1e3 * seconds / steps))
+            print(f"bead:{n:<4d} {name:10s} {steps:5d} steps  {seconds:7.3f} s  {1e3 * seconds / steps:7.3f} ms/step",
+                  flush=True)
+        if len(ends) == 2:
+            rows[-1]["end_body_difference_m"] = float(np.linalg.norm(ends["dense LU"] - ends["structured"]))
+    return rows
+
+
+def scene_race(path, model_spec, t1, rtol, solvers, repeats):
+    scene_file = jt.load_scene(path)
+    scene = scene_file.scene
+    t1 = scene_file.run.t1 if t1 is None else t1
+    model = jt.model_from_spec(model_spec, scene)
+    run = dict(t1=t1, n_saves=201, rtol=rtol, atol=rtol)
+    reference = jt.simulate(scene, model, solver="dopri8", **{**run, "rtol": 1e-12, "atol": 1e-12},
+                            max_steps=2_000_000)
+    length = float(scene.tether.length)
+    rows = []
+    for name in solvers:
+        traj, seconds, all_seconds = timed(scene, model, name, repeats, **run, max_steps=2_000_000)
+        error = float(np.max(np.linalg.norm(np.asarray(traj.positions[:, 0] - reference.positions[:, 0]), axis=-1)))
+        rows.append(dict(scene=Path(path).stem, model=model_spec, t1=t1, rtol=rtol, solver=name,
+                         chosen=traj.settings.get("solver", name), steps=int(traj.stats["num_steps"]),
+                         seconds=seconds, all_seconds=all_seconds, end_body_error_over_length=error / length))
+        print(f"{Path(path).stem} {name:9s} ({rows[-1]['chosen']}) {rows[-1]['steps']:7d} steps {seconds:7.3f} s  "
+              f"error/L {error / length:.2e}", flush=True)
+    return rows
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer sizes, one repeat, short runs")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--nodes", type=int, nargs="+", default=[5, 8, 10, 20, 50, 100, 200])
+    args = parser.parse_args()
+    repeats = 1 if args.quick else args.repeats
+    nodes = [5, 20, 100] if args.quick else args.nodes
+    out = dict(description=__doc__.split("\n\n")[0], machine=machine_info(),
+               started=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+               note="medians of one run on a shared 2-core machine",
+               per_step=per_step(nodes, repeats, 200.0 if args.quick else 2000.0))
+    out["s4a_20s"] = scene_race(SCENES / "s4a_swing.toml", "bead:20", 5.0 if args.quick else 20.0, 1e-8,
+                                ["kvaerno5", "tsit5", "dopri8", "auto"], repeats)
+    out["s1_stiff"] = scene_race(SCENES / "s1_stiff.toml", "bead:10", None, 1e-6,
+                                 ["kvaerno5", "tsit5", "dopri8", "auto", "leapfrog"], repeats)
+    RESULTS.mkdir(exist_ok=True)
+    name = "implicit_cost_quick.json" if args.quick else "implicit_cost.json"
+    with tempfile.NamedTemporaryFile("w", dir=RESULTS, delete=False, suffix=".tmp") as f:
+        json.dump(out, f, indent=1)
+    os.replace(f.name, RESULTS / name)
+    print("wrote", RESULTS / name)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,143 @@
+"""The structured linear solve of the implicit solvers' stage Newton (jtether/_block_solve.py) and the node layouts
+the chain models declare for it.
+
+Checked:
+- the solve and its transpose equal a dense solve of the same block-tridiagonal-with-border matrix, for block
+  counts that are and are not 2^k − 1, with and without a border and border rows (round-off: 1e-12 relative on
+  matrices of condition ~10);
+- each chain model's `jacobian_layout` covers the sparsity of its vector field's Jacobian (every entry outside
+  the declared blocks and border is exactly zero) on the scene kinds that couple beyond neighbours: a damped
+  line (the dissipation accumulator), a free platform with a feedback force, a conducting tether (the current
+  reads both ends), a reel (the length states read the end body and the exit tension); and the structured solve
+  of the stage matrix I − h·a·J built from that Jacobian equals the dense one;
+- a Kvaerno5 run with the structured solve equals one with the dense LU to the step-size controller's tolerance
+  (the two Newton iterations converge to the same roots; only round-off and the iteration count differ).
+"""
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import numpy as np
+import pytest
+
+import jtether as jt
+from helpers import OMEGA
+from jtether._block_solve import BlockLayout, BorderedBlockTridiagonal
+from jtether._choice import STRUCTURED_MIN_BLOCKS, linear_solver_for, newton_kvaerno
+
+
+def _flat(tree):
+    return jnp.concatenate([jnp.ravel(leaf) for leaf in jax.tree_util.tree_leaves(tree)])
+
+
+def _unflat(flat, like):
+    leaves, treedef = jax.tree_util.tree_flatten(like)
+    parts = jnp.split(jnp.asarray(flat), np.cumsum([leaf.size for leaf in leaves])[:-1])
+    return jax.tree_util.tree_unflatten(treedef, [p.reshape(leaf.shape) for p, leaf in zip(parts, leaves)])
+
+
+def _operator(matrix, like):
+    """`matrix` as a lineax operator on pytrees shaped like `like` (flattened in leaf order, as lineax does)."""
+    return lx.FunctionLinearOperator(lambda tree: _unflat(jnp.asarray(matrix) @ _flat(tree), like),
+                                     jax.eval_shape(lambda: like))
+
+
+@eqx.filter_jit
+def _structured_solves(layout, matrix, rhs):
+    """(A⁻¹ rhs, A⁻ᵀ rhs) by the structured solver, compiled: run op by op, its unrolled levels take seconds."""
+    solver = BorderedBlockTridiagonal(layout)
+    state = solver.init(_operator(matrix, rhs), {})
+    solution, result, _ = solver.compute(state, rhs, {})
+    solution_t, _, _ = solver.compute(solver.transpose(state, {})[0], rhs, {})
+    return solution, solution_t, result
+
+
+def _allowed(layout, like):
+    """The mask of entries the layout lets be nonzero."""
+    blocks, border = layout.indices(like)
+    size = int(_flat(like).size)
+    allowed = np.zeros((size, size), bool)
+    allowed[border, :] = allowed[:, border] = True
+    for i in range(blocks.shape[0]):
+        for k in (i - 1, i, i + 1):
+            if 0 <= k < blocks.shape[0]:
+                allowed[np.ix_(blocks[i], blocks[k])] = True
+    return allowed
+
+
+@pytest.mark.parametrize("rows, width, extra, border_rows", [(1, 6, 0, ()), (2, 6, 3, ()), (7, 6, 0, (0,)),
+                                                            (13, 2, 2, (0, 12)), (40, 6, 4, (5,))])
+def test_solve_and_transpose_match_dense(rows, width, extra, border_rows):
+    like = (jnp.zeros((rows, width // 2)), jnp.zeros((rows, width // 2)), jnp.zeros(extra))
+    layout = BlockLayout((0, 1), border_rows)
+    rng = np.random.default_rng(rows)
+    allowed = _allowed(layout, like)
+    matrix = np.where(allowed, rng.normal(size=allowed.shape), 0.0) + 10.0 * np.eye(allowed.shape[0])
+    rhs = _unflat(rng.normal(size=allowed.shape[0]), like)
+    solution, solution_t, result = _structured_solves(layout, jnp.asarray(matrix), rhs)
+    assert result == lx.RESULTS.successful
+    np.testing.assert_allclose(_flat(solution), np.linalg.solve(matrix, _flat(rhs)), rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(_flat(solution_t), np.linalg.solve(matrix.T, _flat(rhs)), rtol=1e-12, atol=1e-13)
+
+
+def _scenes():
+    hill = jt.HillFrame(OMEGA)
+    base = dict(field=hill, end_body=jt.EndBody(20.0), initial=jt.Equilibrium(theta=0.2, theta_rate=1e-4))
+    damped = jt.Tether(2000.0, 5e-3, 1e5, jt.KelvinVoigt(0.05))
+    thrust = jt.Saturated(jt.LinearFeedback(1e-4, 0.02), 0.05)
+    return {
+        "damped": (jt.Scene(tether=damped, **base), jt.Bead(9)),
+        "free platform, feedback force": (
+            jt.Scene(tether=damped, platform=jt.Platform(False, 500.0),
+                     **{**base, "end_body": jt.EndBody(20.0, thrust)}), jt.Bead(9)),
+        "current": (jt.Scene(tether=jt.Tether(2000.0, 5e-3, 1e5, current=1.0),
+                             magnetic_field=jt.MagneticDipole(), **base), jt.Bead(9)),
+        "reel, current": (jt.Scene(tether=jt.Tether(2000.0, 5e-3, 1e5, jt.KelvinVoigt(0.05), current=1.0),
+                                   magnetic_field=jt.MagneticDipole(),
+                                   deployer=jt.Reel(0.02, 0.1, 5000.0, jt.TensionLaw(4.0, 2.0, 1000.0), min_length=5.0),
+                                   **base), 9),
+    }
+
+
+@pytest.mark.parametrize("name", list(_scenes()))
+def test_layout_covers_the_jacobian(name):
+    scene, model = _scenes()[name]
+    if isinstance(model, int):
+        model = jt.DeployingBead.for_scene(scene, model)
+        y0, n0 = model.initial_state(scene)
+        args = (scene, n0)
+    else:
+        y0, args = model.initial_state(scene), scene
+    layout = model.jacobian_layout(scene)
+    # Off the initial state (a straight line at equilibrium), so that no coupling vanishes by symmetry.
+    rng = np.random.default_rng(1)
+    y = _unflat(_flat(y0) * (1.0 + 1e-3 * rng.normal(size=_flat(y0).size)), y0)
+    jacobian = np.asarray(jax.jit(jax.jacfwd(lambda flat: _flat(model.vector_field(10.0, _unflat(flat, y0), args))))(
+        _flat(y)))
+    allowed = _allowed(layout, y0)
+    assert np.all(jacobian[~allowed] == 0.0), np.argwhere((jacobian != 0.0) & ~allowed)[:5]
+    assert np.count_nonzero(jacobian[allowed]) > 0
+    stage = np.eye(jacobian.shape[0]) - 0.3 * jacobian
+    rhs = _unflat(rng.normal(size=stage.shape[0]), y0)
+    solution, _, _ = _structured_solves(layout, jnp.asarray(stage), rhs)
+    np.testing.assert_allclose(_flat(solution), np.linalg.solve(stage, _flat(rhs)), rtol=1e-10, atol=1e-12)
+
+
+def test_linear_solver_choice():
+    scene = _scenes()["damped"][0]
+    assert isinstance(linear_solver_for(scene, jt.Bead(STRUCTURED_MIN_BLOCKS)), BorderedBlockTridiagonal)
+    assert not isinstance(linear_solver_for(scene, jt.Bead(STRUCTURED_MIN_BLOCKS - 1)), BorderedBlockTridiagonal)
+    assert not isinstance(linear_solver_for(scene, jt.Ritz(4)), BorderedBlockTridiagonal)  # no layout: dense
+
+
+def test_kvaerno5_structured_equals_dense():
+    scene, model = _scenes()["damped"]
+    run = dict(t1=300.0, n_saves=2, rtol=1e-9, atol=1e-9)
+    structured = jt.simulate(scene, model, solver=newton_kvaerno(dfx.Kvaerno5, linear_solver_for(scene, model)),
+                             **run)
+    dense = jt.simulate(scene, model, solver=newton_kvaerno(dfx.Kvaerno5), **run)
+    # Both runs meet rtol 1e-9 locally; their end bodies differ by the global error of either, ≪ 1e-6 of L.
+    difference = float(np.max(np.abs(np.asarray(structured.positions[-1] - dense.positions[-1]))))
+    assert difference < 1e-6 * 2000.0, difference
