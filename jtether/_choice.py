@@ -61,8 +61,9 @@ SLOW_FREQUENCY_FACTOR = 2.0
 
 
 # The fewest node blocks at which the implicit solvers' Newton steps use the structured solve of the model's
-# `jacobian_layout` rather than a dense LU (experiments/implicit_cost.py).
-STRUCTURED_MIN_BLOCKS = 8
+# `jacobian_layout` rather than a dense LU. Kvaerno5 per step on the orbiting chain of experiments/implicit_cost.py
+# (implicit_cost.json): bead:8 0.45 ms dense against 0.59 structured, bead:10 1.35 against 0.90.
+STRUCTURED_MIN_BLOCKS = 10
 
 _IMPLICIT = {"kvaerno3": dfx.Kvaerno3, "kvaerno5": dfx.Kvaerno5}
 SOLVERS = ("tsit5", "dopri5", "dopri8", *_IMPLICIT)

@@ -88,7 +88,7 @@ def _scenes():
     damped = jt.Tether(2000.0, 5e-3, 1e5, jt.KelvinVoigt(0.05))
     thrust = jt.Saturated(jt.LinearFeedback(1e-4, 0.02), 0.05)
     return {
-        "damped": (jt.Scene(tether=damped, **base), jt.Bead(9)),
+        "damped": (jt.Scene(tether=damped, **base), jt.Bead(STRUCTURED_MIN_BLOCKS)),
         "free platform, feedback force": (
             jt.Scene(tether=damped, platform=jt.Platform(False, 500.0),
                      **{**base, "end_body": jt.EndBody(20.0, thrust)}), jt.Bead(9)),
