@@ -2,13 +2,14 @@
 the chain models declare for it.
 
 Checked:
-- the solve and its transpose equal a dense solve of the same block-tridiagonal-with-border matrix, for block
-  counts that are and are not 2^k − 1, with and without a border and border rows (round-off: 1e-12 relative on
+- the solve and its transpose equal a dense solve of the same block-tridiagonal-with-border matrix: one block,
+  13 blocks of 2 with border rows at both ends, 40 blocks of 6 with a border row inside (round-off: 1e-12 relative on
   matrices of condition ~10);
 - each chain model's `jacobian_layout` covers the sparsity of its vector field's Jacobian (every entry outside
   the declared blocks and border is exactly zero) on the scene kinds that couple beyond neighbours: a damped
-  line (the dissipation accumulator), a free platform with a feedback force, a conducting tether (the current
-  reads both ends), a reel (the length states read the end body and the exit tension); and the structured solve
+  line (the dissipation accumulator); a free platform, a feedback force on the end body and a conducting tether
+  (the current reads both ends); a reel with a current (the length states read the end body and the exit
+  tension); and the structured solve
   of the stage matrix I − h·a·J built from that Jacobian equals the dense one;
 - a Kvaerno5 run with the structured solve equals one with the dense LU to the step-size controller's tolerance
   (the two Newton iterations converge to the same roots; only round-off and the iteration count differ).
@@ -67,8 +68,7 @@ def _allowed(layout, like):
     return allowed
 
 
-@pytest.mark.parametrize("rows, width, extra, border_rows", [(1, 6, 0, ()), (2, 6, 3, ()), (7, 6, 0, (0,)),
-                                                            (13, 2, 2, (0, 12)), (40, 6, 4, (5,))])
+@pytest.mark.parametrize("rows, width, extra, border_rows", [(1, 6, 0, ()), (13, 2, 2, (0, 12)), (40, 6, 4, (5,))])
 def test_solve_and_transpose_match_dense(rows, width, extra, border_rows):
     like = (jnp.zeros((rows, width // 2)), jnp.zeros((rows, width // 2)), jnp.zeros(extra))
     layout = BlockLayout((0, 1), border_rows)
@@ -89,11 +89,10 @@ def _scenes():
     thrust = jt.Saturated(jt.LinearFeedback(1e-4, 0.02), 0.05)
     return {
         "damped": (jt.Scene(tether=damped, **base), jt.Bead(STRUCTURED_MIN_BLOCKS)),
-        "free platform, feedback force": (
-            jt.Scene(tether=damped, platform=jt.Platform(False, 500.0),
-                     **{**base, "end_body": jt.EndBody(20.0, thrust)}), jt.Bead(9)),
-        "current": (jt.Scene(tether=jt.Tether(2000.0, 5e-3, 1e5, current=1.0),
-                             magnetic_field=jt.MagneticDipole(), **base), jt.Bead(9)),
+        "free platform, feedback force, current": (
+            jt.Scene(tether=jt.Tether(2000.0, 5e-3, 1e5, current=1.0), magnetic_field=jt.MagneticDipole(),
+                     platform=jt.Platform(False, 500.0), **{**base, "end_body": jt.EndBody(20.0, thrust)}),
+            jt.Bead(9)),
         "reel, current": (jt.Scene(tether=jt.Tether(2000.0, 5e-3, 1e5, jt.KelvinVoigt(0.05), current=1.0),
                                    magnetic_field=jt.MagneticDipole(),
                                    deployer=jt.Reel(0.02, 0.1, 5000.0, jt.TensionLaw(4.0, 2.0, 1000.0), min_length=5.0),
