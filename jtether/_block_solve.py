@@ -14,13 +14,13 @@ share a product, because no row reads both) and m of each kind for the border (i
 VJPs, since a coloured product sums the border rows over all nodes of a colour): 3b + 2m evaluations of the
 linearised vector field, each O(N), where the dense Jacobian takes n·b + m. The solve eliminates the border by its
 Schur complement S = D − C A⁻¹B and runs block Thomas elimination (forward, then back substitution) on A: O(n b³
-+ n b m + m³). A dense LU is O((n b)³) — at bead:100 (600 states) the LU and the dense Jacobian were 30× the
-cost of bead:20 for 5× the nodes (issue 13).
++ n b m + m³). A dense LU is O((n b)³): a Kvaerno5 step at bead:100 (601 states) cost 28× one at bead:20 with
+it, 3.5× with this solve (docs/benchmark.md, "Implicit steps in O(N)").
 
-Block elimination without pivoting between blocks (partial pivoting inside each block's inverse) is stable for
-the stage matrices I − h·a·∂f/∂y of chains: eliminating the velocities leaves I + h·a·C + (h·a)²·K with C, K the
-damping and stiffness matrices, positive semi-definite, so the node blocks are block diagonally dominant up to
-the small Coriolis and tidal terms.
+Elimination without pivoting (the border's Schur complement alone is solved with partial pivoting) is stable for
+the stage matrices I − h·a·∂f/∂y of chains: eliminating the positions leaves I + h·a·C + (h·a)²·K on the
+velocities, with C and K the damping and stiffness matrices, positive semi-definite, so every pivot is at least
+1 up to the small Coriolis and tidal terms.
 
 A `BlockLayout` says which state leaves are node arrays (leading axis: the node) and which nodes join the border;
 the model declares it (`AbstractTetherModel.jacobian_layout`), and a test checks the declaration against the dense
@@ -86,9 +86,9 @@ class _Factors(eqx.Module):
 
 def _inverse(block: Float[Array, "b b"]) -> Float[Array, "b b"]:
     """The inverse of a small block by Gauss–Jordan elimination without pivoting: b fused row operations, where
-    `jnp.linalg.inv` is a LAPACK call of its own inside the sweep. The stage matrices' node blocks have pivots
-    ≥ 1 (module docstring); a zero pivot gives a non-finite solve, which fails the Newton iteration and so the
-    step, never a silent result."""
+    `jnp.linalg.inv` is a LAPACK call of its own inside the sweep (measured 2.5× slower). The stage matrices'
+    pivots are about 1 or more (module docstring); a zero pivot gives a non-finite solve, which fails the Newton
+    iteration and so the step, never a silent result."""
     b = block.shape[-1]
     augmented = jnp.concatenate([block, jnp.eye(b)], axis=-1)
     rows = np.arange(b)[:, None]
