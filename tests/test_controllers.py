@@ -246,11 +246,13 @@ def test_tension_law_needs_hill_frame():
                  end_body=jt.EndBody(10.0), deployer=tension_reel(target=100.0, stored=50.0))
 
 
-@pytest.mark.xdist_group("controllers_gradient")
+@pytest.mark.slow
 def test_gradient_through_tension_law_retrieval():
     # d(final libration angle)/d(a, b) through a closed-loop retrieval with the elastic dumbbell (the padded,
     # event-driven solve with L, L̇ as states) against central differences, 1e-4 relative (see test_gradients.py
-    # for the tolerance argument at rtol 1e-9).
+    # for the tolerance argument at rtol 1e-9). Slow (60 s, the default run's second longest): the default run
+    # keeps a gradient through the padded solve (tests/test_gradients.py, insertions and a removal) and through a
+    # tension law in a reel (tests/test_feedback_laws.py).
     base = hill_scene(tension_reel())
     model = jt.DeployingBead.elastic_dumbbell(base)
 
