@@ -56,9 +56,11 @@ class BlockLayout(eqx.Module):
         sizes = [int(np.prod(leaf.shape)) for leaf in leaves]
         offsets = np.concatenate([[0], np.cumsum(sizes)])
         rows = {leaves[i].shape[0] for i in self.node_leaves}
-        if len(rows) != 1:
+        if not self.node_leaves or len(rows) != 1:
             raise ValueError(f"node leaves must share their number of rows; got {sorted(rows)}")
         (n_rows,) = rows
+        if any(not 0 <= r < n_rows for r in self.border_rows):
+            raise ValueError(f"border_rows must be node rows in [0, {n_rows}); got {self.border_rows}")
         per_leaf = []
         for i in self.node_leaves:
             width = sizes[i] // n_rows

@@ -124,6 +124,14 @@ def test_layout_covers_the_jacobian(name):
     np.testing.assert_allclose(_flat(solution), np.linalg.solve(stage, _flat(rhs)), rtol=1e-10, atol=1e-12)
 
 
+def test_layout_refuses_rows_it_does_not_have():
+    like = (jnp.zeros((4, 3)), jnp.zeros((4, 3)))
+    with pytest.raises(ValueError, match=r"border_rows must be node rows in \[0, 4\)"):
+        BlockLayout((0, 1), (4,)).indices(like)
+    with pytest.raises(ValueError, match="node leaves must share"):
+        BlockLayout((), ()).indices(like)
+
+
 def test_linear_solver_choice():
     scene = _scenes()["damped"][0]
     assert isinstance(linear_solver_for(scene, jt.Bead(STRUCTURED_MIN_BLOCKS)), BorderedBlockTridiagonal)
