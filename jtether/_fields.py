@@ -11,8 +11,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from . import _reference_orbit as _ref
 from ._custom_types import Array, Float, NodeArray, Scalar
-from ._validation import check_positive, check_real
+from ._validation import check_positive, check_real, is_concrete
 
 EARTH_MU = 3.986004418e14  # m^3/s^2, Earth's gravitational parameter (WGS-84)
 EARTH_RADIUS = 6378137.0  # m, Earth's equatorial radius (WGS-84)
@@ -39,6 +40,15 @@ class AbstractField(eqx.Module):
         """Rate [W/kg] at which the field's time dependence works on points moving at `v`: ∂U/∂t plus the power of
         its non-conservative part, so that d(½|v|² + U)/dt = `power` for a free point. Zero for a steady field."""
         return jnp.zeros(r.shape[:-1])
+
+    def span_size(self, t0: float, t1: float) -> tuple[int, ...] | None:
+        """Static sizes of what the field tabulates over a run from `t0` to `t1` [s] (None: nothing)."""
+        return None
+
+    def over(self, t0: Scalar, t1: Scalar, size: tuple[int, ...] | None) -> "AbstractField":
+        """The field ready for a run from `t0` to `t1` (`size` from `span_size`): what it tabulates, tabulated.
+        The engine calls it at the start of every solve."""
+        return self
 
     @abc.abstractmethod
     def time_scale(self, length: Scalar) -> Scalar | None:
@@ -94,37 +104,107 @@ class HillFrame(AbstractField):
 
     (docs/models.md §14). The frame then has no Jacobi integral: the potential U = ½g(x² + y² − 2z²) − ½θ̇²(x² + z²)
     changes in time and the Euler force θ̈(z, 0, −x) is not conservative; `power` books both.
+
+    With `j2` (the Earth's oblateness on the reference orbit and on the differential gravity; docs/models.md §15):
+    the reference point is a free point under gravity to J2, its osculating orbit at t = 0 that of (n, e, ν₀) at
+    inclination `inclination` [rad] and argument of perigee `argument_of_perigee` [rad]; the frame turns at ω(t)
+    (about the orbit normal and, as J2 tilts the plane, about the radial) and the differential gravity is its
+    gradient Γ(t), so that r̈ = Γr − 2ω × ṙ − ω̇ × r − ω × (ω × r) + a. The reference orbit is integrated and
+    tabulated over each run's span (`over`, called by the engine), so evaluate a J2 frame at t ≠ 0 only once
+    prepared.
     """
 
     mean_motion: Scalar = eqx.field(converter=jnp.asarray)
     eccentricity: Scalar | None = eqx.field(converter=lambda x: None if x is None else jnp.asarray(x, float),
                                             default=None)
     true_anomaly: Scalar = eqx.field(converter=lambda x: jnp.asarray(x, float), default=0.0)
+    inclination: Scalar = eqx.field(converter=lambda x: jnp.asarray(x, float), default=0.0)
+    argument_of_perigee: Scalar = eqx.field(converter=lambda x: jnp.asarray(x, float), default=0.0)
+    j2: bool = eqx.field(static=True, default=False)
+    reference: _ref.ReferenceTable | None = None
 
     def __check_init__(self):
         check_positive("field.mean_motion", self.mean_motion)
         if self.eccentricity is not None:
             check_real("field.eccentricity", self.eccentricity, low=0.0, high=1.0, high_open=True)
         check_real("field.true_anomaly", self.true_anomaly)
+        check_real("field.inclination", self.inclination, low=0.0, high=math.pi)
+        check_real("field.argument_of_perigee", self.argument_of_perigee)
+        if not isinstance(self.j2, bool):
+            raise ValueError(f"field.j2 must be True or False; got {self.j2!r}")
+        if not self.j2 and is_concrete((self.inclination, self.argument_of_perigee)) and (
+                float(self.inclination) != 0.0 or float(self.argument_of_perigee) != 0.0):
+            raise ValueError("field.inclination and field.argument_of_perigee shape the orbit only under J2 "
+                             "(j2=True); without it the frame does not depend on them")
 
     @classmethod
     def from_altitude(cls, altitude: float, *, mu: float = EARTH_MU, radius: float = EARTH_RADIUS,
-                      eccentricity: float | None = None, true_anomaly: float = 0.0) -> "HillFrame":
+                      eccentricity: float | None = None, true_anomaly: float = 0.0, inclination: float = 0.0,
+                      argument_of_perigee: float = 0.0, j2: bool = False) -> "HillFrame":
         """The orbit of perigee `altitude` [m] above a spherical Earth (its altitude if circular): a = r_p/(1 − e),
         n = √(μ/a³)."""
         check_positive("field.altitude", altitude)
         e = 0.0 if eccentricity is None else float(eccentricity)
         check_real("field.eccentricity", e, low=0.0, high=1.0, high_open=True)
-        return cls(math.sqrt(mu / ((radius + altitude) / (1.0 - e)) ** 3), eccentricity, true_anomaly)
+        return cls(math.sqrt(mu / ((radius + altitude) / (1.0 - e)) ** 3), eccentricity, true_anomaly, inclination,
+                   argument_of_perigee, j2)
 
     @property
     def time_dependent(self):
-        return self.eccentricity is not None
+        return self.eccentricity is not None or self.j2
 
+    # ------------------------------------------------------------------------------------------------------ J2
+    def _gravity(self) -> _ref.Gravity:
+        return _ref.Gravity(jnp.asarray(EARTH_MU), jnp.asarray(EARTH_RADIUS), jnp.asarray(_ref.EARTH_J2))
+
+    def _epoch_state(self) -> Float[Array, "6"]:
+        e = jnp.asarray(0.0) if self.eccentricity is None else self.eccentricity
+        return _ref.epoch_state(self._gravity(), semi_major_axis(self), e, self.inclination,
+                                self.argument_of_perigee, self.true_anomaly)
+
+    def span_size(self, t0, t1):
+        if not self.j2:
+            return None
+        if not is_concrete((t0, t1, self.mean_motion)):
+            raise ValueError("a J2 frame tabulates its reference orbit over the run: t0, t1 and field.mean_motion "
+                             "must be concrete numbers (not traced)")
+        return _ref.table_size(float(self.mean_motion), float(t0), float(t1))
+
+    def over(self, t0, t1, size):
+        if not self.j2:
+            return self
+        table = _ref.tabulate(self._gravity(), self._epoch_state(), t0, t1, size)
+        return eqx.tree_at(lambda f: f.reference, self, table, is_leaf=lambda x: x is None)
+
+    def reference_state(self, t: Scalar) -> Float[Array, "6"]:
+        """The J2 reference point's geocentric (R [m], V [m/s]) at `t` [s]."""
+        if self.reference is not None:
+            return self.reference.state(t)
+        t = eqx.error_if(t, t != 0.0, "a J2 frame is evaluated at t ≠ 0 before its reference orbit was "
+                         "tabulated: use field.over(t0, t1, field.span_size(t0, t1)) (simulate does)")
+        return self._epoch_state() + 0.0 * t
+
+    def frame_motion(self, t: Scalar) -> _ref.FrameMotion:
+        """The J2 frame's axes, ω, ω̇ and gravity gradient Γ at `t` [s]."""
+        return _ref.frame_motion(self._gravity(), self.reference_state(t))
+
+    # -------------------------------------------------------------------------------------------------------
     def orbit(self, t: Scalar) -> tuple[Scalar, Scalar, Scalar, Scalar, Scalar]:
         """(a/R, Ṙ/(na), θ̇, θ̈, ν) of the reference orbit at time `t` [s]: for a circular orbit (1, 0, n, 0, ν₀ +
-        nt)."""
+        nt). Under J2: R and Ṙ of the reference point, θ̇ its rate about the orbit normal, and ν its angle in the
+        orbit plane from the perigee at t = 0."""
         n = self.mean_motion
+        if self.j2:
+            y = self.reference_state(t)
+            motion = _ref.frame_motion(self._gravity(), y)
+            radius = jnp.linalg.norm(y[:3])
+            a = semi_major_axis(self)
+            normal = -motion.axes[1]
+            node = jnp.cross(jnp.array([0.0, 0.0, 1.0]), normal)
+            node = jnp.where(jnp.linalg.norm(node) > 1e-12, node, jnp.array([1.0, 0.0, 0.0]))
+            u = jnp.arctan2(jnp.cross(normal, node) @ y[:3], node @ y[:3])
+            return (a / radius, (y[:3] @ y[3:]) / radius / (n * a), -motion.omega[1], -motion.omega_rate[1],
+                    u - self.argument_of_perigee)
         if self.eccentricity is None:
             return jnp.asarray(1.0), jnp.asarray(0.0), n, jnp.asarray(0.0), self.true_anomaly + n * t
         e = self.eccentricity
@@ -139,6 +219,11 @@ class HillFrame(AbstractField):
         return k, radial_rate, n * beta * k**2, -2.0 * n**2 * e * jnp.sin(nu) * k**3, nu
 
     def acceleration(self, t, r, v):
+        if self.j2:
+            m = self.frame_motion(t)
+            w = m.omega
+            return (r @ m.gradient - 2.0 * jnp.cross(w, v) - jnp.cross(m.omega_rate, r)
+                    - jnp.cross(w, jnp.cross(w, r)))
         if self.eccentricity is None:
             w = self.mean_motion
             return jnp.stack(
@@ -151,6 +236,9 @@ class HillFrame(AbstractField):
                           -2 * rate * v[..., 0] - accel * x + (rate**2 + 2 * g) * z], axis=-1)
 
     def potential(self, t, r):
+        if self.j2:
+            m = self.frame_motion(t)
+            return -0.5 * jnp.sum(r * (r @ m.gradient), -1) - 0.5 * jnp.sum(jnp.cross(m.omega, r) ** 2, -1)
         if self.eccentricity is None:
             w2 = self.mean_motion**2
             return -1.5 * w2 * r[..., 2] ** 2 + 0.5 * w2 * r[..., 1] ** 2
@@ -160,6 +248,13 @@ class HillFrame(AbstractField):
         return 0.5 * g * (x**2 + y**2 - 2 * z**2) - 0.5 * rate**2 * (x**2 + z**2)
 
     def power(self, t, r, v):
+        if self.j2:
+            # ∂U/∂t − (ω̇ × r)·v. ∂U/∂t differentiates the potential as evaluated (through the table's
+            # interpolant), so that the budget closes to round-off; it differs from the derivative along the free
+            # orbit by the interpolant's ~1e-9.
+            t = jnp.asarray(t, float)
+            _, potential_rate = jax.jvp(lambda time: self.potential(time, r), (t,), (jnp.ones_like(t),))
+            return potential_rate - jnp.sum(jnp.cross(self.frame_motion(t).omega_rate, r) * v, -1)
         if self.eccentricity is None:
             return jnp.zeros(r.shape[:-1])
         k, radial_rate, rate, accel, _ = self.orbit(t)
@@ -287,7 +382,13 @@ class MagneticDipole(eqx.Module):
             check_real(f"magnetic_field.{name}", getattr(self, name))
 
     def field(self, t: Scalar, r: NodeArray, frame: "HillFrame") -> NodeArray:
-        """B [T] at points `r` [m] of the orbit frame of `frame` at time `t` [s], in that frame's axes."""
+        """B [T] at points `r` [m] of the orbit frame of `frame` at time `t` [s], in that frame's axes. In a J2
+        frame the points' geocentric positions come from its reference orbit, whose plane turns (the dipole's
+        `inclination` and `argument_of_latitude` then equal the frame's at t = 0: `Scene` checks)."""
+        if frame.j2:
+            y = frame.reference_state(t)
+            axes = frame.frame_motion(t).axes
+            return self._at(t, y[:3] + r @ axes) @ axes.T
         k, _, _, _, nu = frame.orbit(t)
         radius = semi_major_axis(frame) / k
         u = self.argument_of_latitude + (nu - frame.true_anomaly)
@@ -296,9 +397,13 @@ class MagneticDipole(eqx.Module):
         along = jnp.stack([-jnp.sin(u), ci * jnp.cos(u), si * jnp.cos(u)])
         normal = jnp.stack([0.0 * u, -si, ci])  # radial × along; the frame's y is −normal and z is −radial
         p = ((radius - r[..., 2:3]) * radial + r[..., 0:1] * along - r[..., 1:2] * normal)
+        b = self._at(t, p)
+        return jnp.stack([b @ along, -(b @ normal), -(b @ radial)], -1)
+
+    def _at(self, t: Scalar, p: NodeArray) -> NodeArray:
+        """B [T] at geocentric positions `p` [m] at time `t` [s], in the geocentric axes."""
         lam = self.tilt_longitude + self.rotation * t
         m = -jnp.stack([jnp.sin(self.tilt) * jnp.cos(lam), jnp.sin(self.tilt) * jnp.sin(lam), jnp.cos(self.tilt)])
         distance = jnp.linalg.norm(p, axis=-1, keepdims=True)
         unit = p / distance
-        b = self.moment * (3.0 * jnp.sum(m * unit, -1, keepdims=True) * unit - m) / distance**3
-        return jnp.stack([b @ along, -(b @ normal), -(b @ radial)], -1)
+        return self.moment * (3.0 * jnp.sum(m * unit, -1, keepdims=True) * unit - m) / distance**3

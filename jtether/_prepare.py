@@ -60,6 +60,7 @@ def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0
         check_real("t1", t1, low=float(t0), low_open=True)
         check_real("rtol", rtol, low=0.0, low_open=True, high=1.0)
         check_real("atol", atol, low=0.0, low_open=True, high=1.0)
+    field_size = scene.field.span_size(t0, t1)  # static: before t0 and t1 become arrays
     t0, t1 = jnp.asarray(t0, float), jnp.asarray(t1, float)
     ts = jnp.linspace(t0, t1, n_saves) if ts is None else jnp.asarray(ts, float)
     if concrete:
@@ -100,7 +101,7 @@ def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0
     controller = dfx.PIDController(rtol=jnp.asarray(rtol, float), atol=jnp.asarray(atol, float))
     meter = dfx.TqdmProgressMeter() if progress else dfx.NoProgressMeter()
     adjoint = dfx.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
-    args = (model, solver, controller, t0, t1, ts, dt0, max_steps, meter, adjoint)
+    args = (model, solver, controller, t0, t1, ts, dt0, max_steps, meter, adjoint, field_size)
     settings = dict(model=model.spec, solver=solver_name, rtol=float(rtol) if concrete else None,
                     atol=float(atol) if concrete else None, t0=float(t0) if concrete else None,
                     t1=float(t1) if concrete else None, n_saves=int(ts.shape[0]), max_steps=max_steps,

@@ -1,5 +1,6 @@
 """A scene: what is simulated (field, tether, platform, end body, initial condition), never how."""
 
+import math
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -179,6 +180,18 @@ class Scene(eqx.Module):
         if self.magnetic_field is not None and not isinstance(self.field, HillFrame):
             raise ValueError("a magnetic field needs field.kind = 'hill' (the dipole is seen from the orbit); the "
                              f"field is {type(self.field).__name__}")
+        if (self.magnetic_field is not None and isinstance(self.field, HillFrame) and self.field.j2
+                and is_concrete((self.field, self.magnetic_field))):
+            field, dipole = self.field, self.magnetic_field
+            latitude = float(field.argument_of_perigee + field.true_anomaly)
+            if (abs(float(dipole.inclination - field.inclination)) > 1e-12 or abs(math.remainder(
+                    float(dipole.argument_of_latitude) - latitude, 2 * math.pi)) > 1e-12):
+                raise ValueError(
+                    "in a J2 frame the magnetic field is seen from the frame's own reference orbit: "
+                    f"magnetic_field.inclination ({float(dipole.inclination):.12g} rad) and argument_of_latitude "
+                    f"({float(dipole.argument_of_latitude):.12g} rad) must equal field.inclination "
+                    f"({float(field.inclination):.12g}) and field.argument_of_perigee + field.true_anomaly "
+                    f"({latitude:.12g}); a scene file fills them in")
         if self.tether.current is not None and self.magnetic_field is None:
             raise ValueError("tether.current needs a magnetic field (Scene(magnetic_field=jt.MagneticDipole(…)), "
                              "a [magnetic_field] section) for its force I τ × B")

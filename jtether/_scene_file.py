@@ -24,7 +24,8 @@ _NUMBER = (int, float)
 # section -> kind -> (required keys, optional keys); a section without kinds uses the kind None.
 _SCHEMA: dict[str, dict[str | None, tuple[set[str], set[str]]]] = {
     "field": {
-        "hill": (set(), {"mean_motion", "altitude", "semi_major_axis", "eccentricity", "true_anomaly_deg"}),
+        "hill": (set(), {"mean_motion", "altitude", "semi_major_axis", "eccentricity", "true_anomaly_deg", "j2",
+                          "inclination_deg", "argument_of_perigee_deg"}),
         "uniform_gravity": (set(), {"g"}),
         "free_space": (set(), set()),
     },
@@ -169,6 +170,13 @@ def _parse_field(table, kind):
                  "true_anomaly": math.radians(_number("field.true_anomaly_deg", table.get("true_anomaly_deg", 0.0)))}
         if orbit["true_anomaly"] != 0.0 and eccentricity is None:
             raise ValueError("field.true_anomaly_deg needs field.eccentricity (a circular orbit has no perigee)")
+        j2 = table.get("j2", False)
+        if not isinstance(j2, bool):
+            raise ValueError(f"field.j2 must be true or false; got {j2!r}")
+        orbit.update(j2=j2, inclination=math.radians(_number("field.inclination_deg", table.get("inclination_deg", 0.0),
+                                                              low=0.0, high=180.0)),
+                     argument_of_perigee=math.radians(_number("field.argument_of_perigee_deg",
+                                                              table.get("argument_of_perigee_deg", 0.0))))
         if "altitude" in table:
             return HillFrame.from_altitude(_number("field.altitude", table["altitude"], low=0.0, low_open=True),
                                            **orbit)
@@ -238,11 +246,14 @@ def _parse_current(table):
     return ScheduledCurrent(times, _vector("tether.current.currents", current_table["currents"], times.shape))
 
 
-def _parse_magnetic_field(table):
+def _parse_magnetic_field(table, field):
     angle = lambda key: math.radians(_number(f"magnetic_field.{key}", table[key]))  # noqa: E731
     keys = {"inclination_deg": "inclination", "tilt_deg": "tilt", "tilt_longitude_deg": "tilt_longitude",
             "argument_of_latitude_deg": "argument_of_latitude"}
     arguments = {name: angle(key) for key, name in keys.items() if key in table}
+    if field.j2:  # the dipole is seen from the J2 frame's own orbit
+        arguments.setdefault("inclination", float(field.inclination))
+        arguments.setdefault("argument_of_latitude", float(field.argument_of_perigee + field.true_anomaly))
     if "moment" in table:
         arguments["moment"] = _number("magnetic_field.moment", table["moment"], low=0.0, low_open=True)
     if "rotation" in table:
@@ -410,7 +421,7 @@ def parse_scene(text: str) -> SceneFile:
         _, magnetic_table = _check_section(data, "magnetic_field")
         if field_kind != "hill":
             raise ValueError("[magnetic_field] needs field.kind = 'hill' (the dipole is seen from the orbit)")
-        magnetic_field = _parse_magnetic_field(magnetic_table)
+        magnetic_field = _parse_magnetic_field(magnetic_table, field)
     initial_kind, initial_table = _check_section(data, "initial")
     initial = _parse_initial(initial_table, initial_kind)
     deployment_kind, deployment_table = _check_section(data, "deployment")
@@ -471,6 +482,9 @@ def dump_scene(scene: Scene, run: RunSettings | None = None, name: str = "") -> 
         if field.eccentricity is not None:
             sections["field"].update(eccentricity=f(field.eccentricity),
                                      true_anomaly_deg=math.degrees(f(field.true_anomaly)))
+        if field.j2:
+            sections["field"].update(j2=True, inclination_deg=math.degrees(f(field.inclination)),
+                                     argument_of_perigee_deg=math.degrees(f(field.argument_of_perigee)))
     elif isinstance(field, UniformGravity):
         sections["field"] = {"kind": "uniform_gravity", "g": f(field.g)}
     else:

@@ -16,9 +16,11 @@ from ._results import RESULTS, code, describe
 from ._solvers import SubsteppedLeapfrog, SubsteppedRK4
 
 
-def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress_meter, adjoint, throw):
+def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress_meter, adjoint, field_size,
+          throw):
     """One diffrax solve from t0 to t1, saved at `ts`; under length dynamics it stops where the length leaves
-    the model's `length_limits`."""
+    the model's `length_limits`. `field_size`: the static sizes of what the field tabulates over the run."""
+    scene = for_span(scene, t0, t1, field_size)
     y0 = model.initial_state(scene)
     kinks = scene.deployer.kink_times(scene.tether.length) if scene.variable_length else jnp.zeros(0)
     if isinstance(solver, (SubsteppedRK4, SubsteppedLeapfrog)):
@@ -46,6 +48,13 @@ def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress
     out.update(t_reached=sol.ts[1][0], result=_checked(result, out, throw), stats=sol.stats,
                remesh_energy=jnp.zeros_like(ts_saved), inserted=jnp.asarray(0), removed=jnp.asarray(0))
     return out
+
+
+def for_span(scene, t0, t1, field_size):
+    """`scene` with its field ready for a run from t0 to t1 (a J2 frame's reference orbit tabulated)."""
+    if field_size is None:
+        return scene
+    return eqx.tree_at(lambda s: s.field, scene, scene.field.over(t0, t1, field_size))
 
 
 def diagnostics(model, ts, ys, args):
@@ -82,12 +91,13 @@ def _checked(result, out, throw):
     return result
 
 
-def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress_meter, adjoint, throw,
-                    n_attempts):
+def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress_meter, adjoint,
+                    field_size, throw, n_attempts):
     """A variable-length solve: a scan of diffrax solves, each ending at the next save time, at an insertion or
     removal (a `diffrax.Event` on the model's remesh conditions) or at a kink of the length profile. The number
     of active nodes lives in the scan carry, not in the ODE state, so the whole run compiles once. A deployer with
     length dynamics that reaches the end of its length range stops the run."""
+    scene = for_span(scene, t0, t1, field_size)
     y0, n0 = model.initial_state(scene)
     term = dfx.ODETerm(lambda t, y, args: model.vector_field(t, y, args[:2]))
     kinks = scene.deployer.kink_times(scene.tether.length)
