@@ -2,7 +2,7 @@
 nothing: the field (free space, uniform gravity, Hill/Clohessy–Wiltshire), the tension law (Hooke, Kelvin–Voigt,
 dashpot, smoothed), a free platform, a force on the end body (a saturated feedback law) and its aerodynamic drag, and the loads along
 the tether (its drag, the electrodynamic force of a current in an aligned or a tilted dipole), and an eccentric
-reference orbit.
+reference orbit, with and without J2.
 
 For each variant of one bead:20 scene: the number of equations in the vector field's jaxpr (what is traced: a term
 left out should add none) and the time per evaluation, from a compiled `lax.fori_loop` of `--evaluations` calls
@@ -59,6 +59,12 @@ def variants():
     out["hill e = 0.02, hooke, fixed platform"] = jt.Scene(field=eccentric, **base)
     out["hill e = 0.02, hooke, end-body drag"] = jt.Scene(field=eccentric, atmosphere=air,
                                                           **{**base, "end_body": jt.EndBody(10.0, drag_area=2.0)})
+    # J2 frames are tabulated over a span (what the engine does at the start of a solve): the loop's 20 s.
+    j2 = jt.HillFrame(OMEGA, eccentricity=0.02, true_anomaly=1.0, inclination=0.9, j2=True)
+    j2 = j2.over(0.0, 100.0, j2.span_size(0.0, 100.0))
+    out["hill e = 0.02 + J2, hooke, fixed platform"] = jt.Scene(field=j2, **base)
+    out["hill e = 0.02 + J2, hooke, end-body drag"] = jt.Scene(field=j2, atmosphere=air,
+                                                               **{**base, "end_body": jt.EndBody(10.0, drag_area=2.0)})
     tilted = jt.MagneticDipole(inclination=0.9, tilt=0.17)
     out["hill, hooke, current, tilted dipole"] = jt.Scene(field=fields["hill"], magnetic_field=tilted,
                                                           **{**base, "tether": conducting})

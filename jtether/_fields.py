@@ -176,17 +176,25 @@ class HillFrame(AbstractField):
         table = _ref.tabulate(self._gravity(), self._epoch_state(), t0, t1, size)
         return eqx.tree_at(lambda f: f.reference, self, table, is_leaf=lambda x: x is None)
 
+    def _unprepared(self, t: Scalar) -> Scalar:
+        return eqx.error_if(t, t != 0.0, "a J2 frame is evaluated at t ≠ 0 before its reference orbit was "
+                            "tabulated: use field.over(t0, t1, field.span_size(t0, t1)) (simulate does)")
+
     def reference_state(self, t: Scalar) -> Float[Array, "6"]:
         """The J2 reference point's geocentric (R [m], V [m/s]) at `t` [s]."""
         if self.reference is not None:
             return self.reference.state(t)
-        t = eqx.error_if(t, t != 0.0, "a J2 frame is evaluated at t ≠ 0 before its reference orbit was "
-                         "tabulated: use field.over(t0, t1, field.span_size(t0, t1)) (simulate does)")
-        return self._epoch_state() + 0.0 * t
+        return self._epoch_state() + 0.0 * self._unprepared(t)
 
-    def frame_motion(self, t: Scalar) -> _ref.FrameMotion:
-        """The J2 frame's axes, ω, ω̇ and gravity gradient Γ at `t` [s]."""
-        return _ref.frame_motion(self._gravity(), self.reference_state(t))
+    def frame_motion(self, t: Scalar):
+        """The J2 frame at `t` [s]: its angular velocity ω and ω̇, its gravity gradient Γ and Γ̇, in its own axes."""
+        if self.reference is not None:
+            q, q_dot = self.reference.frame_and_rate(t)
+        else:
+            q, q_dot, _ = _ref.along_orbit(self._gravity(), lambda y: _ref.frame_quantities(self._gravity(), y),
+                                           self._epoch_state() + 0.0 * self._unprepared(t))
+        (omega, gradient), (omega_rate, gradient_rate) = _ref.unpack(q), _ref.unpack(q_dot)
+        return omega, omega_rate, gradient, gradient_rate
 
     # -------------------------------------------------------------------------------------------------------
     def orbit(self, t: Scalar) -> tuple[Scalar, Scalar, Scalar, Scalar, Scalar]:
@@ -196,14 +204,15 @@ class HillFrame(AbstractField):
         n = self.mean_motion
         if self.j2:
             y = self.reference_state(t)
-            motion = _ref.frame_motion(self._gravity(), y)
+            omega, omega_rate, _, _ = self.frame_motion(t)
             radius = jnp.linalg.norm(y[:3])
             a = semi_major_axis(self)
-            normal = -motion.axes[1]
+            normal = jnp.cross(y[:3], y[3:])
             node = jnp.cross(jnp.array([0.0, 0.0, 1.0]), normal)
-            node = jnp.where(jnp.linalg.norm(node) > 1e-12, node, jnp.array([1.0, 0.0, 0.0]))
-            u = jnp.arctan2(jnp.cross(normal, node) @ y[:3], node @ y[:3])
-            return (a / radius, (y[:3] @ y[3:]) / radius / (n * a), -motion.omega[1], -motion.omega_rate[1],
+            node = jnp.where(jnp.linalg.norm(node) > 1e-9 * jnp.linalg.norm(normal), node, jnp.array([1.0, 0.0, 0.0]))
+            node = node / jnp.linalg.norm(node)
+            u = jnp.arctan2(jnp.cross(normal / jnp.linalg.norm(normal), node) @ y[:3], node @ y[:3])
+            return (a / radius, (y[:3] @ y[3:]) / radius / (n * a), -omega[1], -omega_rate[1],
                     u - self.argument_of_perigee)
         if self.eccentricity is None:
             return jnp.asarray(1.0), jnp.asarray(0.0), n, jnp.asarray(0.0), self.true_anomaly + n * t
@@ -220,10 +229,8 @@ class HillFrame(AbstractField):
 
     def acceleration(self, t, r, v):
         if self.j2:
-            m = self.frame_motion(t)
-            w = m.omega
-            return (r @ m.gradient - 2.0 * jnp.cross(w, v) - jnp.cross(m.omega_rate, r)
-                    - jnp.cross(w, jnp.cross(w, r)))
+            w, w_dot, gradient, _ = self.frame_motion(t)
+            return _times(r, gradient) - 2.0 * jnp.cross(w, v) - jnp.cross(w_dot, r) - jnp.cross(w, jnp.cross(w, r))
         if self.eccentricity is None:
             w = self.mean_motion
             return jnp.stack(
@@ -237,8 +244,8 @@ class HillFrame(AbstractField):
 
     def potential(self, t, r):
         if self.j2:
-            m = self.frame_motion(t)
-            return -0.5 * jnp.sum(r * (r @ m.gradient), -1) - 0.5 * jnp.sum(jnp.cross(m.omega, r) ** 2, -1)
+            w, _, gradient, _ = self.frame_motion(t)
+            return -0.5 * jnp.sum(r * _times(r, gradient), -1) - 0.5 * jnp.sum(jnp.cross(w, r) ** 2, -1)
         if self.eccentricity is None:
             w2 = self.mean_motion**2
             return -1.5 * w2 * r[..., 2] ** 2 + 0.5 * w2 * r[..., 1] ** 2
@@ -249,12 +256,12 @@ class HillFrame(AbstractField):
 
     def power(self, t, r, v):
         if self.j2:
-            # ∂U/∂t − (ω̇ × r)·v. ∂U/∂t differentiates the potential as evaluated (through the table's
-            # interpolant), so that the budget closes to round-off; it differs from the derivative along the free
-            # orbit by the interpolant's ~1e-9.
-            t = jnp.asarray(t, float)
-            _, potential_rate = jax.jvp(lambda time: self.potential(time, r), (t,), (jnp.ones_like(t),))
-            return potential_rate - jnp.sum(jnp.cross(self.frame_motion(t).omega_rate, r) * v, -1)
+            # ∂U/∂t − (ω̇ × r)·v with ∂U/∂t = −½ rᵀΓ̇r − (ω × r)·(ω̇ × r): ω̇ and Γ̇ are the derivatives of the
+            # interpolants of ω and Γ, so the budget closes to round-off.
+            w, w_dot, _, gradient_rate = self.frame_motion(t)
+            spin_rate = jnp.cross(w_dot, r)
+            return (-0.5 * jnp.sum(r * _times(r, gradient_rate), -1) - jnp.sum(jnp.cross(w, r) * spin_rate, -1)
+                    - jnp.sum(spin_rate * v, -1))
         if self.eccentricity is None:
             return jnp.zeros(r.shape[:-1])
         k, radial_rate, rate, accel, _ = self.orbit(t)
@@ -271,6 +278,11 @@ class HillFrame(AbstractField):
     @property
     def has_vertical_gradient(self):
         return True
+
+
+def _times(r: NodeArray, matrix: Float[Array, "3 3"]) -> NodeArray:
+    """Each row of `r` times the symmetric `matrix`, as a sum of columns (a small dot runs ~10× slower on CPU)."""
+    return r[..., 0:1] * matrix[0] + r[..., 1:2] * matrix[1] + r[..., 2:3] * matrix[2]
 
 
 class UniformGravity(AbstractField):
@@ -387,7 +399,7 @@ class MagneticDipole(eqx.Module):
         `inclination` and `argument_of_latitude` then equal the frame's at t = 0: `Scene` checks)."""
         if frame.j2:
             y = frame.reference_state(t)
-            axes = frame.frame_motion(t).axes
+            axes = _ref.axes(y)
             return self._at(t, y[:3] + r @ axes) @ axes.T
         k, _, _, _, nu = frame.orbit(t)
         radius = semi_major_axis(frame) / k

@@ -1,12 +1,13 @@
 """The reference orbit of a Hill frame under the Earth's J2: a free point integrated in geocentric inertial axes,
-tabulated over a run's span, and the orbit frame's motion read off it (docs/models.md §15).
+tabulated over a run's span with the orbit frame's motion read off it (docs/models.md §15).
 
 Geocentric axes: X toward the orbit's ascending node at t = 0, Z the Earth's rotation axis. The frame is the
 project's orbit frame built on the reference point's position R and velocity V: z = −R/|R| (nadir),
 y = −(R × V)/|R × V| (against the orbit normal), x = y × z (along-track). Only local consistency matters to the
-relative motion: at each t the frame is that of the free J2 trajectory through the tabulated (R, V), so the
-integration's slow drift along the orbit (1e-9 of R an orbit) moves the frame to a neighbouring free orbit and
-does not put a spurious force on the line; the interpolation's error in V does, at ~1e-12 of the frame's rates.
+relative motion: at each t the frame is that of the free J2 trajectory through the tabulated state, so the
+integration's slow drift along the orbit (2e-10 of R an orbit) moves the frame to a neighbouring free orbit and
+puts no spurious force on the line. The table holds the frame's ω and Γ with their derivatives at each knot; a
+vector field interpolates them (no derivative of the gravity at run time).
 """
 
 import math
@@ -20,7 +21,7 @@ from ._custom_types import Array, Float, Scalar
 EARTH_J2 = 1.08262668e-3  # the Earth's second zonal harmonic (WGS-84 / EGM-96, unnormalised)
 
 # Knots of the table per orbit, and classical RK4 steps between knots (h·n = 2π/1024: a local error of ~1e-14 of
-# R a step). A quintic Hermite between knots 2π/128 of the orbit apart interpolates R and V to ~1e-12 (relative).
+# R a step). A quintic Hermite between knots 2π/128 of the orbit apart interpolates to ~1e-11 (relative).
 KNOTS_PER_ORBIT = 128
 STEPS_PER_KNOT = 8
 
@@ -59,30 +60,48 @@ def epoch_state(gravity: Gravity, a: Scalar, e: Scalar, inclination: Scalar, arg
     return jnp.concatenate([radius * radial, velocity])
 
 
+def _hermite_weights(s):
+    """Quintic Hermite basis on [0, 1] (value, slope, curvature at 0; then at 1) and its derivative in s."""
+    s2, s3 = s**2, s**3
+    weights = jnp.stack([1.0 - s3 * (10.0 - 15.0 * s + 6.0 * s2), s - s3 * (6.0 - 8.0 * s + 3.0 * s2),
+                         0.5 * s2 - s3 * (1.5 - 1.5 * s + 0.5 * s2), s3 * (10.0 - 15.0 * s + 6.0 * s2),
+                         -s3 * (4.0 - 7.0 * s + 3.0 * s2), s3 * (0.5 - s + 0.5 * s2)])
+    slopes = jnp.stack([-30.0 * s2 * (1.0 - s) ** 2, (1.0 - s) ** 2 * (1.0 + 2.0 * s - 15.0 * s2),
+                        0.5 * s * (1.0 - s) ** 2 * (2.0 - 5.0 * s), 30.0 * s2 * (1.0 - s) ** 2,
+                        s2 * (-12.0 + 28.0 * s - 15.0 * s2), 0.5 * s2 * (1.0 - s) * (3.0 - 5.0 * s)])
+    return weights, slopes
+
+
 class ReferenceTable(eqx.Module):
-    """The reference point's (R, V) at equally spaced knots from `start`, `spacing` apart, with their first and
-    second time derivatives ((V, A) and (A, J), J = G·V), for quintic Hermite interpolation."""
+    """Quantities of the reference orbit at equally spaced knots from `start`, `spacing` apart, each with its first
+    and second time derivatives along the free motion, for quintic Hermite interpolation: the reference point's
+    (R, V) (`orbit`, for the geometry the environment needs) and the frame's ω and Γ (`frame`, what moves the
+    nodes: ω in frame components, then Γ's xx, yy, zz, xy, xz, yz)."""
 
     start: Scalar
     spacing: Scalar
-    values: Float[Array, "knots 6"]
-    rates: Float[Array, "knots 6"]
-    accelerations: Float[Array, "knots 6"]
+    orbit: Float[Array, "3 knots 6"]
+    frame: Float[Array, "3 knots 9"]
+
+    def _interpolate(self, data, t):
+        last = data.shape[1] - 2
+        i = jnp.clip(jnp.floor((t - self.start) / self.spacing), 0, last).astype(int)
+        weights, slopes = _hermite_weights((t - self.start) / self.spacing - i)
+        d = self.spacing
+        scale = jnp.stack([1.0, d, d**2, 1.0, d, d**2])
+        knots = jnp.concatenate([data[:, i], data[:, i + 1]])  # (6, m): value, rate, accel at i; then at i + 1
+        # Sums of scaled rows, not a (6,) @ (6, m) product: XLA on CPU sends small dots to a library kernel that
+        # costs ~10× the fused loop.
+        value, rate = (sum(c[k] * knots[k] for k in range(6)) for c in (weights * scale, slopes * scale / d))
+        return value, rate
 
     def state(self, t: Scalar) -> Float[Array, "6"]:
         """(R, V) at `t` (a time before the first or after the last knot is extrapolated from the end interval)."""
-        last = self.values.shape[0] - 2
-        i = jnp.clip(jnp.floor((t - self.start) / self.spacing), 0, last).astype(int)
-        s = (t - self.start) / self.spacing - i
-        s3 = s**3
-        h0, h3 = 1.0 - s3 * (10.0 - 15.0 * s + 6.0 * s**2), s3 * (10.0 - 15.0 * s + 6.0 * s**2)
-        h1 = s - s3 * (6.0 - 8.0 * s + 3.0 * s**2)
-        h4 = -s3 * (4.0 - 7.0 * s + 3.0 * s**2)
-        h2 = 0.5 * s**2 - s3 * (1.5 - 1.5 * s + 0.5 * s**2)
-        h5 = s3 * (0.5 - s + 0.5 * s**2)
-        d = self.spacing
-        return (h0 * self.values[i] + h1 * d * self.rates[i] + h2 * d**2 * self.accelerations[i]
-                + h3 * self.values[i + 1] + h4 * d * self.rates[i + 1] + h5 * d**2 * self.accelerations[i + 1])
+        return self._interpolate(self.orbit, t)[0]
+
+    def frame_and_rate(self, t: Scalar) -> tuple[Float[Array, "9"], Float[Array, "9"]]:
+        """(ω, Γ) at `t` and their time derivatives (those of the interpolant, so that they are consistent)."""
+        return self._interpolate(self.frame, t)
 
 
 def table_size(mean_motion: float, t0: float, t1: float) -> tuple[int, int]:
@@ -118,11 +137,20 @@ def tabulate(gravity: Gravity, y_epoch: Float[Array, "6"], t0: Scalar, t1: Scala
     def knot(y, _):
         return _rk4(gravity, y, spacing / STEPS_PER_KNOT, STEPS_PER_KNOT), y
 
-    _, values = jax.lax.scan(knot, y0, None, length=knots)
-    accel = jax.vmap(gravity.acceleration)(values[:, :3])
-    jerk = jax.vmap(lambda p, v: gravity.gradient(p) @ v)(values[:, :3], values[:, 3:])
-    rates = jnp.concatenate([values[:, 3:], accel], -1)
-    return ReferenceTable(jnp.asarray(t0, float), spacing, values, rates, jnp.concatenate([accel, jerk], -1))
+    _, states = jax.lax.scan(knot, y0, None, length=knots)
+    orbit = jax.vmap(lambda y: jnp.stack(along_orbit(gravity, lambda y: y, y)), out_axes=1)(states)
+    frame = jax.vmap(lambda y: jnp.stack(along_orbit(gravity, lambda y: frame_quantities(gravity, y), y)),
+                     out_axes=1)(states)
+    return ReferenceTable(jnp.asarray(t0, float), spacing, orbit, frame)
+
+
+def along_orbit(gravity: Gravity, quantity, y):
+    """`quantity(y)` and its first two time derivatives along the free motion through y = (R, V)."""
+    def with_rate(y):
+        return jax.jvp(quantity, (y,), (_rate(gravity, y),))
+
+    (q, q_dot), (_, q_ddot) = jax.jvp(with_rate, (y,), (_rate(gravity, y),))
+    return q, q_dot, q_ddot
 
 
 def _axes(position, velocity):
@@ -137,26 +165,21 @@ def _vee(w):
     return jnp.stack([w[2, 1], w[0, 2], w[1, 0]])
 
 
-class FrameMotion(eqx.Module):
-    """The orbit frame at one time: axes C (rows), angular velocity ω and its rate ω̇ in frame components, and the
-    gravity gradient Γ = C G Cᵀ in frame components."""
-
-    axes: Float[Array, "3 3"]
-    omega: Float[Array, "3"]
-    omega_rate: Float[Array, "3"]
-    gradient: Float[Array, "3 3"]
-
-
-def frame_motion(gravity: Gravity, y: Float[Array, "6"]) -> FrameMotion:
-    """The frame of the free trajectory through (R, V) = `y`: Ċ and C̈ by forward-mode derivatives along its
-    motion (Ṙ = V, V̇ = g(R)), [ω]× = −Ċ Cᵀ and [ω̇]× = −(C̈ Cᵀ + Ċ Ċᵀ)."""
+def frame_quantities(gravity: Gravity, y: Float[Array, "6"]) -> Float[Array, "9"]:
+    """The frame's angular velocity ω (frame components: [ω]× = −Ċ Cᵀ, Ċ along the free motion through y) and
+    its gravity gradient Γ = C G Cᵀ (xx, yy, zz, xy, xz, yz)."""
     position, velocity = y[:3], y[3:]
+    c, c_dot = jax.jvp(_axes, (position, velocity), (velocity, gravity.acceleration(position)))
+    g = c @ gravity.gradient(position) @ c.T
+    return jnp.concatenate([_vee(-c_dot @ c.T), jnp.stack([g[0, 0], g[1, 1], g[2, 2], g[0, 1], g[0, 2], g[1, 2]])])
 
-    def axes_and_rate(p, v):
-        return jax.jvp(_axes, (p, v), (v, gravity.acceleration(p)))
 
-    # The outer derivative differentiates g(R) along V too: C̈ carries the jerk G·V.
-    (c, c_dot), (_, c_ddot) = jax.jvp(axes_and_rate, (position, velocity),
-                                      (velocity, gravity.acceleration(position)))
-    return FrameMotion(c, _vee(-c_dot @ c.T), _vee(-(c_ddot @ c.T + c_dot @ c_dot.T)),
-                       c @ gravity.gradient(position) @ c.T)
+def unpack(q: Float[Array, "9"]) -> tuple[Float[Array, "3"], Float[Array, "3 3"]]:
+    """(ω, Γ) from `frame_quantities`' layout."""
+    xx, yy, zz, xy, xz, yz = q[3], q[4], q[5], q[6], q[7], q[8]
+    return q[:3], jnp.stack([jnp.stack([xx, xy, xz]), jnp.stack([xy, yy, yz]), jnp.stack([xz, yz, zz])])
+
+
+def axes(y: Float[Array, "6"]) -> Float[Array, "3 3"]:
+    """The orbit frame's axes (rows) at the reference state y = (R, V)."""
+    return _axes(y[:3], y[3:])

@@ -276,7 +276,12 @@ def _forces_line(traj, scene) -> str | None:
     if along:
         parts.append("tether: " + ", ".join(along))
     if scene.field.time_dependent:
-        parts.append(f"frame: eccentric orbit, e = {float(scene.field.eccentricity):.3g}")
+        field, orbit = scene.field, []
+        if field.eccentricity is not None:
+            orbit.append(f"eccentric orbit, e = {float(field.eccentricity):.3g}")
+        if field.j2:
+            orbit.append(f"J2 at i = {np.degrees(float(field.inclination)):.4g}°")
+        parts.append("frame: " + ", ".join(orbit))
     if not parts:
         return None
     return f"forces    {'; '.join(parts)}; their work {float(np.asarray(traj.force_work)[-1]):+.4g} J"

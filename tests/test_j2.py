@@ -74,11 +74,10 @@ def test_frame_without_j2_is_the_keplerian_frame():
 
     @jax.jit
     def both(t):
-        m = _reference_orbit.frame_motion(keplerian_gravity, table.state(t))
-        w = m.omega
-        accel = r @ m.gradient - 2 * jnp.cross(w, v) - jnp.cross(m.omega_rate, r) - jnp.cross(w, jnp.cross(w, r))
+        (w, gradient), (w_dot, _) = (_reference_orbit.unpack(q) for q in table.frame_and_rate(t))
+        accel = r @ gradient - 2 * jnp.cross(w, v) - jnp.cross(w_dot, r) - jnp.cross(w, jnp.cross(w, r))
         k, _, rate, rate_dot, _ = kepler.orbit(t)
-        return accel, kepler.acceleration(t, r, v), m.omega, rate, m.omega_rate, rate_dot
+        return accel, kepler.acceleration(t, r, v), w, rate, w_dot, rate_dot
 
     for t in [0.0, 777.7, 3000.0, 5999.0]:
         accel, expected, omega, rate, omega_rate, rate_dot = both(jnp.asarray(t))
@@ -94,7 +93,8 @@ def test_free_point_follows_the_inertial_j2_motion_to_second_order():
     # frame). The frame's linear equations under jtether's J2 field agree to the linearisation's error, second
     # order in d (d = 31.25 m … 250 m over one orbit at 51.6°, e = 0.01; measured 0.053 m … 3.4 m, order 2.00):
     # an error in the linear terms (the frame's rates, the J2 gradient) would be first order. The Keplerian frame,
-    # which leaves J2 out, is first-order wrong: 2.6 m at d = 125 m, ≥ 10× the J2 frame's error at d = 31.25 m.
+    # which leaves J2 out, is first-order wrong: 3.45 m at d = 125 m (0.85 m with J2), ≥ 10× the J2 frame's error
+    # at d = 31.25 m.
     field = j2_frame()
     kepler = jt.HillFrame.from_altitude(ALTITUDE, eccentricity=ECCENTRICITY, true_anomaly=ANOMALY)
     n = float(field.mean_motion)
@@ -106,7 +106,7 @@ def test_free_point_follows_the_inertial_j2_motion_to_second_order():
                      for name, f in (("j2", prepared), ("kepler", kepler))}
     position, velocity = epoch(a, ECCENTRICITY, INCLINATION, PERIGEE, ANOMALY)
     axes0, omega0 = frame_of(position, velocity)
-    assert np.allclose(np.asarray(prepared.frame_motion(0.0).omega), omega0, rtol=0, atol=1e-12 * n)
+    assert np.allclose(np.asarray(prepared.frame_motion(0.0)[0]), omega0, rtol=0, atol=1e-12 * n)
 
     def inertial(y0):
         def rhs(t, y):
