@@ -186,14 +186,18 @@ class HillFrame(AbstractField):
             return self.reference.state(t)
         return self._epoch_state() + 0.0 * self._unprepared(t)
 
+    def _frame_quantities(self, t: Scalar) -> tuple[Float[Array, "9"], Float[Array, "9"]]:
+        if self.reference is not None:
+            # The barrier keeps XLA from fusing the interpolation into every node's arithmetic (recomputed per
+            # element: 2.7 µs a call of acceleration and power on 20 nodes, against 0.6 µs with it).
+            return jax.lax.optimization_barrier(self.reference.frame_and_rate(t))
+        q, q_dot, _ = _ref.along_orbit(self._gravity(), lambda y: _ref.frame_quantities(self._gravity(), y),
+                                       self._epoch_state() + 0.0 * self._unprepared(t))
+        return q, q_dot
+
     def frame_motion(self, t: Scalar):
         """The J2 frame at `t` [s]: its angular velocity ω and ω̇, its gravity gradient Γ and Γ̇, in its own axes."""
-        if self.reference is not None:
-            q, q_dot = self.reference.frame_and_rate(t)
-        else:
-            q, q_dot, _ = _ref.along_orbit(self._gravity(), lambda y: _ref.frame_quantities(self._gravity(), y),
-                                           self._epoch_state() + 0.0 * self._unprepared(t))
-        (omega, gradient), (omega_rate, gradient_rate) = _ref.unpack(q), _ref.unpack(q_dot)
+        (omega, gradient), (omega_rate, gradient_rate) = (_ref.unpack(q) for q in self._frame_quantities(t))
         return omega, omega_rate, gradient, gradient_rate
 
     # -------------------------------------------------------------------------------------------------------
@@ -229,8 +233,12 @@ class HillFrame(AbstractField):
 
     def acceleration(self, t, r, v):
         if self.j2:
-            w, w_dot, gradient, _ = self.frame_motion(t)
-            return _times(r, gradient) - 2.0 * jnp.cross(w, v) - jnp.cross(w_dot, r) - jnp.cross(w, jnp.cross(w, r))
+            # Component by component: on 3-vectors and 3 × 3 matrices XLA's CPU kernels cost more than the sums.
+            q, q_dot = self._frame_quantities(t)
+            w, w_dot, rc, vc = q[:3], q_dot[:3], _components(r), _components(v)
+            coriolis, euler, centripetal = _cross(w, vc), _cross(w_dot, rc), _cross(w, _cross(w, rc))
+            return jnp.stack([g - 2.0 * c - e - p for g, c, e, p in zip(_symmetric(q, rc), coriolis, euler,
+                                                                       centripetal)], -1)
         if self.eccentricity is None:
             w = self.mean_motion
             return jnp.stack(
@@ -244,8 +252,9 @@ class HillFrame(AbstractField):
 
     def potential(self, t, r):
         if self.j2:
-            w, _, gradient, _ = self.frame_motion(t)
-            return -0.5 * jnp.sum(r * _times(r, gradient), -1) - 0.5 * jnp.sum(jnp.cross(w, r) ** 2, -1)
+            q, _ = self._frame_quantities(t)
+            rc = _components(r)
+            return -0.5 * _dot(rc, _symmetric(q, rc)) - 0.5 * _dot(*(2 * (_cross(q[:3], rc),)))
         if self.eccentricity is None:
             w2 = self.mean_motion**2
             return -1.5 * w2 * r[..., 2] ** 2 + 0.5 * w2 * r[..., 1] ** 2
@@ -258,10 +267,11 @@ class HillFrame(AbstractField):
         if self.j2:
             # ∂U/∂t − (ω̇ × r)·v with ∂U/∂t = −½ rᵀΓ̇r − (ω × r)·(ω̇ × r): ω̇ and Γ̇ are the derivatives of the
             # interpolants of ω and Γ, so the budget closes to round-off.
-            w, w_dot, _, gradient_rate = self.frame_motion(t)
-            spin_rate = jnp.cross(w_dot, r)
-            return (-0.5 * jnp.sum(r * _times(r, gradient_rate), -1) - jnp.sum(jnp.cross(w, r) * spin_rate, -1)
-                    - jnp.sum(spin_rate * v, -1))
+            q, q_dot = self._frame_quantities(t)
+            rc = _components(r)
+            spin_rate = _cross(q_dot[:3], rc)
+            return (-0.5 * _dot(rc, _symmetric(q_dot, rc)) - _dot(_cross(q[:3], rc), spin_rate)
+                    - _dot(spin_rate, _components(v)))
         if self.eccentricity is None:
             return jnp.zeros(r.shape[:-1])
         k, radial_rate, rate, accel, _ = self.orbit(t)
@@ -280,9 +290,22 @@ class HillFrame(AbstractField):
         return True
 
 
-def _times(r: NodeArray, matrix: Float[Array, "3 3"]) -> NodeArray:
-    """Each row of `r` times the symmetric `matrix`, as a sum of columns (a small dot runs ~10× slower on CPU)."""
-    return r[..., 0:1] * matrix[0] + r[..., 1:2] * matrix[1] + r[..., 2:3] * matrix[2]
+def _components(r: NodeArray):
+    return r[..., 0], r[..., 1], r[..., 2]
+
+
+def _cross(a, b):
+    return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _symmetric(q, r):
+    """Γr for Γ packed as `_reference_orbit.frame_quantities` packs it (q[3:9] = xx, yy, zz, xy, xz, yz)."""
+    xx, yy, zz, xy, xz, yz = (q[k] for k in range(3, 9))
+    return (xx * r[0] + xy * r[1] + xz * r[2], xy * r[0] + yy * r[1] + yz * r[2], xz * r[0] + yz * r[1] + zz * r[2])
 
 
 class UniformGravity(AbstractField):
@@ -342,11 +365,12 @@ class ExponentialAtmosphere(eqx.Module):
         check_real("atmosphere.corotation", self.corotation)
 
     def air_density(self, t: Scalar, r: NodeArray, field: "HillFrame") -> Float[Array, " nodes"]:
-        if field.eccentricity is None:
+        if not field.time_dependent:
             return self.density * jnp.exp(r[..., 2] / self.scale_height)
         k, *_ = field.orbit(t)
         a = semi_major_axis(field)
-        above_perigee = a / k - a * (1.0 - field.eccentricity)
+        e = 0.0 if field.eccentricity is None else field.eccentricity
+        above_perigee = a / k - a * (1.0 - e)
         return self.density * jnp.exp((r[..., 2] - above_perigee) / self.scale_height)
 
     def wind(self, t: Scalar, r: NodeArray, v: NodeArray, field: "HillFrame") -> NodeArray:
@@ -355,7 +379,7 @@ class ExponentialAtmosphere(eqx.Module):
         k, radial_rate, rate, _, _ = field.orbit(t)
         a = semi_major_axis(field)
         stream = (rate - self.corotation) * jnp.stack([a / k - r[..., 2], jnp.zeros_like(r[..., 0]), r[..., 0]], -1)
-        if field.eccentricity is not None:
+        if field.time_dependent:
             stream = stream.at[..., 2].add(-radial_rate * field.mean_motion * a)
         return v + stream
 

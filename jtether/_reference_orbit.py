@@ -73,23 +73,24 @@ def _hermite_weights(s):
 
 
 class ReferenceTable(eqx.Module):
-    """Quantities of the reference orbit at equally spaced knots from `start`, `spacing` apart, each with its first
-    and second time derivatives along the free motion, for quintic Hermite interpolation: the reference point's
-    (R, V) (`orbit`, for the geometry the environment needs) and the frame's ω and Γ (`frame`, what moves the
-    nodes: ω in frame components, then Γ's xx, yy, zz, xy, xz, yz)."""
+    """Quantities of the reference orbit at equally spaced knots from `start`, `spacing` apart, each row a knot's
+    values, first and second time derivatives along the free motion, for quintic Hermite interpolation: the
+    reference point's (R, V) (`orbit`, for the geometry the environment needs) and the frame's ω and Γ (`frame`,
+    what moves the nodes: ω in frame components, then Γ's xx, yy, zz, xy, xz, yz)."""
 
     start: Scalar
     spacing: Scalar
-    orbit: Float[Array, "3 knots 6"]
-    frame: Float[Array, "3 knots 9"]
+    orbit: Float[Array, "knots 18"]
+    frame: Float[Array, "knots 27"]
 
     def _interpolate(self, data, t):
-        last = data.shape[1] - 2
-        i = jnp.clip(jnp.floor((t - self.start) / self.spacing), 0, last).astype(int)
+        m = data.shape[1] // 3
+        i = jnp.clip(jnp.floor((t - self.start) / self.spacing), 0, data.shape[0] - 2).astype(int)
         weights, slopes = _hermite_weights((t - self.start) / self.spacing - i)
         d = self.spacing
         scale = jnp.stack([1.0, d, d**2, 1.0, d, d**2])
-        knots = jnp.concatenate([data[:, i], data[:, i + 1]])  # (6, m): value, rate, accel at i; then at i + 1
+        # One slice of the two knots' rows: value, rate, accel at i, then at i + 1.
+        knots = jax.lax.dynamic_slice_in_dim(data, i, 2).reshape(6, m)
         # Sums of scaled rows, not a (6,) @ (6, m) product: XLA on CPU sends small dots to a library kernel that
         # costs ~10× the fused loop.
         value, rate = (sum(c[k] * knots[k] for k in range(6)) for c in (weights * scale, slopes * scale / d))
@@ -138,9 +139,9 @@ def tabulate(gravity: Gravity, y_epoch: Float[Array, "6"], t0: Scalar, t1: Scala
         return _rk4(gravity, y, spacing / STEPS_PER_KNOT, STEPS_PER_KNOT), y
 
     _, states = jax.lax.scan(knot, y0, None, length=knots)
-    orbit = jax.vmap(lambda y: jnp.stack(along_orbit(gravity, lambda y: y, y)), out_axes=1)(states)
-    frame = jax.vmap(lambda y: jnp.stack(along_orbit(gravity, lambda y: frame_quantities(gravity, y), y)),
-                     out_axes=1)(states)
+    orbit = jax.vmap(lambda y: jnp.concatenate(along_orbit(gravity, lambda y: y, y)))(states)
+    frame = jax.vmap(lambda y: jnp.concatenate(along_orbit(gravity, lambda y: frame_quantities(gravity, y), y)))(
+        states)
     return ReferenceTable(jnp.asarray(t0, float), spacing, orbit, frame)
 
 

@@ -208,3 +208,22 @@ mass = 50.0
         jt.parse_scene(text.replace("j2 = true", "j2 = false"))
     with pytest.raises(ValueError, match="field.inclination_deg"):
         jt.parse_scene(text.replace("51.6", "181.0"))
+
+
+def test_the_environment_sees_the_j2_orbit():
+    # At t = 0 the J2 frame's reference point is on the osculating Keplerian orbit: the dipole it sees (through
+    # the reference orbit's geocentric positions) is the one the Keplerian frame sees at the same inclination and
+    # argument of latitude, and the air's density and wind are the eccentric frame's, to round-off.
+    field = j2_frame()
+    kepler = jt.HillFrame.from_altitude(ALTITUDE, eccentricity=ECCENTRICITY, true_anomaly=ANOMALY)
+    dipole = jt.MagneticDipole(inclination=INCLINATION, tilt=0.17, argument_of_latitude=PERIGEE + ANOMALY)
+    air = jt.ExponentialAtmosphere(5e-11, 5e4)
+    r = jnp.array([[100.0, 20.0, -300.0], [5.0, -7.0, 4000.0]])
+    v = jnp.array([[0.1, 0.2, -0.3], [1e-2, 3e-2, -2e-2]])
+    b_j2, b_kepler = dipole.field(0.0, r, field), dipole.field(0.0, r, kepler)
+    assert np.max(np.abs(b_j2 - b_kepler)) < 1e-12 * np.max(np.abs(b_kepler))
+    assert np.allclose(air.air_density(0.0, r, field), air.air_density(0.0, r, kepler), rtol=1e-12, atol=0)
+    assert np.allclose(air.wind(0.0, r, v, field), air.wind(0.0, r, v, kepler), rtol=1e-12, atol=1e-9)
+    with pytest.raises(ValueError, match="seen from the frame's own reference orbit"):
+        jt.Scene(field, jt.Tether(1000.0, 1e-3, 1e5, current=1.0), jt.EndBody(50.0),
+                 magnetic_field=jt.MagneticDipole(inclination=0.5))
