@@ -212,6 +212,7 @@ def test_station_keeping_bead_agrees_with_ritz():
 RETRIEVAL_T1 = 0.999 * np.log(4.0) / abs(RETRIEVAL_KAPPA)  # just before the profile stops at 500 m
 
 
+@pytest.mark.slow  # 45 s; the default run keeps the exact bead merge (a unit test) and the deployment against ritz
 @pytest.mark.xdist_group("hybrid_retrieval")
 def test_retrieval_merges_beads_and_agrees_with_ritz():
     # 2 km → 500 m with hybrid:3,8 (ℓ = 250 m): seven beads at the start, one at the end, so six merges. Against

@@ -143,7 +143,9 @@ def test_free_point_follows_the_inertial_j2_motion_to_second_order():
     assert kepler_error > 10 * errors[0], (kepler_error, errors)
 
 
-MODELS = ["dumbbell", "dumbbell:elastic", "bead:3", "ritz:2"]
+# The default run books two models (the frame is the same field for all); the rigid dumbbell and Ritz under -m slow.
+MODELS = ["dumbbell:elastic", "bead:3", pytest.param("dumbbell", marks=pytest.mark.slow),
+          pytest.param("ritz:2", marks=pytest.mark.slow)]
 
 
 def swinging(spec):
