@@ -312,6 +312,8 @@ CASES = {
     "`current = 1.0` in `[tether]` without a `[magnetic_field]`": _with(tether={"current": 1.0}),
     "`eccentricity = 1.0` in `[field]`": _with(field={"eccentricity": 1.0}),
     "`true_anomaly_deg = 10.0` in `[field]` without `eccentricity`": _with(field={"true_anomaly_deg": 10.0}),
+    "`inclination_deg = 51.6` in `[field]` without `j2 = true`": _with(field={"inclination_deg": 51.6}),
+    "`j2 = \"yes\"` in `[field]`": _with(field={"j2": "yes"}),
     "`semi_major_axis = 6.9e6` and `eccentricity = 0.1` in `[field]` (instead of `altitude`)":
         _with(field={"altitude": None, "semi_major_axis": 6.9e6, "eccentricity": 0.1}),
     "`drag_diameter = -1.0` in `[tether]`": _with(tether={"drag_diameter": -1.0}),
