@@ -118,7 +118,8 @@ def t_machines(_=None):
              ("leapfrog_check.json", "python experiments/leapfrog_check.py"),
              ("model_resolution.json", "python experiments/model_resolution.py"),
              ("term_cost.json", "python experiments/term_cost.py"),
-             ("implicit_cost.json", "python experiments/implicit_cost.py")]
+             ("implicit_cost.json", "python experiments/implicit_cost.py"),
+             ("auto_tolerance.json", "python experiments/auto_tolerance.py")]
     rows = []
     for name, command in files:
         d = load(name)
@@ -506,6 +507,18 @@ def t_term_cost(_=None):
                    r["jaxpr_equations"], f"{r['microseconds_per_evaluation']:.3g}"] for r in d["rows"]])
 
 
+def t_auto_tolerance(_=None):
+    d = load("auto_tolerance.json")
+    rows = []
+    for r in d["rows"]:
+        solver = r["solver"] + (" (after rk4)" if r["fallback"] else "")
+        rows.append([r["scene"], r["model"], f"{r['rtol']:g}", solver, f"{r['error']:.2g}",
+                     f"{r['error'] / r['rtol']:.2g}", f"{r['run_seconds']:.3g}", f"{r['rk4_error']:.2g}",
+                     f"{r['rk4_estimate']:.2g}"])
+    return table(["scene", "model", "rtol", "auto ran", "error / L", "error / rtol", "run [s]", "rk4 error / L",
+                  "rk4 estimate / L"], rows)
+
+
 def t_implicit_per_step(_=None):
     d = load("implicit_cost.json")
     by = {}
@@ -612,6 +625,7 @@ TABLES = {
     "model_resolution_held_out": lambda _=None: model_resolution_held_out(load("model_resolution.json")),
     "term_cost": t_term_cost,
     "implicit_per_step": t_implicit_per_step,
+    "auto_tolerance": t_auto_tolerance,
     "implicit_scenes": t_implicit_scenes,
 }
 

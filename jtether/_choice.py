@@ -58,6 +58,12 @@ DOPRI8_RTOL = 1.0e-9
 # error-controlled explicit solver is chosen instead. Measured at the stability step: S4a 1.7e-8, S4b 5.1e-9,
 # S1-stiff 4.7e-14 of L (fixed_step.json), all at the default rtol 1e-8 or better.
 SLOW_FREQUENCY_FACTOR = 2.0
+# rk4 keeps its promise only where its local error estimate (`SubsteppedRK4`: the largest |h(k₄ − k₅)/6| of the
+# positions over the run, in tether lengths) stays below this many times rtol; past it the automatic choice
+# reruns with `fallback_solver` and an rk4 the user asked for warns. Measured (experiments/auto_tolerance.py):
+# the estimate is 13–16× rk4's end-body error on S4a and S4b over 5 s, half of it on S4a through its whip (20 s),
+# and far below the tolerance on S1 (2.5e-14, 2.9e-12), where rk4's error is the slow motion's, bounded a priori.
+RK4_ESTIMATE_LIMIT = 1.0
 
 
 # The fewest node blocks at which the implicit solvers' Newton steps use the structured solve of the model's
@@ -233,6 +239,15 @@ def _auto_name(scene, model, ts, rtol, sweep):
     if stiffness_ratio(scene, model) > STIFFNESS_RATIO_IMPLICIT and rtol >= IMPLICIT_MIN_RTOL:
         return "kvaerno5"
     return "dopri8" if rtol <= DOPRI8_RTOL else "tsit5"
+
+
+def fallback_solver(scene: Scene, model: AbstractTetherModel, rtol: float) -> str:
+    """The adaptive solver the automatic choice reruns with where rk4's error estimate exceeds rtol: the choice
+    without rk4 (`default_solver` without save times), Dopri8 in place of Tsit5. Those runs excite the fast modes
+    (a slack line's whip), where Tsit5's global error measured 5–74× its rtol and Dopri8's 0.35–5.1× at the same
+    cost (S4a over 20 s, rtol 1e-6…1e-11, bead:20; docs/benchmark.md "Does auto meet its tolerance?")."""
+    name = _auto_name(scene, model, None, rtol, sweep=True)
+    return "dopri8" if name == "tsit5" else name
 
 
 def resolve_solver(solver, scene, model, ts=None, rtol=RTOL, sweep=False, t0=None, t1=None):

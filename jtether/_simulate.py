@@ -1,8 +1,11 @@
 """`simulate`: integrate a scene with a model, in the spirit of `diffrax.diffeqsolve`. A thin layer over the
 engine (`_prepare`, `_solve`): it accepts a parsed scene file too, and attaches the scene's text to the result."""
 
+import warnings
+
 import diffrax as dfx
 
+from ._choice import RK4_ESTIMATE_LIMIT, fallback_solver
 from ._defaults import ACCURACY, ATOL, MAX_STEPS, N_SAVES, RTOL
 from ._models import AbstractTetherModel
 from ._prepare import prepare
@@ -46,9 +49,12 @@ def simulate(
     - `solver`: a diffrax solver, a name ('rk4', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3', 'kvaerno5') or
       None/'auto' for the automatic choice (`default_solver`: rk4, Tsit5, Dopri8 or Kvaerno5 from the scene, the
       save times and rtol). 'rk4' takes a fixed step: the stability limit of `max_rate`, or shorter where its
-      phase error on the slow motion would exceed rtol. 'leapfrog' likewise (`SubsteppedLeapfrog`: second order,
-      one force evaluation per step, stable to h·Ω ≈ 1.1–2 by damping; fixed-length chain models only); never
-      chosen automatically.
+      phase error on the slow motion would exceed rtol; its local error estimate (`stats['error_estimate']`, in
+      tether lengths) is checked after the run: past rtol the automatic choice reruns with `jt.fallback_solver`
+      (`settings['fallback']` says why, and its compile and run times are added), and an 'rk4' asked for by name
+      warns. 'leapfrog' is sized likewise (`SubsteppedLeapfrog`: second order, one force evaluation per step,
+      stable to h·Ω ≈ 1.1–2 by damping; fixed-length chain models only; no error estimate); never chosen
+      automatically.
     - `rtol`, `atol`: tolerances of the PID step-size controller, applied to the scaled state (positions in tether
       lengths, velocities in tether lengths per slow time unit).
     - `dt0`: first step (None: diffrax's automatic choice; (t1 − t0)·1e-4 for variable length); `max_steps`: step
@@ -68,26 +74,26 @@ def simulate(
     """
     scene_file = scene if isinstance(scene, SceneFile) else None
     scene = scene_file.scene if scene_file else scene
-    plan = prepare(scene, model, t1=t1, t0=t0, ts=ts, n_saves=n_saves, solver=solver, rtol=rtol, atol=atol,
-                   dt0=dt0, max_steps=max_steps, capacity=capacity, max_remesh=max_remesh, accuracy=accuracy,
-                   progress=progress, adjoint=adjoint)
-    model, settings = plan.model, plan.settings
-    stats = {}  # under tracing the counts are tracers: they are reported only for concrete runs
-    if not plan.concrete:
-        out = plan.fn(scene, *plan.args, throw, *plan.extra)
-    else:
-        out, compile_seconds, run_seconds = compiled_call(plan.fn, (scene,) + plan.args + (False,) + plan.extra)
-        stats = {k: int(v) for k, v in out["stats"].items()}
-        stats.update(compile_seconds=compile_seconds, run_seconds=run_seconds, inserted=int(out["inserted"]),
-                     removed=int(out["removed"]))
-        reason = failure_reason(out["result"], scene, model, settings.get("max_remesh"))
-        stats["result"] = reason or "successful"
-        if throw and reason:
-            raise SimulationError(
-                f"{model.spec} with {settings['solver']} stopped at t = {float(out['t_reached']):.6g} s of "
-                f"[{settings['t0']:g}, {settings['t1']:g}] after {stats['num_steps']} steps "
-                f"({stats['num_accepted_steps']} accepted, {stats['num_rejected_steps']} rejected): {reason}"
-            )
+    options = dict(t1=t1, t0=t0, ts=ts, n_saves=n_saves, rtol=rtol, atol=atol, dt0=dt0, max_steps=max_steps,
+                   capacity=capacity, max_remesh=max_remesh, accuracy=accuracy, progress=progress, adjoint=adjoint)
+    plan = prepare(scene, model, solver=solver, **options)
+    out, stats = _run(plan, scene, throw)
+    settings = plan.settings
+    if "error_estimate" in stats and stats["error_estimate"] > RK4_ESTIMATE_LIMIT * settings["rtol"]:
+        why = (f"rk4's largest local error estimate, {stats['error_estimate']:.3g} of the tether length, exceeds "
+               f"{RK4_ESTIMATE_LIMIT:g} × rtol = {RK4_ESTIMATE_LIMIT * settings['rtol']:.3g}: its fixed step does "
+               "not resolve the fast modes this run excites")
+        if solver is None or solver == "auto":
+            fallback = fallback_solver(scene, plan.model, settings["rtol"])
+            first = stats
+            plan = prepare(scene, plan.model, solver=fallback, **options)
+            out, stats = _run(plan, scene, throw)
+            stats["compile_seconds"] += first["compile_seconds"]
+            stats["run_seconds"] += first["run_seconds"]
+            settings = dict(plan.settings, fallback=f"{why}; rerun with {fallback}")
+        else:
+            warnings.warn(f"{why} (rtol not met; an adaptive solver, e.g. solver='auto', would)", stacklevel=2)
+    model = plan.model
     nodes = out["nodes"]
     return Trajectory(
         t=out["t"], positions=nodes.positions, velocities=nodes.velocities, active=nodes.active,
@@ -98,3 +104,25 @@ def simulate(
         stats=stats, settings=settings,
         scene_toml=(scene_file.text if scene_file else dump_scene(scene)) if plan.concrete else "",
     )
+
+
+def _run(plan, scene, throw):
+    """The solve of `plan`, and its stats (empty under tracing, where the counts are tracers)."""
+    if not plan.concrete:
+        return plan.fn(scene, *plan.args, throw, *plan.extra), {}
+    model, settings = plan.model, plan.settings
+    out, compile_seconds, run_seconds = compiled_call(plan.fn, (scene,) + plan.args + (False,) + plan.extra)
+    stats = {k: int(v) for k, v in out["stats"].items()}
+    stats.update(compile_seconds=compile_seconds, run_seconds=run_seconds, inserted=int(out["inserted"]),
+                 removed=int(out["removed"]))
+    if "error_estimate" in out:
+        stats["error_estimate"] = float(out["error_estimate"])
+    reason = failure_reason(out["result"], scene, model, settings.get("max_remesh"))
+    stats["result"] = reason or "successful"
+    if throw and reason:
+        raise SimulationError(
+            f"{model.spec} with {settings['solver']} stopped at t = {float(out['t_reached']):.6g} s of "
+            f"[{settings['t0']:g}, {settings['t1']:g}] after {stats['num_steps']} steps "
+            f"({stats['num_accepted_steps']} accepted, {stats['num_rejected_steps']} rejected): {reason}"
+        )
+    return out, stats

@@ -29,7 +29,8 @@ def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress
     elif kinks.shape[0]:
         # Step exactly onto the kinks of the length profile rather than across them.
         controller = dfx.ClipStepSizeController(controller, jump_ts=kinks)
-    saveat = dfx.SaveAt(subs=[dfx.SubSaveAt(ts=ts), dfx.SubSaveAt(t1=True)])
+    estimated = isinstance(solver, SubsteppedRK4)  # its solver state: the largest local error estimate
+    saveat = dfx.SaveAt(subs=[dfx.SubSaveAt(ts=ts), dfx.SubSaveAt(t1=True)], solver_state=estimated)
     event = None
     if has_length_dynamics(scene):
         def margin(t, y, args, **_):
@@ -45,6 +46,8 @@ def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress
     out = diagnostics(model, ts_saved, ys, scene)
     result = RESULTS.promote(sol.result)
     result = RESULTS.where(result == RESULTS.event_occurred, RESULTS.length_limit_reached, result)
+    if estimated:
+        out["error_estimate"] = sol.solver_state
     out.update(t_reached=sol.ts[1][0], result=_checked(result, out, throw), stats=sol.stats,
                remesh_energy=jnp.zeros_like(ts_saved), inserted=jnp.asarray(0), removed=jnp.asarray(0))
     return out

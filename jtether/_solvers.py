@@ -75,12 +75,24 @@ class _SubsteppedSolver(dfx.AbstractSolver):
         return self if loop == self.loop else dataclasses.replace(self, loop=loop)
 
 
+def _first_leaf(tree):
+    return jax.tree_util.tree_leaves(tree)[0]
+
+
 class SubsteppedRK4(_SubsteppedSolver):
     """Classical fourth-order Runge–Kutta with `substeps` equal substeps per diffrax step (fixed step only: use
     `diffrax.ConstantStepSize` or `StepTo`). Dense output between steps is linear, so put the save times on step
     boundaries (`simulate` does). Stable for |hλ| ≤ 2√2 on the imaginary axis, h the substep: size `substeps` for
     the stiffest scene it will run (under `vmap` or in a sweep, the stiffest sample), since nothing checks the
-    step against the scene once it is built."""
+    step against the scene once it is built.
+
+    The solver state is the largest local error estimate met so far, max |h(k₄ − k₅)/6| over the first leaf of
+    the state (the positions, in tether lengths, of the chain models), k₅ = f(t + h, y₁) being the next
+    substep's k₁: the difference from the embedded third-order solution y + h(k₁ + 2k₂ + 2k₃ + k₅)/6, at no extra
+    evaluation but one a diffrax step. Where the step is set by stability it reads the fast modes the step
+    cannot resolve (at h·Ω ≈ 2.5 RK4 gets their phase wrong by their whole amplitude within a few substeps), and
+    the slow motion's part, (hω)⁴ of it, is negligible; `simulate` reports it (`stats['error_estimate']`) and
+    the automatic choice falls back to an adaptive solver where it exceeds the tolerance."""
 
     substeps: Int[Array, ""] = eqx.field(converter=_substep_count, default=1)
     loop: Literal["checkpointed", "lax"] = eqx.field(static=True, default="checkpointed")
@@ -92,26 +104,30 @@ class SubsteppedRK4(_SubsteppedSolver):
         return 4
 
     def init(self, terms, t0, t1, y0, args):
-        return None
+        return jnp.zeros((), jnp.result_type(_first_leaf(y0)))
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-        del solver_state, made_jump
+        del made_jump
         h = (t1 - t0) / self.substeps
 
-        def substep(i, y):
+        def substep(i, carry):
+            y, k1, worst = carry
             t = t0 + i * h
-            k1 = terms.vf(t, y, args)
             k2 = terms.vf(t + h / 2, _tree_axpy(h / 2, k1, y), args)
             k3 = terms.vf(t + h / 2, _tree_axpy(h / 2, k2, y), args)
             k4 = terms.vf(t + h, _tree_axpy(h, k3, y), args)
             slope = jax.tree_util.tree_map(lambda a, b, c, d: (a + 2 * b + 2 * c + d) / 6, k1, k2, k3, k4)
-            return _tree_axpy(h, slope, y)
+            y1 = _tree_axpy(h, slope, y)
+            k5 = terms.vf(t + h, y1, args)
+            estimate = jnp.max(jnp.abs(h / 6 * (_first_leaf(k4) - _first_leaf(k5))))
+            return y1, k5, jnp.maximum(worst, estimate)
 
-        y1 = _substep_loop(substep, self.substeps, y0, self.loop)
-        return y1, None, dict(y0=y0, y1=y1), None, dfx.RESULTS.successful
+        init = (y0, terms.vf(t0, y0, args), solver_state)
+        y1, _, worst = _substep_loop(substep, self.substeps, init, self.loop)
+        return y1, None, dict(y0=y0, y1=y1), worst, dfx.RESULTS.successful
 
 
 def stable_substep(max_frequency: float, safety: float = 0.9) -> float:

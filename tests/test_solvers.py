@@ -47,7 +47,10 @@ def test_fourth_order(reference):
 
 
 def test_default_step_is_stable_and_accurate(reference):
-    traj = jt.simulate(LINE, "bead:4", t1=T1, solver="rk4", n_saves=2)
+    # Stable and within 1e-6; not within the default rtol 1e-8, which the released line's axial modes keep rk4's
+    # stability step from reaching, and its error estimate says so.
+    with pytest.warns(UserWarning, match="rk4's largest local error estimate"):
+        traj = jt.simulate(LINE, "bead:4", t1=T1, solver="rk4", n_saves=2)
     h = jt.stable_substep(jt.Bead(4).max_frequency(LINE))
     assert traj.settings["solver"] == "rk4" and traj.stats["num_steps"] == 1
     assert end_error(traj, reference) < 1e-6, (end_error(traj, reference), h)
@@ -348,3 +351,27 @@ def test_auto_in_monte_carlo_never_picks_rk4():
         settings = prepare(scene, "bead:10", t1=t1, n_saves=101, solver="auto", rtol=1e-7, atol=1e-7,
                            max_steps=1000, sweep=True).settings
         assert settings["solver"] == expected, (name, settings["solver"])
+
+
+def test_auto_reruns_where_rk4_cannot_show_its_tolerance():
+    # S4a (a 100 m line released horizontal in gravity, bead:20, 5 s): its swing excites axial modes that rk4's
+    # stability step does not resolve. rk4's local error estimate (the embedded third-order difference h(k₄ − k₅)/6
+    # of the positions, in tether lengths) reads 2.9e-7, 16× its actual error (1.8e-8, against Dopri8 at 1e-12).
+    # At rtol 1e-6 rk4 stands; at 1e-8 the automatic choice reruns with Dopri8 and its error is within 10× rtol;
+    # rk4 asked for by name at 1e-8 warns.
+    f = jt.load_scene(SCENES / "s4a_swing.toml")
+    run = lambda **kw: jt.simulate(f.scene, "bead:20", t1=5.0, n_saves=51, **kw)  # noqa: E731
+    reference = run(solver="dopri8", rtol=1e-12, atol=1e-12)
+
+    def error(traj):
+        return float(np.max(np.linalg.norm(np.asarray(traj.positions[:, 0] - reference.positions[:, 0]), axis=-1))
+                     / 100.0)
+
+    loose = run(rtol=1e-6, atol=1e-6)
+    assert loose.settings["solver"] == "rk4" and "fallback" not in loose.settings
+    assert 1e-7 < loose.stats["error_estimate"] < 1e-6 and error(loose) < loose.stats["error_estimate"]
+    tight = run(rtol=1e-8, atol=1e-8)
+    assert tight.settings["solver"] == "dopri8" and "rk4's largest local error estimate" in tight.settings["fallback"]
+    assert error(tight) < 10 * 1e-8, error(tight)
+    with pytest.warns(UserWarning, match="exceeds 1 × rtol"):
+        run(solver="rk4", rtol=1e-8, atol=1e-8)

@@ -1,0 +1,83 @@
+"""Does `solver="auto"` meet the tolerance it is given? For each scene class (the example scenes S1-soft,
+S1-stiff, S4a, S4b at their own settings, and the variants that break a fixed step: S4a run on to 20 s through
+its slack whip, S1-stiff without damping), at rtol 1e-6, 1e-8 and 1e-10: the solver auto runs (and whether it fell
+back from rk4 on its error estimate), the end body's largest error over the saves relative to the tether length
+against a Dopri8 reference at rtol = atol = 1e-13 with the same model, and rk4's estimate.
+
+Run:  python experiments/auto_tolerance.py [--quick]      Writes results/auto_tolerance.json.
+"""
+
+import argparse
+import json
+import os
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import equinox as eqx
+import numpy as np
+
+import jtether as jt
+
+RESULTS = Path(__file__).parent / "results"
+SCENES = Path(__file__).parent.parent / "examples" / "scenes"
+
+
+def cases(quick):
+    out = {}
+    for name in ("s1_soft", "s1_stiff", "s4a_swing", "s4b_hang"):
+        f = jt.load_scene(SCENES / f"{name}.toml")
+        out[name] = (f.scene, f.run.model, f.run.t1, f.run.n_saves)
+    s4a = out["s4a_swing"]
+    out["s4a_swing 20 s"] = (s4a[0], s4a[1], 20.0, 201)
+    s1 = out["s1_stiff"]
+    undamped = eqx.tree_at(lambda s: s.tether.law, s1[0], jt.Hooke())
+    out["s1_stiff Hooke"] = (undamped, *s1[1:])
+    if quick:
+        out = {k: v for k, v in out.items() if k in ("s4a_swing", "s4a_swing 20 s")}
+    return out
+
+
+def end_error(traj, reference, length):
+    end = np.asarray(traj.positions[:, 0])
+    return float(np.max(np.linalg.norm(end - np.asarray(reference.positions[:, 0]), axis=-1)) / length)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="S4a only")
+    args = parser.parse_args()
+    rtols = (1e-6, 1e-8, 1e-10)
+    rows = []
+    for name, (scene, model, t1, n_saves) in cases(args.quick).items():
+        length = float(scene.tether.length)
+        start = time.perf_counter()
+        reference = jt.simulate(scene, model, t1=t1, n_saves=n_saves, solver="dopri8", rtol=1e-13, atol=1e-13,
+                                max_steps=10**7)
+        print(f"{name}: reference {time.perf_counter() - start:.1f} s", flush=True)
+        for rtol in rtols:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                traj = jt.simulate(scene, model, t1=t1, n_saves=n_saves, rtol=rtol, atol=rtol, max_steps=10**7)
+                fixed = jt.simulate(scene, model, t1=t1, n_saves=n_saves, solver="rk4", rtol=rtol, atol=rtol)
+            row = dict(scene=name, model=model, t1=t1, rtol=rtol, solver=traj.settings["solver"],
+                       fallback=traj.settings.get("fallback"), error=end_error(traj, reference, length),
+                       run_seconds=traj.stats["run_seconds"], rk4_error=end_error(fixed, reference, length),
+                       rk4_estimate=fixed.stats["error_estimate"], rk4_run_seconds=fixed.stats["run_seconds"])
+            rows.append(row)
+            print(f"  rtol {rtol:g}: auto {row['solver']}{' (fallback)' if row['fallback'] else ''} error "
+                  f"{row['error']:.2g} ({row['error'] / rtol:.2g} rtol), {row['run_seconds']:.3g} s; rk4 error "
+                  f"{row['rk4_error']:.2g}, estimate {row['rk4_estimate']:.2g}", flush=True)
+    out = dict(description=__doc__.split("\n\n")[0], reference="dopri8 rtol = atol = 1e-13, same model",
+               note="one run on a shared 2-core machine", limit=jt._choice.RK4_ESTIMATE_LIMIT, rows=rows)
+    RESULTS.mkdir(exist_ok=True)
+    name = "auto_tolerance_quick.json" if args.quick else "auto_tolerance.json"
+    with tempfile.NamedTemporaryFile("w", dir=RESULTS, delete=False, suffix=".tmp") as f:
+        json.dump(out, f, indent=1)
+    os.replace(f.name, RESULTS / name)
+    print("wrote", RESULTS / name)
+
+
+if __name__ == "__main__":
+    main()
