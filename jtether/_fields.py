@@ -132,6 +132,12 @@ class HillFrame(AbstractField):
         check_real("field.argument_of_perigee", self.argument_of_perigee)
         if not isinstance(self.j2, bool):
             raise ValueError(f"field.j2 must be True or False; got {self.j2!r}")
+        if self.j2 and is_concrete((self.mean_motion, self.eccentricity)):
+            perigee = (EARTH_MU / float(self.mean_motion) ** 2) ** (1 / 3) * (1.0 - float(self.eccentricity or 0.0))
+            if perigee <= EARTH_RADIUS:
+                raise ValueError(f"a J2 frame's orbit must stay above the Earth: its perigee a(1 − e) = "
+                                 f"{perigee:.6g} m from field.mean_motion and field.eccentricity must exceed "
+                                 f"{EARTH_RADIUS:.0f} m")
         if not self.j2 and is_concrete((self.inclination, self.argument_of_perigee)) and (
                 float(self.inclination) != 0.0 or float(self.argument_of_perigee) != 0.0):
             raise ValueError("field.inclination and field.argument_of_perigee shape the orbit only under J2 "
@@ -163,12 +169,14 @@ class HillFrame(AbstractField):
                                 self.argument_of_perigee, self.true_anomaly)
 
     def span_size(self, t0, t1):
+        # Knots at the rate of the fastest orbit there is (one skimming the surface), so that the count needs no
+        # value of the field, which may be traced.
         if not self.j2:
             return None
-        if not is_concrete((t0, t1, self.mean_motion)):
-            raise ValueError("a J2 frame tabulates its reference orbit over the run: t0, t1 and field.mean_motion "
-                             "must be concrete numbers (not traced)")
-        return _ref.table_size(float(self.mean_motion), float(t0), float(t1))
+        if not is_concrete((t0, t1)):
+            raise ValueError("a J2 frame tabulates its reference orbit over the run: t0 and t1 must be concrete "
+                             "numbers (not traced)")
+        return _ref.table_size(math.sqrt(EARTH_MU / EARTH_RADIUS**3), float(t0), float(t1))
 
     def over(self, t0, t1, size):
         if not self.j2:

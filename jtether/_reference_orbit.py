@@ -105,9 +105,10 @@ class ReferenceTable(eqx.Module):
         return self._interpolate(self.frame, t)
 
 
-def table_size(mean_motion: float, t0: float, t1: float) -> tuple[int, int]:
-    """(knots over [t0, t1], RK4 steps from the epoch t = 0 to t0): static sizes for `tabulate`."""
-    orbits = lambda span: abs(span) * mean_motion / (2.0 * math.pi)  # noqa: E731
+def table_size(rate: float, t0: float, t1: float) -> tuple[int, int]:
+    """(knots over [t0, t1], RK4 steps from the epoch t = 0 to t0) at `KNOTS_PER_ORBIT` per orbit of mean motion
+    `rate` [rad/s]: static sizes for `tabulate`."""
+    orbits = lambda span: abs(span) * rate / (2.0 * math.pi)  # noqa: E731
     knots = max(2, math.ceil(orbits(t1 - t0) * KNOTS_PER_ORBIT) + 1)
     lead = math.ceil(orbits(t0) * KNOTS_PER_ORBIT * STEPS_PER_KNOT)
     return knots, lead

@@ -229,3 +229,24 @@ def test_the_environment_sees_the_j2_orbit():
     with pytest.raises(ValueError, match="seen from the frame's own reference orbit"):
         jt.Scene(field, jt.Tether(1000.0, 1e-3, 1e5, current=1.0), jt.EndBody(50.0),
                  magnetic_field=jt.MagneticDipole(inclination=0.5))
+
+
+@pytest.mark.slow  # ~70 s: a reverse-mode gradient through the tabulated orbit; the default run checks its values
+def test_gradient_through_the_j2_orbit():
+    # simulate is differentiable through the J2 frame (the RK4 scan that tabulates the reference orbit, the nested
+    # derivatives at its knots, the interpolation): d(θ + φ)(t1)/d(i, ω, e) for a rigid dumbbell started 0.1 rad
+    # off nadir in plane, over one libration period (J2 turns the orbit plane, which drives φ), by reverse mode,
+    # equals central differences to 1e-6 at rtol 1e-10.
+    from helpers import assert_gradient_matches
+
+    period = 2 * np.pi / (np.sqrt(3) * float(j2_frame().mean_motion))
+
+    def final_angles(p):
+        field = jt.HillFrame(j2_frame().mean_motion, eccentricity=p[2], true_anomaly=ANOMALY, inclination=p[0],
+                             argument_of_perigee=p[1], j2=True)
+        scene = jt.Scene(field, jt.Tether(2000.0, 1e-4, 1e5), jt.EndBody(100.0), initial=jt.Equilibrium(0.1))
+        traj = jt.simulate(scene, "dumbbell", solver="tsit5", t1=period, n_saves=2, rtol=1e-10, atol=1e-10,
+                           max_steps=4096)
+        return traj.theta[-1] + traj.phi[-1]
+
+    assert_gradient_matches(final_angles, np.array([INCLINATION, PERIGEE, ECCENTRICITY]), rtol=1e-6)
