@@ -2,7 +2,8 @@
 S1-stiff, S4a, S4b at their own settings, and the variants that break a fixed step: S4a run on to 20 s through
 its slack whip, S1-stiff without damping), at rtol 1e-6, 1e-8 and 1e-10: the solver auto runs (and whether it fell
 back from rk4 on its error estimate), the end body's largest error over the saves relative to the tether length
-against a Dopri8 reference at rtol = atol = 1e-13 with the same model, and rk4's estimate.
+against a Dopri8 reference at rtol = atol = 1e-13 with the same model, and rk4's estimate. Variable length
+(S2, S3 at bead:4; rk4 does not run them): the end body at t1 against work_precision.json's references.
 
 Run:  python experiments/auto_tolerance.py [--quick]      Writes results/auto_tolerance.json.
 """
@@ -39,6 +40,19 @@ def cases(quick):
     return out
 
 
+def variable_length_cases():
+    """S2 (deployment, slack for most of the run) and S3 (retrieval that tumbles) at bead:4, against the Dopri8
+    1e-12 references of results/work_precision.json (end body at t1; their own error estimates 1.6e-10 and 6.6e-9
+    of the final length)."""
+    wp = json.loads((RESULTS / "work_precision.json").read_text())
+    out = {}
+    for name in ("s2_deploy", "s3_retrieve"):
+        f = jt.load_scene(SCENES / f"{name}.toml")
+        reference = wp["scenes"][name]["references"]["bead:4"]
+        out[name] = (f.scene, "bead:4", f.run.t1, np.asarray(reference["end"]), float(reference["length"]))
+    return out
+
+
 def end_error(traj, reference, length):
     end = np.asarray(traj.positions[:, 0])
     return float(np.max(np.linalg.norm(end - np.asarray(reference.positions[:, 0]), axis=-1)) / length)
@@ -69,6 +83,17 @@ def main():
             print(f"  rtol {rtol:g}: auto {row['solver']}{' (fallback)' if row['fallback'] else ''} error "
                   f"{row['error']:.2g} ({row['error'] / rtol:.2g} rtol), {row['run_seconds']:.3g} s; rk4 error "
                   f"{row['rk4_error']:.2g}, estimate {row['rk4_estimate']:.2g}", flush=True)
+    if not args.quick:
+        for name, (scene, model, t1, end, length) in variable_length_cases().items():
+            for rtol in rtols[:2]:  # 1e-10 is below the S3 reference's own error
+                traj = jt.simulate(scene, model, t1=t1, n_saves=2, rtol=rtol, atol=rtol, max_steps=10**7)
+                error = float(np.linalg.norm(np.asarray(traj.positions[-1, 0]) - end) / length)
+                rows.append(dict(scene=name, model=model, t1=t1, rtol=rtol, solver=traj.settings["solver"],
+                                 fallback=traj.settings.get("fallback"), error=error,
+                                 run_seconds=traj.stats["run_seconds"], rk4_error=None, rk4_estimate=None,
+                                 rk4_run_seconds=None))
+                print(f"{name} rtol {rtol:g}: auto {rows[-1]['solver']} error {error:.2g} ({error / rtol:.2g} rtol), "
+                      f"{rows[-1]['run_seconds']:.3g} s", flush=True)
     out = dict(description=__doc__.split("\n\n")[0], reference="dopri8 rtol = atol = 1e-13, same model",
                note="one run on a shared 2-core machine", limit=jt._choice.RK4_ESTIMATE_LIMIT, rows=rows)
     RESULTS.mkdir(exist_ok=True)

@@ -512,9 +512,9 @@ def t_auto_tolerance(_=None):
     rows = []
     for r in d["rows"]:
         solver = r["solver"] + (" (after rk4)" if r["fallback"] else "")
+        rk4 = ["—", "—"] if r["rk4_error"] is None else [f"{r['rk4_error']:.2g}", f"{r['rk4_estimate']:.2g}"]
         rows.append([r["scene"], r["model"], f"{r['rtol']:g}", solver, f"{r['error']:.2g}",
-                     f"{r['error'] / r['rtol']:.2g}", f"{r['run_seconds']:.3g}", f"{r['rk4_error']:.2g}",
-                     f"{r['rk4_estimate']:.2g}"])
+                     f"{r['error'] / r['rtol']:.2g}", f"{r['run_seconds']:.3g}", *rk4])
     return table(["scene", "model", "rtol", "auto ran", "error / L", "error / rtol", "run [s]", "rk4 error / L",
                   "rk4 estimate / L"], rows)
 

@@ -143,9 +143,9 @@ def test_free_point_follows_the_inertial_j2_motion_to_second_order():
     assert kepler_error > 10 * errors[0], (kepler_error, errors)
 
 
-# The default run books two models (the frame is the same field for all); the rigid dumbbell and Ritz under -m slow.
-MODELS = ["dumbbell:elastic", "bead:3", pytest.param("dumbbell", marks=pytest.mark.slow),
-          pytest.param("ritz:2", marks=pytest.mark.slow)]
+# The default run books two models (the frame is the same field for all); the others under -m slow.
+MODELS = ["dumbbell:elastic", "bead:3", *(pytest.param(spec, marks=pytest.mark.slow)
+                                          for spec in ("dumbbell", "ritz:2", "hybrid:2,4"))]
 
 
 def swinging(spec):
