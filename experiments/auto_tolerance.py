@@ -10,8 +10,6 @@ Run:  python experiments/auto_tolerance.py [--quick]      Writes results/auto_to
 
 import argparse
 import json
-import os
-import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -20,6 +18,8 @@ import equinox as eqx
 import numpy as np
 
 import jtether as jt
+
+from results_io import write_json_atomic
 
 RESULTS = Path(__file__).parent / "results"
 SCENES = Path(__file__).parent.parent / "examples" / "scenes"
@@ -96,11 +96,8 @@ def main():
                       f"{rows[-1]['run_seconds']:.3g} s", flush=True)
     out = dict(description=__doc__.split("\n\n")[0], reference="dopri8 rtol = atol = 1e-13, same model",
                note="one run on a shared 2-core machine", limit=jt._choice.RK4_ESTIMATE_LIMIT, rows=rows)
-    RESULTS.mkdir(exist_ok=True)
     name = "auto_tolerance_quick.json" if args.quick else "auto_tolerance.json"
-    with tempfile.NamedTemporaryFile("w", dir=RESULTS, delete=False, suffix=".tmp") as f:
-        json.dump(out, f, indent=1)
-    os.replace(f.name, RESULTS / name)
+    write_json_atomic(RESULTS / name, out)
     print("wrote", RESULTS / name)
 
 

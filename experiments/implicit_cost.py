@@ -13,10 +13,7 @@ Run:  python experiments/implicit_cost.py [--quick]      Writes results/implicit
 """
 
 import argparse
-import json
-import os
 import statistics
-import tempfile
 import time
 from pathlib import Path
 
@@ -27,6 +24,7 @@ import numpy as np
 import jtether as jt
 from jtether._block_solve import BorderedBlockTridiagonal
 from jtether._choice import newton_kvaerno
+from results_io import write_json_atomic
 from work_precision import machine_info
 
 RESULTS = Path(__file__).parent / "results"
@@ -110,11 +108,8 @@ def main():
                                 ["kvaerno5", "tsit5", "dopri8", "auto"], repeats)
     out["s1_stiff"] = scene_race(SCENES / "s1_stiff.toml", "bead:10", None, 1e-6,
                                  ["kvaerno5", "tsit5", "dopri8", "auto", "leapfrog"], repeats)
-    RESULTS.mkdir(exist_ok=True)
     name = "implicit_cost_quick.json" if args.quick else "implicit_cost.json"
-    with tempfile.NamedTemporaryFile("w", dir=RESULTS, delete=False, suffix=".tmp") as f:
-        json.dump(out, f, indent=1)
-    os.replace(f.name, RESULTS / name)
+    write_json_atomic(RESULTS / name, out)
     print("wrote", RESULTS / name)
 
 

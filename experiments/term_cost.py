@@ -13,18 +13,15 @@ Run:  python experiments/term_cost.py      Writes results/term_cost.json.
 """
 
 import argparse
-import json
-import os
 import statistics
-import tempfile
 import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
-import numpy as np
 
 import jtether as jt
+
+from results_io import write_json_atomic
 
 RESULTS = Path(__file__).parent / "results"
 OMEGA = float(jt.HillFrame.from_altitude(400e3).mean_motion)
@@ -108,10 +105,7 @@ def main():
         print(f"{name:38s} {equations:5d} equations  {seconds * 1e6:7.3f} µs/evaluation", flush=True)
     out = dict(description=__doc__.split("\n\n")[0], model="bead:20", evaluations=args.evaluations,
                repeats=args.repeats, note="medians of one run on a shared 2-core machine", rows=rows)
-    RESULTS.mkdir(exist_ok=True)
-    with tempfile.NamedTemporaryFile("w", dir=RESULTS, delete=False, suffix=".tmp") as f:
-        json.dump(out, f, indent=1)
-    os.replace(f.name, RESULTS / "term_cost.json")
+    write_json_atomic(RESULTS / "term_cost.json", out)
     print("wrote", RESULTS / "term_cost.json")
 
 
