@@ -1,6 +1,6 @@
 """Does `solver="auto"` meet the tolerance it is given? For each scene class (the example scenes S1-soft,
-S1-stiff, S4a, S4b at their own settings, and the variants that break a fixed step: S4a run on to 20 s through
-its slack whip, S1-stiff without damping), at rtol 1e-6, 1e-8 and 1e-10: the solver auto runs (and whether it fell
+S1-stiff, S4a, S4b at their own settings, the variants that break a fixed step: S4a run on to 20 s through
+its slack whip, S1-stiff without damping, and the fixed-length hard cases of tests/test_hard_cases.py), at rtol 1e-6, 1e-8 and 1e-10: the solver auto runs (and whether it fell
 back from rk4 on its error estimate), the end body's largest error over the saves relative to the tether length
 against a Dopri8 reference at rtol = atol = 1e-13 with the same model, and rk4's estimate. Variable length
 (S2, S3 at bead:4; rk4 does not run them): the end body at t1 against work_precision.json's references.
@@ -9,6 +9,7 @@ Run:  python experiments/auto_tolerance.py [--quick]      Writes results/auto_to
 """
 
 import argparse
+import math
 import json
 import time
 import warnings
@@ -22,6 +23,7 @@ import jtether as jt
 from results_io import write_json_atomic
 
 RESULTS = Path(__file__).parent / "results"
+OMEGA = float(jt.HillFrame.from_altitude(400e3).mean_motion)
 SCENES = Path(__file__).parent.parent / "examples" / "scenes"
 
 
@@ -35,8 +37,19 @@ def cases(quick):
     s1 = out["s1_stiff"]
     undamped = eqx.tree_at(lambda s: s.tether.law, s1[0], jt.Hooke())
     out["s1_stiff Hooke"] = (undamped, *s1[1:])
+    # The fixed-length hard cases of tests/test_hard_cases.py: a stiff light line (stiffness ratio 1.8e7, its top
+    # mode critically damped), a massless line snapping taut in free space, an undamped line started unstretched.
+    out["hard: stiff light"] = (jt.Scene(jt.HillFrame(OMEGA), jt.Tether(100.0, 1e-3, 1e7, jt.KelvinVoigt(1e-4)),
+                                         jt.EndBody(10.0), initial=jt.Equilibrium(math.radians(10.0))),
+                                "bead:10", 20.0, 21)
+    snap = jt.ExplicitNodes(np.array([[9.9, 0.0, 0.0], [0.0, 0.0, 0.0]]), np.array([[1.0, 0.0, 0.0], [0.0] * 3]))
+    out["hard: snap"] = (jt.Scene(jt.FreeSpace(), jt.Tether(10.0, 0.0, 1e4, jt.KelvinVoigt(0.02)), jt.EndBody(10.0),
+                                  initial=snap), "bead:1", 0.8, 81)
+    out["hard: unstretched start"] = (jt.Scene(jt.HillFrame(OMEGA), jt.Tether(1000.0, 1e-3, 1e4, jt.Hooke()),
+                                               jt.EndBody(10.0), initial=jt.StraightLine(np.array([0.0, 0.0, 1.0]))),
+                                      "bead:10", 200.0, 41)
     if quick:
-        out = {k: v for k, v in out.items() if k in ("s4a_swing", "s4a_swing 20 s")}
+        out = {k: v for k, v in out.items() if k.startswith("hard")}
     return out
 
 
@@ -67,8 +80,16 @@ def main():
     for name, (scene, model, t1, n_saves) in cases(args.quick).items():
         length = float(scene.tether.length)
         start = time.perf_counter()
-        reference = jt.simulate(scene, model, t1=t1, n_saves=n_saves, solver="dopri8", rtol=1e-13, atol=1e-13,
-                                max_steps=10**7)
+        if name == "hard: stiff light":
+            # Its top mode (2e4 rad/s) is out of an adaptive reference's reach (Dopri8 at 1e-13 reached 0.22 s of
+            # 20 in 1e7 steps; Kvaerno5 at 1e-12 ran for over 8 minutes): rk4 at a quarter of its stability step,
+            # 256× more accurate on the slow motion and resolving the axial modes (h·Ω = 0.64).
+            _, stable = jt.default_solver(scene, jt.model_from_spec(model, scene), np.linspace(0.0, t1, n_saves))
+            reference = jt.simulate(scene, model, t1=t1, n_saves=n_saves,
+                                    solver=jt.SubsteppedRK4(4 * int(stable.substeps)))
+        else:
+            reference = jt.simulate(scene, model, t1=t1, n_saves=n_saves, solver="dopri8", rtol=1e-13, atol=1e-13,
+                                    max_steps=10**7)
         print(f"{name}: reference {time.perf_counter() - start:.1f} s", flush=True)
         for rtol in rtols:
             with warnings.catch_warnings():
@@ -94,7 +115,8 @@ def main():
                                  rk4_run_seconds=None))
                 print(f"{name} rtol {rtol:g}: auto {rows[-1]['solver']} error {error:.2g} ({error / rtol:.2g} rtol), "
                       f"{rows[-1]['run_seconds']:.3g} s", flush=True)
-    out = dict(description=__doc__.split("\n\n")[0], reference="dopri8 rtol = atol = 1e-13, same model",
+    out = dict(description=__doc__.split("\n\n")[0],
+               reference="dopri8 rtol = atol = 1e-13, same model (the stiff light hard case: rk4 at 1/4 of its step)",
                note="one run on a shared 2-core machine", limit=jt._choice.RK4_ESTIMATE_LIMIT, rows=rows)
     name = "auto_tolerance_quick.json" if args.quick else "auto_tolerance.json"
     write_json_atomic(RESULTS / name, out)

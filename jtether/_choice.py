@@ -59,11 +59,14 @@ DOPRI8_RTOL = 1.0e-9
 # S1-stiff 4.7e-14 of L (fixed_step.json), all at the default rtol 1e-8 or better.
 SLOW_FREQUENCY_FACTOR = 2.0
 # rk4 keeps its promise only where its local error estimate (`SubsteppedRK4`: the largest |h(k₄ − k₅)/6| of the
-# positions over the run, in tether lengths) stays below this many times rtol; past it the automatic choice
-# reruns with `fallback_solver` and an rk4 the user asked for warns. Measured (experiments/auto_tolerance.py):
-# the estimate is 13–16× rk4's end-body error on S4a and S4b over 5 s, half of it on S4a through its whip (20 s),
-# and far below the tolerance on S1 (2.5e-14, 2.9e-12), where rk4's error is the slow motion's, bounded a priori.
-RK4_ESTIMATE_LIMIT = 1.0
+# positions over the run, in tether lengths) stays below this fraction of rtol; past it the automatic choice
+# reruns with `fallback_solver` and an rk4 the user asked for warns. The estimate is local, the error global:
+# measured (experiments/auto_tolerance.py), rk4's end-body error is 0.06–0.08 of the estimate on S4a and S4b over
+# 5 s, 1.9× through S4a's whip (20 s) and 145× on an undamped line started unstretched (its low axial modes ring
+# for the whole run and their phase errors add up), so 0.05 keeps that case within 7× rtol. On S1 the estimate
+# (2.5e-14–2.9e-12) stays below 0.05 of rtol down to 1e-10, and rk4's error there is the slow motion's, bounded a
+# priori.
+RK4_ESTIMATE_LIMIT = 0.05
 
 
 # The fewest node blocks at which the implicit solvers' Newton steps use the structured solve of the model's
@@ -242,7 +245,8 @@ def _auto_name(scene, model, ts, rtol, sweep):
 
 
 def fallback_solver(scene: Scene, model: AbstractTetherModel, rtol: float) -> str:
-    """The adaptive solver the automatic choice reruns with where rk4's error estimate exceeds rtol: the choice
+    """The adaptive solver the automatic choice reruns with where rk4's error estimate exceeds
+    `RK4_ESTIMATE_LIMIT` × rtol: the choice
     without rk4 (`default_solver` without save times), Dopri8 in place of Tsit5. Those runs excite the fast modes
     (a slack line's whip), where Tsit5's global error measured 5–74× its rtol and Dopri8's 0.35–5.1× at the same
     cost (S4a over 20 s, rtol 1e-6…1e-11, bead:20; docs/benchmark.md "Does auto meet its tolerance?")."""

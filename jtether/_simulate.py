@@ -50,7 +50,8 @@ def simulate(
       None/'auto' for the automatic choice (`default_solver`: rk4, Tsit5, Dopri8 or Kvaerno5 from the scene, the
       save times and rtol). 'rk4' takes a fixed step: the stability limit of `max_rate`, or shorter where its
       phase error on the slow motion would exceed rtol; its local error estimate (`stats['error_estimate']`, in
-      tether lengths) is checked after the run: past rtol the automatic choice reruns with `jt.fallback_solver`
+      tether lengths) is checked after the run: past 0.05 × rtol (`RK4_ESTIMATE_LIMIT`) the automatic choice
+      reruns with `jt.fallback_solver`
       (`settings['fallback']` says why, and its compile and run times are added), and an 'rk4' asked for by name
       warns. 'leapfrog' is sized likewise (`SubsteppedLeapfrog`: second order, one force evaluation per step,
       stable to h·Ω ≈ 1.1–2 by damping; fixed-length chain models only; no error estimate); never chosen

@@ -92,7 +92,8 @@ class SubsteppedRK4(_SubsteppedSolver):
     evaluation but one a diffrax step. Where the step is set by stability it reads the fast modes the step
     cannot resolve (at h·Ω ≈ 2.5 RK4 gets their phase wrong by their whole amplitude within a few substeps), and
     the slow motion's part, (hω)⁴ of it, is negligible; `simulate` reports it (`stats['error_estimate']`) and
-    the automatic choice falls back to an adaptive solver where it exceeds the tolerance."""
+    the automatic choice falls back to an adaptive solver where it exceeds a fraction of the tolerance
+    (`RK4_ESTIMATE_LIMIT`: it is a local estimate of a global error)."""
 
     substeps: Int[Array, ""] = eqx.field(converter=_substep_count, default=1)
     loop: Literal["checkpointed", "lax"] = eqx.field(static=True, default="checkpointed")

@@ -196,7 +196,7 @@ def _solver_note(requested, settings) -> str:
     """' (auto)' when the rule chose the solver, and rk4's substeps a save interval."""
     notes = ["auto"] if requested in (None, "auto") else []
     if "fallback" in settings:
-        notes.append("after rk4: its error estimate exceeded rtol")
+        notes.append("after rk4: its error estimate exceeded its limit")
     if "substeps" in settings:
         method = "leapfrog" if "leapfrog" in settings["solver"].lower() else "RK4"
         notes.append(f"{settings['substeps']} {method} substeps a save interval")

@@ -357,8 +357,8 @@ def test_auto_reruns_where_rk4_cannot_show_its_tolerance():
     # S4a (a 100 m line released horizontal in gravity, bead:20, 5 s): its swing excites axial modes that rk4's
     # stability step does not resolve. rk4's local error estimate (the embedded third-order difference h(k₄ − k₅)/6
     # of the positions, in tether lengths) reads 2.9e-7, 16× its actual error (1.8e-8, against Dopri8 at 1e-12).
-    # At rtol 1e-6 rk4 stands; at 1e-8 the automatic choice reruns with Dopri8 and its error is within 10× rtol;
-    # rk4 asked for by name at 1e-8 warns.
+    # At rtol 1e-5 (limit 0.05 × rtol) rk4 stands; at 1e-8 the automatic choice reruns with Dopri8 and its error
+    # is within 10× rtol; rk4 asked for by name at 1e-8 warns.
     f = jt.load_scene(SCENES / "s4a_swing.toml")
     run = lambda **kw: jt.simulate(f.scene, "bead:20", t1=5.0, n_saves=51, **kw)  # noqa: E731
     reference = run(solver="dopri8", rtol=1e-12, atol=1e-12)
@@ -367,11 +367,11 @@ def test_auto_reruns_where_rk4_cannot_show_its_tolerance():
         return float(np.max(np.linalg.norm(np.asarray(traj.positions[:, 0] - reference.positions[:, 0]), axis=-1))
                      / 100.0)
 
-    loose = run(rtol=1e-6, atol=1e-6)
+    loose = run(rtol=1e-5, atol=1e-5)
     assert loose.settings["solver"] == "rk4" and "fallback" not in loose.settings
-    assert 1e-7 < loose.stats["error_estimate"] < 1e-6 and error(loose) < loose.stats["error_estimate"]
+    assert 1e-7 < loose.stats["error_estimate"] < 5e-7 and error(loose) < loose.stats["error_estimate"]
     tight = run(rtol=1e-8, atol=1e-8)
     assert tight.settings["solver"] == "dopri8" and "rk4's largest local error estimate" in tight.settings["fallback"]
     assert error(tight) < 10 * 1e-8, error(tight)
-    with pytest.warns(UserWarning, match="exceeds 1 × rtol"):
+    with pytest.warns(UserWarning, match="exceeds 0.05 × rtol"):
         run(solver="rk4", rtol=1e-8, atol=1e-8)
