@@ -83,7 +83,7 @@ def simulate(
     if "error_estimate" in stats and stats["error_estimate"] > RK4_ESTIMATE_LIMIT * settings["rtol"]:
         why = (f"rk4's largest local error estimate, {stats['error_estimate']:.3g} of the tether length, exceeds "
                f"{RK4_ESTIMATE_LIMIT:g} × rtol = {RK4_ESTIMATE_LIMIT * settings['rtol']:.3g}: its fixed step does "
-               "not resolve the fast modes this run excites")
+               "not resolve the axial modes this run excites")
         if solver is None or solver == "auto":
             fallback = fallback_solver(scene, plan.model, settings["rtol"])
             first = stats
@@ -91,7 +91,9 @@ def simulate(
             out, stats = _run(plan, scene, throw)
             stats["compile_seconds"] += first["compile_seconds"]
             stats["run_seconds"] += first["run_seconds"]
-            settings = dict(plan.settings, fallback=f"{why}; rerun with {fallback}")
+            stats["rk4_error_estimate"] = first["error_estimate"]
+            model_rule = {k: settings[k] for k in ("model_rule", "accuracy", "model_error_estimate") if k in settings}
+            settings = dict(plan.settings, **model_rule, fallback=f"{why}; rerun with {fallback}")
         else:
             warnings.warn(f"{why} (rtol not met; an adaptive solver, e.g. solver='auto', would)", stacklevel=2)
     model = plan.model
