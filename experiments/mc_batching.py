@@ -13,16 +13,16 @@ Run:  python experiments/mc_batching.py            (256 runs, a few minutes on 2
 """
 
 import argparse
-import json
 import os
 import platform
-import tempfile
 from pathlib import Path
 
 import jax
 import numpy as np
 
 import jtether as jt
+
+from results_io import write_json_atomic
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
@@ -40,19 +40,6 @@ UNCERTAINTY = jt.Uncertainty({
 })
 RUN = dict(t1=1500.0, rtol=1e-7, atol=1e-7, n_saves=51)
 CASES = {"dumbbell:elastic + tsit5": ("dumbbell:elastic", "tsit5"), "bead:5 + kvaerno5": ("bead:5", "kvaerno5")}
-
-
-def write_json_atomic(path, data):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def main():
@@ -93,7 +80,7 @@ def main():
         run=RUN, machine=dict(cpu_count=os.cpu_count(), platform=platform.platform(),
                               devices=[str(d) for d in jax.devices()], jax=jax.__version__),
         cases=cases,
-    ))
+    ), indent=2)
 
 
 if __name__ == "__main__":

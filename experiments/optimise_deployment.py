@@ -28,7 +28,6 @@ Writes results/optimise_deployment.json and results/optimise_deployment.png (wit
 
 import argparse
 import hashlib
-import json
 import os
 import tempfile
 import time
@@ -44,6 +43,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import jtether as jt  # noqa: E402
+from results_io import write_json_atomic  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
@@ -166,19 +166,6 @@ def package_fingerprint():
     for path in sorted(Path(jt.__file__).parent.rglob("*.py")):
         h.update(path.read_bytes())
     return h.hexdigest()[:16]
-
-
-def write_json_atomic(path, data):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def save_figure_atomic(fig, path):
@@ -433,7 +420,7 @@ def main():
               f"{fingerprint_end}): re-run")
         result["package"]["sources_changed_during_run"] = fingerprint_end
     json_path = RESULTS / f"optimise_deployment{suffix}.json"
-    write_json_atomic(json_path, result)
+    write_json_atomic(json_path, result, indent=2)
     print(f"\nwrote {json_path.relative_to(HERE.parent)} and {figure_path.relative_to(HERE.parent)}; "
           f"total {total_seconds:.0f} s (optimisation {opt_timings['total_seconds']:.0f} s, verification "
           f"{verify_seconds:.0f} s)")
