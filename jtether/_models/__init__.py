@@ -3,10 +3,12 @@ model's one registration line, and `jtether` re-exports every public name of thi
 
 from ._base import AbstractTetherModel as AbstractTetherModel, Lumping as Lumping, Nodes as Nodes
 from ._chain import AbstractChain as AbstractChain
+from ._galerkin import AbstractGalerkin as AbstractGalerkin
 from ._registry import ModelSpec as ModelSpec, model_from_spec as model_from_spec, registered as registered_models
 
 from ._bead import Bead as Bead
 from ._deploying_bead import DeployingBead as DeployingBead
 from ._ritz import Ritz as Ritz
+from ._hermite import Hermite as Hermite
 from ._hybrid import Hybrid as Hybrid
 from ._dumbbell import ElasticDumbbell as ElasticDumbbell, RigidDumbbell as RigidDumbbell

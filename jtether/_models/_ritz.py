@@ -13,20 +13,10 @@ in the energy inner product ∫φ_i'φ_j' dσ = δ_ij and keep the mass matrix w
 """
 
 import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 from numpy.polynomial import legendre
 
-from .._custom_types import Array, Float, Scalar
-from .._controllers import AbstractLengthDynamics, DeployerReading
-from .._deployers import AbstractProfile
-from .._forces import body_forces
-from .._tether_loads import has_external_work, has_tether_loads, line_load, tether_current
-from .._scene import Equilibrium, ExplicitNodes, Scene
-from . import _length_state as length_state
-from ._base import AbstractTetherModel, Nodes
-from ._chain import _safe_norm, direction
+from ._galerkin import AbstractGalerkin
 from ._registry import integer_argument, register
 
 
@@ -47,36 +37,16 @@ def legendre_basis(order: int, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return np.stack(phi, -1), np.stack(dphi, -1), np.stack(ddphi, -1)
 
 
-class Ritz(AbstractTetherModel):
+class Ritz(AbstractGalerkin):
     """The Ritz model of seed §2.2 (Eqs. 2.5–2.12): r(σ, t) = Σ φ_i(σ) q_i(t), i = 1..`order`, on the deployed
     natural domain, r = 0 at the deployer (seed 2.8, a fixed platform), and the end body's equation (seed 2.10)
     as the natural boundary condition: its mass M enters the mass matrix through φ_i(1)φ_j(1).
 
-    Weak form (δr = Σ φ_i δq_i, ds = ℓ dσ, ∂/∂s = ℓ⁻¹∂/∂σ):
-
-        Σ_j M_ij q̈_j = ρℓ ∫₀¹ φ_i (f(r, v) − a_transport) dσ + M φ_i(1) f(r(1), v(1)) − ∫₀¹ N τ φ_i' dσ,
-        M_ij = ρℓ ∫₀¹ φ_i φ_j dσ + M φ_i(1) φ_j(1),
-
-    with f the field's acceleration, N(ε, ε̇) the scene's tension law, ε = |r_σ|/ℓ − 1, τ = r_σ/|r_σ|, and the
-    moving-domain terms of a prescribed length ℓ(t) (seed 2.12's ξ̇, ξ̈ terms, ξ̇ = −ℓ̇): a material point moves in
-    σ at c = ∂σ/∂t|_s = ℓ̇(1 − σ)/ℓ, so its velocity and acceleration are
-
-        v = r_t + c r_σ,   a = r_tt + a_transport,   a_transport = 2c r_σt + (ċ + c c_σ) r_σ + c² r_σσ,
-
-    ċ = (1 − σ)(ℓ̈/ℓ − ℓ̇²/ℓ²), c_σ = −ℓ̇/ℓ, and ε̇ = τ·v_σ/ℓ. All integrals are Gauss–Legendre sums of `n_quad`
-    points: the mass, field and transport integrands are polynomials of degree ≤ 2·order, exact from order + 1
-    points; the tension integrand (through 1/|r_σ|) is not, and the default 2·order + 2 points leave its error
-    below 1e-12 of the tension on the test scenes (tests/test_ritz.py). Tension-only laws are applied point by
-    point: a slack quadrature point carries no tension, so the vector field has a kink where a point crosses
-    ε = 0 (use `Smoothed` for slack-prone runs; a global polynomial cannot represent a slack loop anyway).
-
-    State (scaled by the initial length L0 and the field's slow time T, as the bead model): `(q, p, w)` with
-    q = (q_i)/L0 and p = (q̇_i)T/L0 of shape (order, 3), and w = (dissipated energy, deployer work[, external forces' work]) in
-    units of M(L0/T)² (the forces' work only with body forces).
-
-    `observe` samples the curve at σ_k = 1 − k/`n_samples`, k = 0..n_samples (row 0 the end body, the last row the
-    platform at the origin), with the material velocity there; segment k's tension is N at its midpoint
-    σ = 1 − (k + ½)/n_samples (the platform tension a trajectory reports is N at σ = 1/(2·n_samples)).
+    The weak form, the moving-domain terms, the state and the node view are `AbstractGalerkin`'s. The integrals
+    are Gauss–Legendre sums of `n_quad` points: the mass, field and transport integrands are polynomials of
+    degree ≤ 2·order, exact from order + 1 points; the tension integrand (through 1/|r_σ|) is not, and the default
+    2·order + 2 points leave its error below 1e-12 of the tension on the test scenes (tests/test_ritz.py). A global
+    polynomial cannot represent a slack loop: use `Smoothed` for slack-prone runs.
 
     **Arguments:**
 
@@ -104,264 +74,18 @@ class Ritz(AbstractTetherModel):
         return f"ritz:{self.order}"
 
     @property
-    def capacity(self):
-        return self.n_samples
+    def size(self):
+        return self.order
 
-    # -- constant tables on σ ∈ [0, 1] ---------------------------------------------------------------------------
+    def basis(self, sigma):
+        return legendre_basis(self.order, sigma)
 
-    def _quadrature(self):
-        """Gauss points σ_q, weights w_q (summing to 1), and the basis tables there."""
+    def quadrature_rule(self):
         x, w = legendre.leggauss(self.n_quad)
-        sigma = 0.5 * (x + 1.0)
-        return sigma, 0.5 * w, *legendre_basis(self.order, sigma)
+        return 0.5 * (x + 1.0), 0.5 * w
 
-    def gram(self) -> Float[Array, "m m"]:
-        """G_ij = ∫₀¹ φ_i φ_j dσ (exact: the integrand has degree ≤ 2m)."""
-        _, w, phi, _, _ = self._quadrature()
-        return jnp.asarray(phi.T @ (w[:, None] * phi))
-
-    def mass_matrix(self, length: Scalar, scene: Scene) -> Float[Array, "m m"]:
-        """M_ij = ρℓ G_ij + M φ_i(1)φ_j(1) [kg] at deployed length `length` [m] (φ_i(1) = δ_i1)."""
-        end = jnp.zeros((self.order, self.order)).at[0, 0].set(1.0)
-        return scene.tether.density * length * self.gram() + scene.end_body.mass * end
-
-    # -- scene checks and lengths ---------------------------------------------------------------------------------
-
-    def check_scene(self, scene):
-        if not scene.platform.fixed:
-            raise ValueError(f"model {self.spec} fixes r = 0 at the deployer (seed Eq. 2.8): it needs "
-                             "platform.kind = 'fixed'")
-        if scene.variable_length and not isinstance(scene.deployer, (AbstractProfile, AbstractLengthDynamics)):
-            raise ValueError(f"model {self.spec} runs fixed length, a prescribed length profile or a deployer with "
-                             f"length dynamics; got {type(scene.deployer).__name__}")
-        if isinstance(scene.initial, ExplicitNodes):
-            raise ValueError(f"model {self.spec} has no nodes to set: use initial.kind = 'equilibrium' or "
-                             "'straight'")
-        if self.order > 1 and float(scene.tether.density) <= 0:
-            raise ValueError(f"tether.density must be > 0 for model {self.spec} (with order > 1 the mass matrix "
-                             "of a massless tether is singular); use 'ritz:1' or the dumbbell")
-
-    def _lengths(self, t, y, scene):
-        """ℓ, ℓ̇, ℓ̈ [m, m/s, m/s²] at time t. Under length dynamics ℓ, ℓ̇ are states and ℓ̈ (which only the
-        transport acceleration reads) is returned as 0: `vector_field` computes it from the deployer."""
-        return length_state.kinematics(t, y, scene, *self.scales(scene))
-
-    # -- one Ritz segment, in physical units (q, q̇ [m, m/s]; lengths = (ℓ, ℓ̇, ℓ̈) of the segment) --------------------
-
-    def curve(self, q, qd, lengths, scene, sigma, phi, dphi, ddphi) -> dict:
-        """Position, material velocity, strain, strain rate, tangent, tension and transport acceleration at the
-        points `sigma` (with the basis tables there) of a segment r = Σ φ_i q_i of natural length ℓ."""
-        ell, rate, accel = lengths
-        c = rate * (1.0 - sigma) / ell
-        c_sigma = -rate / ell
-        r, r_s, r_ss = phi @ q, dphi @ q, ddphi @ q
-        r_t, r_st = phi @ qd, dphi @ qd
-        v = r_t + c[:, None] * r_s
-        v_s = r_st + c_sigma * r_s + c[:, None] * r_ss
-        norm = _safe_norm(r_s)
-        tangent = r_s / jnp.where(norm > 0, norm, 1.0)[:, None]
-        strain = norm / ell - 1.0
-        strain_rate = jnp.sum(tangent * v_s, -1) / ell
-        tension = scene.tether.law.tension(strain, strain_rate, scene.tether.EA)
-        c_dot = (1.0 - sigma) * (accel / ell - (rate / ell) ** 2)
-        transport = (2.0 * c[:, None] * r_st + (c_dot + c * c_sigma)[:, None] * r_s + (c**2)[:, None] * r_ss)
-        return dict(r=r, v=v, strain=strain, strain_rate=strain_rate, tangent=tangent, tension=tension,
-                    transport=transport)
-
-    def at_quadrature(self, q, qd, lengths, scene):
-        sigma, w, phi, dphi, ddphi = self._quadrature()
-        return w, phi, dphi, self.curve(q, qd, lengths, scene, sigma, phi, dphi, ddphi)
-
-    def at(self, q, qd, lengths, scene, sigma):
-        sigma = np.asarray(sigma, float)
-        return self.curve(q, qd, lengths, scene, sigma, *legendre_basis(self.order, sigma))
-
-    def segment_force(self, t, q, qd, lengths, scene, end_mass, *, static: bool = False) -> Float[Array, "m 3"]:
-        """Right-hand side F [N] of M q̈ = F for a segment whose end σ = 1 carries the lumped mass `end_mass`
-        [kg] (see the class docstring); `static` drops the velocity and transport terms and the damping (for the
-        equilibrium)."""
-        w, phi, dphi, k = self.at_quadrature(q, qd, lengths, scene)
-        v = jnp.zeros_like(k["v"]) if static else k["v"]
-        load = scene.field.acceleration(t, k["r"], v)
-        if not static:
-            load = load - k["transport"]
-        end_v = jnp.zeros(3) if static else qd[0]
-        end_load = scene.field.acceleration(t, q[0][None], end_v[None])[0]
-        tension = scene.tether.law.elastic_tension(k["strain"], scene.tether.EA) if static else k["tension"]
-        distributed = scene.tether.density * lengths[0] * (phi.T @ (w[:, None] * load))
-        elastic = dphi.T @ ((w * tension)[:, None] * k["tangent"])
-        return distributed.at[0].add(end_mass * end_load) - elastic
-
-    def line_loads(self, t, q, qd, lengths, scene, current) -> tuple[Float[Array, "m 3"], Scalar]:
-        """Generalised force [N] of the loads along the segment, ∫ φ_i f ds, and their power ∫ f·v ds [W], ds =
-        ℓ(1 + ε) dσ the stretched length (`line_load` needs only the velocity normal to the line, so the transport
-        speed along it drops out)."""
-        w, phi, _, k = self.at_quadrature(q, qd, lengths, scene)
-        stretched = w * lengths[0] * (1.0 + k["strain"])
-        load = line_load(scene, t, k["r"], k["v"], k["tangent"], current) * stretched[:, None]
-        return phi.T @ load, jnp.sum(load * k["v"])
-
-    def segment_energy(self, t, q, qd, lengths, scene, end_mass) -> Scalar:
-        """Jacobi energy [J] of the segment and its end mass (kinetic + field potential + strain)."""
-        w, _, _, k = self.at_quadrature(q, qd, lengths, scene)
-        ell, field = lengths[0], scene.field
-        tether = scene.tether.density * ell * jnp.sum(w * (0.5 * jnp.sum(k["v"] ** 2, -1) + field.potential(t, k["r"])))
-        strain = ell * jnp.sum(w * scene.tether.law.elastic_energy(k["strain"], scene.tether.EA))
-        end = end_mass * (0.5 * jnp.sum(qd[0] ** 2) + field.potential(t, q[0][None])[0])
-        return tether + strain + end
-
-    def segment_field_power(self, t, q, qd, lengths, scene, end_mass) -> Scalar:
-        """Power [W] of a changing field on the segment and its end mass: ρℓ∫ P(r, v) dσ + M P(end), P the
-        field's `power` per unit mass."""
-        w, _, _, k = self.at_quadrature(q, qd, lengths, scene)
-        tether = scene.tether.density * lengths[0] * jnp.sum(w * scene.field.power(t, k["r"], k["v"]))
-        return tether + end_mass * scene.field.power(t, q[0][None], qd[0][None])[0]
-
-    def segment_dissipation(self, q, qd, lengths, scene) -> Scalar:
-        """Damping power [W]: ∫ (N − N_el) ε̇ ds."""
-        w, _, _, k = self.at_quadrature(q, qd, lengths, scene)
-        damping = k["tension"] - scene.tether.law.elastic_tension(k["strain"], scene.tether.EA)
-        return lengths[0] * jnp.sum(w * damping * k["strain_rate"])
-
-    def exit_power(self, q, qd, lengths, scene) -> Scalar:
-        """Power [W] the deployer puts into the deployed tether: the energy the material crossing the exit brings
-        in at ℓ̇ [½ρ|v₀|² + W(ε₀)] (the field potential is zero at the origin) plus the work of the exit force
-        −N₀τ₀ on the material velocity v₀ = ℓ̇(1 + ε₀)τ₀ there."""
-        k = self.at(q, qd, lengths, scene, np.zeros(1))
-        eps, n0 = k["strain"][0], k["tension"][0]
-        kinetic = 0.5 * scene.tether.density * jnp.sum(k["v"][0] ** 2)
-        return lengths[1] * (kinetic + scene.tether.law.elastic_energy(eps, scene.tether.EA) - n0 * (1.0 + eps))
-
-    # -- the model interface --------------------------------------------------------------------------------------
-
-    def _unscale(self, y, scene):
-        length, time = self.scales(scene)
-        return y[0] * length, y[1] * (length / time)
-
-    def _accelerations(self, t, q, qd, lengths, scene, external=None):
-        force = self.segment_force(t, q, qd, lengths, scene, scene.end_body.mass)
-        if external is not None:
-            force = force + external
-        return jnp.linalg.solve(self.mass_matrix(lengths[0], scene), force)
-
-    def vector_field(self, t, y, scene):
-        length_scale, time = self.scales(scene)
-        q, qd = self._unscale(y, scene)
-        lengths = self._lengths(t, y, scene)
-        dynamic = length_state.has_length_dynamics(scene)
-        # The end body is the curve's end σ = 1, q_1 (φ_i(1) = δ_i1), moving at q̇_1 (the transport speed is zero
-        # there); the platform is fixed.
-        external, powers = None, []
-        if has_external_work(scene):
-            zero = jnp.zeros(3)
-            end_force, _, force_power = body_forces(scene, t, q[0], qd[0], zero, zero)
-            external = jnp.zeros_like(q).at[0].set(end_force)
-            if has_tether_loads(scene):
-                current = tether_current(scene, t, q[0], qd[0], zero, zero)
-                along, along_power = self.line_loads(t, q, qd, lengths, scene, current)
-                external, force_power = external + along, force_power + along_power
-            if scene.field.time_dependent:
-                force_power = force_power + self.segment_field_power(t, q, qd, lengths, scene, scene.end_body.mass)
-            powers = [force_power]
-        if dynamic:
-            # ℓ̈ = α + β N(σ = 0): the exit tension and the end body's acceleration at ℓ̈ = 0 (q̈ is affine in ℓ̈
-            # through the transport term alone) are what the deployer reads.
-            exit = self.at(q, qd, lengths, scene, np.zeros(1))
-            reading = DeployerReading(t, lengths[0], lengths[1], q[0], qd[0],
-                                      self._accelerations(t, q, qd, lengths, scene, external)[0], exit["tension"][0],
-                                      exit["strain"][0])
-            lengths = (lengths[0], lengths[1], length_state.acceleration(reading, scene))
-        qdd = self._accelerations(t, q, qd, lengths, scene, external)
-        dissipation = self.segment_dissipation(q, qd, lengths, scene)
-        deployer = self.exit_power(q, qd, lengths, scene) if scene.variable_length else jnp.asarray(0.0)
-        dy = (y[1] / time, qdd * (time / length_scale),
-              jnp.stack([dissipation, deployer, *powers]) / self.energy_scale(scene))
-        if dynamic:
-            dy = dy + length_state.derivative(lengths[1], lengths[2], length_scale, time)
-        return dy
-
-    def _sample_sigma(self):
-        return 1.0 - np.arange(self.n_samples + 1) / self.n_samples
-
-    def observe(self, t, y, scene):
-        q, qd = self._unscale(y, scene)
-        lengths = self._lengths(t, y, scene)
-        nodes = self.at(q, qd, lengths, scene, self._sample_sigma())
-        r = nodes["r"].at[-1].set(0.0)  # σ = 0 is the origin exactly (φ_i(0) = 0)
-        mid = self.at(q, qd, lengths, scene, 1.0 - (np.arange(self.n_samples) + 0.5) / self.n_samples)
-        return Nodes(r, nodes["v"], jnp.ones(self.n_samples + 1, bool), mid["tension"])
-
-    def end_tensions(self, t, y, scene):
-        """N(σ = 0) at the deployer and N(σ = 1) at the end body, from the curve itself."""
-        q, qd = self._unscale(y, scene)
-        # The tension reads ℓ and ℓ̇ only (ℓ̈ enters the transport acceleration), so `_lengths` serves under
-        # length dynamics too.
-        tension = self.at(q, qd, self._lengths(t, y, scene), scene, np.array([0.0, 1.0]))["tension"]
-        return tension[0], tension[1]
-
-    def energy(self, t, y, scene):
-        q, qd = self._unscale(y, scene)
-        return self.segment_energy(t, q, qd, self._lengths(t, y, scene), scene, scene.end_body.mass)
-
-    def dissipated(self, t, y, scene):
-        return y[2][0] * self.energy_scale(scene)
-
-    def deployer_work(self, t, y, scene):
-        return y[2][1] * self.energy_scale(scene)
-
-    def force_work(self, t, y, scene):
-        return y[2][2] * self.energy_scale(scene) if has_external_work(scene) else jnp.asarray(0.0)
-
-    def deployed_length(self, t, y, scene):
-        return self._lengths(t, y, scene)[0]
-
-    def max_frequency(self, scene):
-        """√λ_max of the taut, unstressed stiffness (EA/ℓ)∫φ_i'φ_j' = (EA/ℓ)·I against the mass matrix, at the
-        shortest length the run reaches."""
-        length = float(scene.tether.length)
-        if scene.variable_length:
-            length = scene.deployer.length_range(length)[0]
-        mass = np.asarray(self.mass_matrix(jnp.asarray(length), scene))
-        return float(np.sqrt(float(scene.tether.EA) / length / np.linalg.eigvalsh(mass).min()))
-
-    # -- the initial state ----------------------------------------------------------------------------------------
-
-    def vertical_equilibrium(self, scene: Scene) -> Float[Array, " m"]:
-        """Coefficients [m] of the static equilibrium along the local vertical, z(σ) = Σ φ_i(σ) ζ_i, of this
-        discretisation itself (the Galerkin equations with no motion), by Newton's method from the unstretched
-        line ζ = (L0, 0, …)."""
-        length, _ = self.scales(scene)
-        zero = jnp.zeros((self.order, 3))
-        lengths = (length, jnp.asarray(0.0), jnp.asarray(0.0))
-
-        def residual(zeta, _):
-            q = zero.at[:, 2].set(zeta * length)
-            force = self.segment_force(0.0, q, zero, lengths, scene, scene.end_body.mass, static=True)
-            return force[:, 2] / scene.tether.EA
-
-        start = jnp.zeros(self.order).at[0].set(1.0)
-        sol = optx.root_find(residual, optx.Newton(rtol=1e-13, atol=1e-13), start, max_steps=64, throw=True)
-        return sol.value * length
-
-    def initial_state(self, scene):
-        length, time = self.scales(scene)
-        ic = scene.initial
-        ell, rate = length_state.initial_rates(scene)
-        if isinstance(ic, Equilibrium):
-            zeta = self.vertical_equilibrium(scene)
-            e, de_dtheta, de_dphi = direction(ic.theta, ic.phi)
-            q = zeta[:, None] * e
-            qd = zeta[:, None] * (ic.theta_rate * de_dtheta + ic.phi_rate * de_dphi)
-        else:  # StraightLine: r = ℓ(1 + ε)σ e; the velocity field is the mass-weighted projection of the uniform one
-            q = jnp.zeros((self.order, 3)).at[0].set(ell * (1.0 + ic.strain) * ic.direction)
-            _, w, phi, _, _ = self._quadrature()
-            moment = scene.tether.density * ell * jnp.sum(w[:, None] * phi, 0)
-            moment = moment.at[0].add(scene.end_body.mass)
-            qd = jnp.linalg.solve(self.mass_matrix(ell, scene), moment)[:, None] * ic.velocity
-        # A tether paying out at ℓ̇(0) slides out of the deployer: v = ℓ̇ r_s along the line, i.e. q̇ = (ℓ̇/ℓ) q.
-        qd = qd + (rate / ell) * q
-        accumulators = jnp.zeros(3 if has_external_work(scene) else 2)  # dissipated, deployer and force work
-        return (q / length, qd * (time / length), accumulators) + length_state.initial_entry(scene, length, time)
+    def line_coefficients(self):
+        return np.eye(self.order)[0]  # φ_1 = σ
 
 
 register("ritz", "ritz:m", "m global shape functions (integrated Legendre) on the deployed length, fixed "
