@@ -1,0 +1,216 @@
+"""The Hermite-cubic finite-element model (seed §2.5, `hermite:n`) against closed forms (docs/references.md §3–§5),
+its own energy balance, and the Ritz model, which is the same Galerkin weak form in another basis (docs/hermite.md).
+
+On smooth solutions cubic elements converge algebraically: positions as h⁴, the tension (a derivative) as h³, and
+the nodal values faster (superconvergence). The tolerances below are set from those rates and the measured values
+they quote.
+
+Compiles are shared: the fixed-length runs use `Hermite(2)` with `N_SAVES` save times, Kvaerno5 and a Kelvin–Voigt
+law (α = 0 for the undamped check).
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jtether as jt
+from helpers import (IN_PLANE_PERIOD, ORBIT, THETA_STAR, axial_beta, check_case, convergence_order,
+                     eigenvalues_with_roundoff, exact_hooke, exponential_deployment, exponential_deployment_t1,
+                     hanging_line, jacobian, libration_scene, zero_crossing_period)
+
+N_SAVES = 401
+HERMITE = jt.Hermite(2)
+
+
+# -- inputs and the basis -------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(elements=0), "elements must be an integer ≥ 1"),
+    (dict(elements=2.0), "elements must be an integer ≥ 1"),
+    (dict(elements=3, n_gauss=3), "n_gauss must be an integer ≥ 4"),
+    (dict(elements=3, n_samples=0), "n_samples must be an integer ≥ 1"),
+])
+def test_bad_arguments_raise(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        jt.Hermite(**kwargs)
+
+
+def test_spec_round_trip_and_bad_specs():
+    assert jt.model_from_spec("hermite:4") == jt.Hermite(4) and jt.Hermite(4).spec == "hermite:4"
+    assert jt.Hermite(3).n_samples == 21 and jt.Hermite(25).n_samples == 25  # every node is a row of `observe`
+    for spec in ("hermite", "hermite:x", "hermite:0"):
+        with pytest.raises(ValueError, match="hermite:n"):
+            jt.model_from_spec(spec)
+
+
+def test_scenes_it_cannot_represent_raise_before_compiling():
+    base = libration_scene()
+    free = jt.Scene(base.field, base.tether, base.end_body, platform=jt.Platform(False, 1e4))
+    with pytest.raises(ValueError, match="platform.kind = 'fixed'"):
+        jt.simulate(free, "hermite:2", t1=1.0)
+    massless = jt.Scene(base.field, jt.Tether(1000.0, 0.0, 1e4, jt.Hooke()), base.end_body)
+    with pytest.raises(ValueError, match="density must be > 0"):
+        jt.simulate(massless, "hermite:2", t1=1.0)
+
+
+def test_basis_is_c1_cubic_hermite():
+    # Values, slopes and the line r = σ: φ_i(0) = 0 (the deployer), φ_i(1) = δ_i1 (the end body), the straight line
+    # reproduced exactly, and value and slope continuous across every node (second derivatives jump there).
+    model = jt.Hermite(4)
+    nodes = np.arange(1, 4) / 4
+    left, right = (model.basis(nodes + d) for d in (-1e-12, 1e-12))  # jumps ≤ 2e-12 × the next derivative (≤ 6n²)
+    assert np.max(np.abs(left[0] - right[0])) < 1e-10 and np.max(np.abs(left[1] - right[1])) < 1e-9
+    assert np.max(np.abs(left[2] - right[2])) > 1.0
+    phi, dphi, _ = model.basis(np.array([0.0, 1.0]))
+    assert np.all(phi[0] == 0.0) and np.array_equal(phi[1], np.eye(model.size)[0])
+    sigma = np.linspace(0.0, 1.0, 37)
+    phi, dphi, ddphi = model.basis(sigma)
+    line = model.line_coefficients()
+    assert np.allclose(phi @ line, sigma, atol=1e-15) and np.allclose(dphi @ line, 1.0, atol=1e-14)
+    assert np.allclose(ddphi @ line, 0.0, atol=1e-12)
+    # The mass matrix couples each node with its neighbours only (unknowns ordered from the end body, two a node).
+    gram = np.asarray(model.gram())
+    band = np.abs(np.subtract.outer(np.arange(model.size), np.arange(model.size))) > 3
+    assert np.all(gram[band] == 0.0)
+
+
+def test_one_element_is_the_cubic_ritz_model():
+    # hermite:1 and ritz:3 span the same space (cubics with r(0) = 0), so their Galerkin systems are one system in
+    # two bases: with q_H = B q_R (B the change of basis, φ_R = φ_H B), dq_H/dt = B dq_R/dt to round-off, on a
+    # deploying line (ℓ̇ ≠ 0, ℓ̈ ≠ 0: every transport term) with arbitrary velocities, and their energies, exit
+    # powers and end tensions agree. The Ritz model is validated against closed forms in tests/test_ritz.py.
+    hermite, ritz = jt.Hermite(1), jt.Ritz(3)
+    sigma = np.linspace(0.0, 1.0, 9)
+    change = np.linalg.lstsq(hermite.basis(sigma)[0], ritz.basis(sigma)[0], rcond=None)[0]
+    assert np.allclose(hermite.basis(sigma)[0] @ change, ritz.basis(sigma)[0], atol=1e-14)
+    scene = exponential_deployment(500.0)
+    y = ritz.initial_state(scene)
+    perturbation = jax.random.normal(jax.random.PRNGKey(0), y[1].shape) * 0.02
+    y = (y[0] + 0.5 * perturbation[::-1], y[1] + perturbation, y[2] + 0.1)
+    to_hermite = (jnp.asarray(change) @ y[0], jnp.asarray(change) @ y[1], y[2])
+    t = 300.0
+    dr, dh = ritz.vector_field(t, y, scene), hermite.vector_field(t, to_hermite, scene)
+    for a, b in ((change @ np.asarray(dr[0]), dh[0]), (change @ np.asarray(dr[1]), dh[1]), (dr[2], dh[2])):
+        assert np.allclose(a, np.asarray(b), rtol=1e-11, atol=1e-12 * np.max(np.abs(a))), (a, b)
+    for name in ("energy", "end_tensions"):
+        a, b = getattr(ritz, name)(t, y, scene), getattr(hermite, name)(t, to_hermite, scene)
+        assert np.allclose(np.asarray(a), np.asarray(b), rtol=1e-12), (name, a, b)
+
+
+# -- statics and axial vibration (docs/references.md §4, §5) ----------------------------------------------------------
+
+
+def static_errors(n):
+    """Errors of hermite:n's equilibrium on the docs/references.md §4 check case (ω = L = ρ = M = 1, EA = 30,
+    strains ~0.1), over 16 points in every element: the largest height error [m], the end height's relative error,
+    and the tension's largest relative error."""
+    model = jt.Hermite(n)
+    scene = check_case()
+    y = model.initial_state(scene)
+    q, qd = model._unscale(y, scene)
+    sigma = ((np.arange(n)[:, None] + (np.arange(16) + 0.5) / 16) / n).ravel()
+    points = model.at(q, qd, model._lengths(0.0, y, scene), scene, sigma)
+    z_exact, tension_exact = exact_hooke(sigma)
+    z_end, _ = exact_hooke(1.0)
+    return (float(np.max(np.abs(np.asarray(points["r"][:, 2]) - z_exact))), abs(float(q[0, 2]) / z_end - 1),
+            float(np.max(np.abs(np.asarray(points["tension"]) / tension_exact - 1))))
+
+
+def test_static_solution_converges_as_h4():
+    # Cubic elements: heights O(h⁴), tension O(h³) (one derivative), the end body (a node) superconvergent.
+    # Measured over n = 4, 8, 16, 32: heights 3.6e-8, 2.8e-9, 2.0e-10, 1.4e-11 m (pairwise orders 3.66, 3.79,
+    # 3.90, then 3.94 to n = 64: rising to 4 as the O(h⁵) term fades; fitted 3.79, residual 0.06), tension 1.0e-5 …
+    # 2.4e-8 (orders 2.85, 2.93, 2.97, fitted 2.92), end height 2.1e-13 at n = 4 and 4e-15 at n = 8.
+    sizes = (4, 8, 16, 32)
+    heights, end, tension = np.array([static_errors(n) for n in sizes]).T
+    order, residual = convergence_order(sizes, heights)
+    assert 3.6 < order < 4.2 and residual < 0.1 and np.log2(heights[-2] / heights[-1]) > 3.85, (order, heights)
+    order, residual = convergence_order(sizes, tension)
+    assert 2.8 < order < 3.2 and residual < 0.1, (order, residual, tension)
+    assert end[0] < 1e-12 and end[1] < 1e-13, end
+
+
+def axial_error(n):
+    """Relative error of hermite:n's first axial frequency (a line hanging in uniform gravity, ρL/M = 1, from the
+    Jacobian of its own vector field), and that error's round-off bound."""
+    model = jt.Hermite(n)
+    scene, c_over_L = hanging_line(1.0)
+    jac = jacobian(model, scene)
+    z = np.arange(2, 3 * model.size, 3)  # z of q and of p: the axial motion decouples
+    idx = np.concatenate([z, 3 * model.size + z])
+    eig, roundoff = eigenvalues_with_roundoff(jac[np.ix_(idx, idx)])
+    up = eig.imag > 0
+    first = np.argmin(eig.imag[up])
+    exact = axial_beta(1.0) * c_over_L
+    return eig[up][first].imag / exact - 1, roundoff[up][first] / exact
+
+
+def test_first_axial_frequency_from_above_at_rate_h6():
+    # Rayleigh–Ritz: the discrete frequency bounds the exact one (β tan β = ρL/M) from above; for cubic elements
+    # the eigenvalue error falls as h^(2·3) = h⁶. Measured: 4.4e-7 (n = 1, the cubic Ritz value of tests/
+    # test_ritz.py), 1.3e-8, 3.1e-10 (n = 2, 4), 5.8e-12 (n = 8): factors 33, 43, 53, rising to 2⁶ = 64.
+    errors = [axial_error(n) for n in (1, 2, 4)]
+    (e1, _), (e2, _), (e4, r4) = errors
+    assert r4 < 1e-2 * e4 and 0 < e4 < e2 < e1 < 1e-6, errors
+    assert 30 < e1 / e2 < e2 / e4 < 64, errors
+
+
+# -- libration and energy (docs/references.md §2, §3) -----------------------------------------------------------------
+
+
+def test_small_amplitude_libration_frequency():
+    # As for the bead and Ritz models: 1° gives a nonlinear shift sin²(1°)/4 = 8e-5 and the axial coupling ~4e-5
+    # (ρL/M = 1e-3). Measured: 1.0e-4.
+    traj = jt.simulate(libration_scene(theta_deg=1.0), HERMITE, t1=2.2 * IN_PLANE_PERIOD, n_saves=N_SAVES,
+                       solver="kvaerno5", rtol=1e-8, atol=1e-8)
+    assert abs(zero_crossing_period(traj.t, traj.theta) / IN_PLANE_PERIOD - 1) < 1e-3
+
+
+def test_jacobi_energy_conserved_without_damping():
+    # Fixed length: the material velocity r_t lies in the test space, so the Galerkin equations conserve the
+    # discrete Jacobi energy exactly and the drift measures the integrator (rtol 1e-11). Measured: 1.5e-11.
+    scene = libration_scene(theta_deg=5.0, EA=1e2, alpha=0.0)
+    traj = jt.simulate(scene, HERMITE, t1=ORBIT, n_saves=N_SAVES, solver="kvaerno5", rtol=1e-11, atol=1e-11)
+    assert float(np.min(np.asarray(traj.tensions))) > 0.0
+    energy = np.asarray(traj.energy)
+    assert np.max(np.abs(energy - energy[0])) / abs(energy[0]) < 1e-8
+
+
+def test_energy_budget_closes_with_damping():
+    # Kelvin–Voigt α = 20 s: the Jacobi energy lost equals the integrated damping power (a state of the model).
+    # Measured: loss 4.7e-4 of E, budget 1.3e-9 (rtol 1e-10).
+    traj = jt.simulate(libration_scene(theta_deg=20.0, EA=1e2, alpha=20.0), HERMITE, t1=ORBIT, n_saves=N_SAVES,
+                       solver="kvaerno5", rtol=1e-10, atol=1e-10)
+    energy, dissipated = np.asarray(traj.energy), np.asarray(traj.dissipated)
+    scale = abs(energy[0])
+    loss = (energy[0] - energy[-1]) / scale
+    budget = np.max(np.abs(energy + dissipated - energy[0])) / scale
+    assert loss > 1e-5 and budget < 1e-3 * loss and budget < 1e-8, (budget, loss)
+
+
+# -- deployment --------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_deployment_steady_angle_and_budget_converge():
+    # 500 m → 2 km at L̇/L = 0.3ω from the dumbbell's steady angle (tests/test_ritz.py's scene). The angle holds
+    # θ* to the tether-mass effect (ρL/M ≤ 2e-3: ≤ 4e-4 rad; measured 7.65e-5 rad for every n, as ritz:3). The
+    # budget E − E(0) + dissipated − deployer work is the continuum's and holds for the Galerkin equations only to
+    # the discretisation error (the material velocity r_t + c r_σ leaves the test space at the exit): it must
+    # fall with h. Measured at rtol 1e-9: 2.4e-5 (n = 1, = ritz:3), 5.0e-6, 7.8e-7, 1.1e-7 (n = 8) of max |E|,
+    # orders 2.3, 2.7, 2.9. Slow: 15–25 s a run.
+    scene, t1 = exponential_deployment(500.0), exponential_deployment_t1(500.0)
+    budgets, ends = [], []
+    for n in (2, 4):
+        traj = jt.simulate(scene, jt.Hermite(n), t1=t1, n_saves=101, solver="kvaerno5", rtol=1e-9, atol=1e-9)
+        energy, work, lost = (np.asarray(a) for a in (traj.energy, traj.deployer_work, traj.dissipated))
+        scale = np.max(np.abs(energy))
+        assert np.max(np.abs(work)) > 0.5 * scale
+        assert np.allclose(np.asarray(traj.length)[-1], 2000.0, rtol=1e-2)
+        assert np.max(np.abs(np.asarray(traj.theta) - THETA_STAR)) < 2e-3 * THETA_STAR
+        budgets.append(np.max(np.abs(energy - energy[0] + lost - work)) / scale)
+        ends.append(np.asarray(traj.end_position[-1]))
+    assert budgets[1] < 1e-6 and budgets[0] / budgets[1] > 4.0, budgets
+    assert np.linalg.norm(ends[0] - ends[1]) < 1e-5 * 2000.0, ends
