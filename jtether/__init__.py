@@ -31,6 +31,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
                 "StateFeedback", "SumOfForces"),
     "_laws": ("AbstractTensionLaw", "Dashpot", "Hooke", "KelvinVoigt", "Smoothed"),
     "_montecarlo": ("MonteCarloResult", "monte_carlo", "run_samples"),
+    "_newmark": ("Newmark",),
     "_scene": ("AbstractInitialCondition", "EndBody", "Equilibrium", "ExplicitNodes", "Platform", "Scene",
                "StraightLine", "Tether"),
     "_choice": ("default_solver", "fallback_solver", "max_rate", "stiffness_ratio"),

@@ -15,6 +15,7 @@ from ._models import AbstractTetherModel
 from ._models._base import scales
 from ._newton import StageNewton
 from ._scene import Scene
+from ._newmark import Newmark
 from ._solvers import SubsteppedLeapfrog, SubsteppedRK4, leapfrog_substep, stable_substep
 from ._validation import is_concrete
 
@@ -278,6 +279,11 @@ def resolve_solver(solver, scene, model, ts=None, rtol=RTOL, sweep=False, t0=Non
         spacing = float(np.max(np.diff(np.asarray(ts)))) if ts is not None and len(ts) > 1 else 0.0
         substeps = max(1, math.ceil(spacing / min(_leapfrog_substeps(scene, model, ts, rtol))))
         return "leapfrog", SubsteppedLeapfrog(model.drift, substeps)
+    if solver == "newmark":
+        if not model.has_drift:
+            raise ValueError(f"the 'newmark' solver needs a state (q, *rest) with dq/dt a linear function of the "
+                             f"rest (the model's `drift` hook); model {model.spec} has none")
+        return "newmark", Newmark(model.drift)
     if solver is None or solver == "auto":
         if not is_concrete((scene, rtol)):
             raise ValueError("solver='auto' reads the scene's values, which are traced here: under jax.grad/jit/vmap "
@@ -288,7 +294,8 @@ def resolve_solver(solver, scene, model, ts=None, rtol=RTOL, sweep=False, t0=Non
         return default_solver(scene, model, usable, float(rtol), sweep=sweep)
     if isinstance(solver, str):
         if solver not in SOLVERS:
-            raise ValueError(f"unknown solver {solver!r}; accepted: 'auto', 'rk4', 'leapfrog', {', '.join(map(repr, SOLVERS))}")
+            raise ValueError(f"unknown solver {solver!r}; accepted: 'auto', 'rk4', 'leapfrog', 'newmark', "
+                             f"{', '.join(map(repr, SOLVERS))}")
         return solver, named_solver(solver, scene, model)
     if isinstance(solver, dfx.AbstractSolver):
         return type(solver).__name__, solver

@@ -590,7 +590,8 @@ def build_parser() -> argparse.ArgumentParser:
     action.models = _Lazy(lambda: _model_help("run.model"))
     run.add_argument("--solver", help="'auto' (rk4, Tsit5 or Kvaerno5 from the scene: docs/benchmark.md, 'The "
                      "automatic choice'), 'rk4' (fixed step at the stability limit), 'leapfrog' (likewise, "
-                     "second order, one force evaluation a step), 'tsit5', 'dopri5', 'dopri8', "
+                     "second order, one force evaluation a step), 'newmark' (seed §2.5's implicit Newmark, adaptive), "
+                     "'tsit5', 'dopri5', 'dopri8', "
                      "'kvaerno3', 'kvaerno5' (overrides run.solver)")
     _run_options(run, "overrides")
     run.add_argument("--animate", metavar="OUT.gif|OUT.mp4", help="also draw the tether's shape over time, in "

@@ -46,7 +46,9 @@ def readings(n=5):
     return out
 
 
+@pytest.mark.slow
 def test_the_affine_laws_are_the_fixed_form_laws():
+    # Slow (42 s): the shaped laws' own gradient test stays in the default run.
     # T_c = mω²L_c·law(λ, ρ, (1 + λ)θ, (1 + λ)θ̇/ω) with weights (a, b, c, d) and bias 3 is TensionLaw(a, b, c, d),
     # and L̈ = −ω²L_c·law(λ, ρ, θ, θ̇/ω) with weights g, bias 0 is LinearRateController(g): the same commands at
     # random readings, and the same retrieval (rigid dumbbell, one tenth of an orbit) to round-off.

@@ -39,8 +39,9 @@ def _deploying(scene_of, p0, n_segments=3):
     return model
 
 
-@pytest.mark.xdist_group("gradient_remeshing")
+@pytest.mark.slow
 def test_gradient_through_insertions_and_a_removal():
+    # Slow (90 s on the slowed 2-core machine, the reverse-mode compile through the remeshing scan most of it).
     # Out and back in one run: a smooth profile from 100 m that overshoots to 382 m and comes back to 300 m over
     # 10⁴ s (Bézier coefficients above 1; bead:3 sized for the peak, ℓ = 127 m: two insertions on the way out,
     # one removal on the way in), d(final θ)/d(profile coefficients, end mass). The line stays taut (least

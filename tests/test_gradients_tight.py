@@ -82,6 +82,7 @@ def check(gradient, rtols=RTOLS):
     assert all(e < RELATIVE for e in errors.values()), (got, errors)
 
 
+@pytest.mark.slow
 def test_forward_mode_kvaerno5_tight():
     check(forward_gradient("kvaerno5"))
 

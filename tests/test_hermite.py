@@ -9,14 +9,18 @@ Compiles are shared: the fixed-length runs use `Hermite(2)` with `N_SAVES` save 
 law (α = 0 for the undamped check).
 """
 
+import diffrax as dfx
+import equinox as eqx
 import jax
 import jax.numpy as jnp
+import lineax as lx
 import numpy as np
 import pytest
 
 import jtether as jt
-from helpers import (IN_PLANE_PERIOD, ORBIT, THETA_STAR, axial_beta, check_case, convergence_order,
-                     eigenvalues_with_roundoff, exact_hooke, exponential_deployment, exponential_deployment_t1,
+from jtether._newton import StageNewton
+from helpers import (IN_PLANE_PERIOD, KAPPA, OMEGA, ORBIT, THETA_STAR, assert_gradient_matches, axial_beta,
+                     check_case, convergence_order, eigenvalues_with_roundoff, exact_hooke, exponential_deployment, exponential_deployment_t1,
                      hanging_line, jacobian, libration_scene, zero_crossing_period)
 
 N_SAVES = 401
@@ -168,11 +172,17 @@ def test_small_amplitude_libration_frequency():
     assert abs(zero_crossing_period(traj.t, traj.theta) / IN_PLANE_PERIOD - 1) < 1e-3
 
 
-def test_jacobi_energy_conserved_without_damping():
+@pytest.fixture(scope="module")
+def undamped_libration():
+    # 5° of libration on a soft line (EA = 100 N), Hooke while taut, one orbit: Kvaerno5 at rtol 1e-11.
+    scene = libration_scene(theta_deg=5.0, EA=1e2, alpha=0.0)
+    return scene, jt.simulate(scene, HERMITE, t1=ORBIT, n_saves=N_SAVES, solver="kvaerno5", rtol=1e-11, atol=1e-11)
+
+
+def test_jacobi_energy_conserved_without_damping(undamped_libration):
     # Fixed length: the material velocity r_t lies in the test space, so the Galerkin equations conserve the
     # discrete Jacobi energy exactly and the drift measures the integrator (rtol 1e-11). Measured: 1.5e-11.
-    scene = libration_scene(theta_deg=5.0, EA=1e2, alpha=0.0)
-    traj = jt.simulate(scene, HERMITE, t1=ORBIT, n_saves=N_SAVES, solver="kvaerno5", rtol=1e-11, atol=1e-11)
+    _, traj = undamped_libration
     assert float(np.min(np.asarray(traj.tensions))) > 0.0
     energy = np.asarray(traj.energy)
     assert np.max(np.abs(energy - energy[0])) / abs(energy[0]) < 1e-8
@@ -214,3 +224,70 @@ def test_deployment_steady_angle_and_budget_converge():
         ends.append(np.asarray(traj.end_position[-1]))
     assert budgets[1] < 1e-6 and budgets[0] / budgets[1] > 4.0, budgets
     assert np.linalg.norm(ends[0] - ends[1]) < 1e-5 * 2000.0, ends
+
+
+# -- Newmark's method (seed 2.99–2.103) ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kwargs, match", [(dict(gamma=0.4), "gamma must be ≥ 1/2"),
+                                           (dict(gamma=0.6, beta=0.25), "beta must be ≥")])
+def test_newmark_rejects_unstable_parameters(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        jt.Newmark(HERMITE.drift, **kwargs)
+
+
+def test_newmark_is_second_order_at_fixed_step():
+    # Average acceleration (γ = ½, β = ¼) at constant steps T/800 … T/6400 over one in-plane libration period T of
+    # the 5° soft line (its axial mode, period ~200 s, needs T/800 ≈ 4 s steps to be in the asymptotic range), the
+    # Newton solve converged to 1e-10; the end-body error against Kvaerno5 at rtol 1e-11 (the executable of
+    # `undamped_libration`) falls as h². Measured: 5.2e-3, 1.3e-3, 3.2e-4, 8.1e-5 m, orders 1.995, 1.9996, 1.9999.
+    scene = libration_scene(theta_deg=5.0, EA=1e2, alpha=0.0)
+    reference = jt.simulate(scene, HERMITE, t1=IN_PLANE_PERIOD, n_saves=N_SAVES, solver="kvaerno5", rtol=1e-11,
+                            atol=1e-11)
+    newton = StageNewton(rtol=1e-10, atol=1e-10, linear_solver=lx.AutoLinearSolver(well_posed=None))
+    solver = jt.Newmark(HERMITE.drift, root_finder=newton)
+    y0 = HERMITE.initial_state(scene)
+
+    @eqx.filter_jit
+    def end_body(dt):
+        sol = dfx.diffeqsolve(dfx.ODETerm(HERMITE.vector_field), solver, 0.0, IN_PLANE_PERIOD, dt, y0, args=scene,
+                              stepsize_controller=dfx.ConstantStepSize(), saveat=dfx.SaveAt(t1=True),
+                              max_steps=10000)
+        return HERMITE.observe(IN_PLANE_PERIOD, jax.tree_util.tree_map(lambda a: a[-1], sol.ys), scene).positions[0]
+
+    steps = (800, 1600, 3200, 6400)
+    errors = [float(jnp.linalg.norm(end_body(IN_PLANE_PERIOD / k) - reference.end_position[-1])) for k in steps]
+    order, residual = convergence_order(steps, errors)
+    assert 1.95 < order < 2.05 and residual < 0.02, (order, errors)
+
+
+def test_newmark_adapts_its_step(undamped_libration):
+    # `solver="newmark"`: the step-size controller holds Newmark's position error estimate (Zienkiewicz–Xie) to
+    # rtol; the global error of a second-order method under a local control falls as rtol^(2/3). Against the
+    # Kvaerno5 run at rtol 1e-11 (one orbit): measured 3.5e-5 and 1.9e-6 of L at rtol 1e-8 and 1e-10 (a factor 18;
+    # 21.5 expected), with 833 and 3200 steps, and the undamped Jacobi energy held to 3.5e-8 and 1.7e-9.
+    scene, reference = undamped_libration
+    errors, drifts = [], []
+    for rtol in (1e-8, 1e-10):
+        traj = jt.simulate(scene, HERMITE, t1=ORBIT, n_saves=N_SAVES, solver="newmark", rtol=rtol, atol=rtol)
+        assert traj.settings["solver"] == "newmark"
+        errors.append(np.max(np.linalg.norm(np.asarray(traj.end_position - reference.end_position), axis=-1)) / 1e3)
+        energy = np.asarray(traj.energy)
+        drifts.append(np.max(np.abs(energy - energy[0])) / abs(energy[0]))
+    assert errors[1] < 1e-5 and 10 < errors[0] / errors[1] < 40, errors
+    assert drifts[1] < 1e-8 and drifts[0] < 1e-6, drifts
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("solver", ["kvaerno5", "newmark"])
+def test_gradient_through_a_deployment(solver):
+    # d(θ(1500 s))/d(κ, θ0) for hermite:2 paying out 500 m at L̇/L = κ: no remeshing, the state smooth in the length.
+    # Reverse mode through Kvaerno5 (40 s) or Newmark (31 s: its Newton root differentiated by the implicit function
+    # theorem) against central differences at rtol 1e-9. Measured: 3e-9 and 7e-9 relative.
+    def final_theta(p):
+        scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(500.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(100.0),
+                         initial=jt.Equilibrium(p[1]), deployer=jt.Exponential(p[0], 2000.0))
+        return jt.simulate(scene, HERMITE, solver=solver, t1=1500.0, n_saves=3, rtol=1e-9, atol=1e-9,
+                           max_steps=16384).theta[-1]
+
+    assert_gradient_matches(final_theta, np.array([KAPPA, 0.1]), rtol=1e-6, elementwise=True)

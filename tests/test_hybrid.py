@@ -197,6 +197,7 @@ def station_keeping_check(models):
                                    rtol=7e-4)
 
 
+@pytest.mark.slow
 def test_station_keeping_agrees_with_ritz():
     station_keeping_check(["hybrid:3,4"])
 

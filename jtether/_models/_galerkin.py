@@ -77,6 +77,14 @@ class AbstractGalerkin(AbstractTetherModel):
     def capacity(self):
         return self.n_samples
 
+    @property
+    def has_drift(self):
+        return True
+
+    def drift(self, rest, scene):
+        """dq/dt = p/T of the scaled state (q, p, …): what the leapfrog and Newmark's method need."""
+        return rest[0] / self.scales(scene)[1]
+
     # -- constant tables on σ ∈ [0, 1] ---------------------------------------------------------------------------
 
     def _quadrature(self):
