@@ -7,8 +7,9 @@ choice, beside ritz:3 and the bead chain, on two scenes where a mission would us
   4080 s; EA 1e4 N, α = 1 s).
 
 Each run's error is the largest end-body distance over 101 saves from a reference, over L_max: `solver error`
-against the same model at rtol = atol = 1e-11 (Kvaerno5), `total error` against hermite:8 at 1e-11 (the finest
-model: its model error on these scenes is below 1e-10 of L). Run time: median of `--repeats` compiled runs.
+against the same model at rtol = atol = 1e-11 (Kvaerno5; 1e-10 on the deployment), `total error` against the finest
+model at that tolerance (hermite:8 on the libration, hermite:4 on the deployment, where hermite:4 and hermite:8
+differ by 2.5e-11 of L_max at rtol 1e-9). Run time: median of `--repeats` compiled runs.
 
 Run:  python experiments/hermite_solvers.py [--quick]     Writes results/hermite_solvers.json.
 """
@@ -33,8 +34,11 @@ N_SAVES = 101
 
 
 def scenes():
-    return {"libration": (libration_scene(theta_deg=5.0, EA=1e2, alpha=0.0), ORBIT, 1000.0),
-            "deployment": (exponential_deployment(500.0), exponential_deployment_t1(500.0), 2000.0)}
+    """name: (scene, t1, L_max, finest model, reference rtol, tolerances)."""
+    return {"libration": (libration_scene(theta_deg=5.0, EA=1e2, alpha=0.0), ORBIT, 1000.0, "hermite:8", 1e-11,
+                          (1e-6, 1e-8, 1e-10)),
+            "deployment": (exponential_deployment(500.0), exponential_deployment_t1(500.0), 2000.0, "hermite:4",
+                           1e-10, (1e-6, 1e-8))}
 
 
 def run(scene, t1, model, solver, rtol, repeats):
@@ -59,16 +63,16 @@ def main():
     parser.add_argument("--quick", action="store_true", help="one tolerance, one repeat")
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    tolerances = (1e-8,) if args.quick else (1e-6, 1e-8, 1e-10)
     repeats = 1 if args.quick else args.repeats
     models = ("ritz:3", "hermite:2", "hermite:4", "bead:10")
     solvers = ("auto", "kvaerno5", "newmark")
     out = dict(started=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), machine=machine_info(),
                n_saves=N_SAVES, repeats=repeats, rows=[])
-    for name, (scene, t1, length) in scenes().items():
-        finest, _, _ = run(scene, t1, "hermite:8", "kvaerno5", 1e-11, 0)
+    for name, (scene, t1, length, finest_model, reference_rtol, tolerances) in scenes().items():
+        tolerances = tolerances[1:2] if args.quick else tolerances
+        finest, _, _ = run(scene, t1, finest_model, "kvaerno5", reference_rtol, 0)
         for model in models:
-            own, _, _ = run(scene, t1, model, "kvaerno5", 1e-11, 0)
+            own = finest if model == finest_model else run(scene, t1, model, "kvaerno5", reference_rtol, 0)[0]
             print(f"{name} {model}: model error {distance(own, finest, length):.2e}", flush=True)
             for solver in solvers:
                 if solver == "newmark" and model.startswith("bead") and name == "deployment":

@@ -291,3 +291,20 @@ def test_gradient_through_a_deployment(solver):
                            max_steps=16384).theta[-1]
 
     assert_gradient_matches(final_theta, np.array([KAPPA, 0.1]), rtol=1e-6, elementwise=True)
+
+
+# -- the taut deployment and retrieval scenes (examples/scenes/s2_taut.toml, s3_taut.toml) ------------------------------
+
+
+@pytest.mark.xdist_group("taut_scenes")
+@pytest.mark.parametrize("name", ["s2_taut", "s3_taut"])
+def test_taut_scenes_stay_taut(name):
+    # Issue 14 item 0: platform tension > 0 after the first minute, the end body at ≥ 0.98 of the deployed length,
+    # no tumble. bead:4 at rtol 1e-7 (the files' headers quote bead:10 at 1e-8). Measured: least platform tension
+    # 6.9e-3 N (S2-taut) and 9.0e-2 N (S3-taut), d/L ≥ 0.99995, |θ| ≤ 12.2° and 13.1°.
+    scene_file = jt.load_scene(f"examples/scenes/{name}.toml")
+    traj = jt.simulate(scene_file, "bead:4", t1=scene_file.run.t1, n_saves=121, rtol=1e-7, atol=1e-7)
+    t, tension = np.asarray(traj.t), np.asarray(traj.tension_platform)
+    reach = np.linalg.norm(np.asarray(traj.end_position), axis=-1) / np.asarray(traj.length)
+    assert np.min(tension[t > 60.0]) > 0.0 and np.min(reach) > 0.98, (np.min(tension[t > 60.0]), np.min(reach))
+    assert np.max(np.abs(np.degrees(np.asarray(traj.theta)))) < 20.0
