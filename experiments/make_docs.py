@@ -119,7 +119,8 @@ def t_machines(_=None):
              ("model_resolution.json", "python experiments/model_resolution.py"),
              ("term_cost.json", "python experiments/term_cost.py"),
              ("implicit_cost.json", "python experiments/implicit_cost.py"),
-             ("auto_tolerance.json", "python experiments/auto_tolerance.py")]
+             ("auto_tolerance.json", "python experiments/auto_tolerance.py"),
+             ("hermite_solvers.json", "python experiments/hermite_solvers.py")]
     rows = []
     for name, command in files:
         d = load(name)
@@ -544,6 +545,17 @@ def t_implicit_scenes(_=None):
     return table(["scene", "rtol", "solver", "diffrax steps", "run [s] (median)", "end-body error / L"], rows)
 
 
+def t_hermite_solvers(_=None):
+    d = load("hermite_solvers.json")
+    rows = []
+    for r in d["rows"]:
+        solver = r["solver"] if r["solver"] == r["ran"] else f"{r['solver']} ({r['ran']})"
+        rows.append([r["scene"], r["model"], solver, f"{r['rtol']:g}", f"{r['error']:.1e}", f"{r['error_total']:.1e}",
+                     thousands(r["steps"]), f"{r['run_seconds']:.3g}"])
+    return table(["scene", "model", "solver", "rtol", "solver error / L", "total error / L", "steps",
+                  "run [s] (median)"], rows)
+
+
 MODEL_COLUMNS = ("dumbbell", "dumbbell:elastic", "bead:2", "bead:4", "bead:8", "bead:16", "bead:32", "bead:64")
 
 
@@ -627,6 +639,7 @@ TABLES = {
     "implicit_per_step": t_implicit_per_step,
     "auto_tolerance": t_auto_tolerance,
     "implicit_scenes": t_implicit_scenes,
+    "hermite_solvers": t_hermite_solvers,
 }
 
 

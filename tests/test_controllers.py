@@ -150,10 +150,9 @@ def test_tension_law_retrieval_models_agree(tension_law_retrieval):
 
 def test_tension_law_retrieval_bookkeeping(tension_law_retrieval):
     # Energy budget (docs/references.md §2) across the removals, to the solver tolerance; deployed mass = ρL. (The Ritz
-    # model's budget is not exact while the length changes, docs/ritz.md: the exit velocity lies outside its test
-    # space; it is checked to the 1e-4 of the work that the Ritz tests measure on a deployment.)
+    # model's too: its exit force is the weak form's reaction, docs/ritz.md §4.)
     scene, runs = tension_law_retrieval
-    for model, tolerance in (("dumbbell:elastic", 1e-6), ("bead:5", 1e-6), ("ritz:3", 1e-4)):
+    for model, tolerance in (("dumbbell:elastic", 1e-6), ("bead:5", 1e-6), ("ritz:3", 1e-6)):
         traj = runs[model]
         budget = np.asarray(traj.energy - traj.energy[0] + traj.dissipated - traj.deployer_work - traj.remesh_energy)
         assert np.max(np.abs(budget)) < tolerance * np.max(np.abs(np.asarray(traj.deployer_work)))
@@ -164,9 +163,9 @@ def test_tension_law_retrieval_bookkeeping(tension_law_retrieval):
 @pytest.mark.slow
 def test_tension_law_retrieval_hybrid_agrees(tension_law_retrieval):
     # The hybrid under the closed-loop reel (L, L̇ as states, L̈ from the Ritz segment's exit tension): the same
-    # bounds as the other models above, and its budget across the bead merges to the solver tolerance (its short Ritz
-    # segment leaves little to the transport error: measured 9.3e-8 of the work; L within 9.4e-4,
-    # θ within 2.7e-4 rad of the rigid dumbbell).
+    # bounds as the other models above, and its budget across the bead merges to the solver tolerance (measured
+    # 9.3e-8 of the work with the exit force read from the Ritz segment's slope; L within 9.4e-4, θ within 2.7e-4
+    # rad of the rigid dumbbell).
     scene, runs = tension_law_retrieval
     hybrid = jt.simulate(scene, "hybrid:3,14", **RETRIEVAL)
     rigid = runs["dumbbell"]

@@ -204,15 +204,17 @@ def test_energy_budget_closes_with_damping():
 
 
 @pytest.mark.slow
-def test_deployment_steady_angle_and_budget_converge():
-    # 500 m → 2 km at L̇/L = 0.3ω from the dumbbell's steady angle (tests/test_ritz.py's scene). The angle holds
-    # θ* to the tether-mass effect (ρL/M ≤ 2e-3: ≤ 4e-4 rad; measured 7.65e-5 rad for every n, as ritz:3). The
-    # budget E − E(0) + dissipated − deployer work is the continuum's and holds for the Galerkin equations only to
-    # the discretisation error (the material velocity r_t + c r_σ leaves the test space at the exit): it must
-    # fall with h. Measured at rtol 1e-9: 2.4e-5 (n = 1, = ritz:3), 5.0e-6, 7.8e-7, 1.1e-7 (n = 8) of max |E|,
-    # orders 2.3, 2.7, 2.9. Slow: 15–25 s a run.
+def test_deployment_and_retrieval_close_the_energy_budget():
+    # The budget E − E(0) + dissipated − deployer work, the Carnot term in the deployer work (docs/hermite.md §4),
+    # with the exit force as the weak form's reaction, closes to the solver tolerance. Deployment 500 m → 2 km at
+    # L̇/L = 0.3ω from the dumbbell's steady angle (tests/test_ritz.py's scene; the angle holds θ* to the
+    # tether-mass effect, ρL/M ≤ 2e-3: ≤ 4e-4 rad, measured 7.65e-5 rad for every n, as ritz:3); retrieval
+    # 2 km → 500 m at −0.3ω, ρL/M = 0.04 (tests/test_hybrid.py's scene). Measured: 4e-15 of max |E| (n = 2, 4) on the
+    # deployment at rtol 1e-9, 3.2e-10 of the work on the retrieval at 1e-8 (with the exit force read from the
+    # curve's slope the deployment's were 5.0e-6 and 7.8e-7). Slow: 15–40 s a run.
+    from test_hybrid import RETRIEVAL_T1, retrieval_scene
+
     scene, t1 = exponential_deployment(500.0), exponential_deployment_t1(500.0)
-    budgets, ends = [], []
     for n in (2, 4):
         traj = jt.simulate(scene, jt.Hermite(n), t1=t1, n_saves=101, solver="kvaerno5", rtol=1e-9, atol=1e-9)
         energy, work, lost = (np.asarray(a) for a in (traj.energy, traj.deployer_work, traj.dissipated))
@@ -220,10 +222,11 @@ def test_deployment_steady_angle_and_budget_converge():
         assert np.max(np.abs(work)) > 0.5 * scale
         assert np.allclose(np.asarray(traj.length)[-1], 2000.0, rtol=1e-2)
         assert np.max(np.abs(np.asarray(traj.theta) - THETA_STAR)) < 2e-3 * THETA_STAR
-        budgets.append(np.max(np.abs(energy - energy[0] + lost - work)) / scale)
-        ends.append(np.asarray(traj.end_position[-1]))
-    assert budgets[1] < 1e-6 and budgets[0] / budgets[1] > 4.0, budgets
-    assert np.linalg.norm(ends[0] - ends[1]) < 1e-5 * 2000.0, ends
+        assert np.max(np.abs(energy - energy[0] + lost - work)) < 1e-9 * scale
+    traj = jt.simulate(retrieval_scene(), HERMITE, t1=RETRIEVAL_T1, solver="kvaerno5", rtol=1e-8, atol=1e-8,
+                       n_saves=41)
+    energy, work, lost = (np.asarray(a) for a in (traj.energy, traj.deployer_work, traj.dissipated))
+    assert np.max(np.abs(energy - energy[0] + lost - work)) < 1e-8 * np.max(np.abs(work))
 
 
 # -- Newmark's method (seed 2.99–2.103) ---------------------------------------------------------------------------------

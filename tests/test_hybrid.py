@@ -154,8 +154,8 @@ def test_deployment_agrees_with_ritz_and_holds_the_steady_angle():
     # tether-mass effect (relative size ρL/M ≤ 2e-3) with small discretisation errors, so they agree far better
     # than with the dumbbell: measured 2.7e-6 rad, 2.5 mm end body, 2.6e-5 platform tension (read at different
     # points: the tension varies by < 2e-3 along the line, the tolerance is 1e-3). |θ − θ*| as for the Ritz model.
-    # The energy budget (with the remesh term) is exact only for the continuum (docs/ritz.md §4); measured 6.4e-7
-    # of |E| (the short Ritz segment leaves less to the transport error than ritz:3's 2.5e-5): tolerance 1e-5.
+    # The energy budget (with the remesh term) closes to the integrator's tolerance (the exit force is the weak
+    # form's reaction, docs/ritz.md §4): measured 5.5e-10 of |E| at rtol 1e-7, tolerance 1e-8.
     scene = exponential_deployment(500.0)
     model = jt.Hybrid.for_scene(scene, 3, 8)
     hybrid = jt.simulate(scene, model, t1=DEPLOY_T1, n_saves=101, **DEPLOY_TOL)
@@ -168,7 +168,7 @@ def test_deployment_agrees_with_ritz_and_holds_the_steady_angle():
     energy, work, lost, remesh = (np.asarray(a) for a in (hybrid.energy, hybrid.deployer_work, hybrid.dissipated,
                                                           hybrid.remesh_energy))
     scale = np.max(np.abs(energy))
-    assert np.max(np.abs(energy - energy[0] + lost - work - remesh)) < 1e-5 * scale
+    assert np.max(np.abs(energy - energy[0] + lost - work - remesh)) < 1e-8 * scale
 
 
 def test_hybrid_spec_needs_the_scene():
@@ -219,9 +219,8 @@ def test_retrieval_merges_beads_and_agrees_with_ritz():
     # 2 km → 500 m with hybrid:3,8 (ℓ = 250 m): seven beads at the start, one at the end, so six merges. Against
     # ritz:6 (spectral; ritz:3 and bead:20 are within 1.0 and 1.6 cm of it) the hybrid's end body is 7.9 cm off
     # and θ 7.4e-5 rad: the bead part's lumping error, second order in ℓ (bead:20's 1.6 cm × (250/100)² = 10 cm);
-    # ritz:3 is used here (within 1 cm of ritz:6). Bounds: twice the measured. The budget is the Ritz segment's
-    # transport error (docs/ritz.md §4: ritz:3 alone leaves 1.9e-2 of the work on this retrieval, ritz:6 4.8e-4);
-    # measured 6.6e-4 for the hybrid, whose Ritz segment is short: bound 2e-3.
+    # ritz:3 is used here (within 1 cm of ritz:6). Bounds: twice the measured. The budget, across the merges,
+    # closes to the solver tolerance (docs/ritz.md §4): measured 1.9e-10 of the work at rtol 1e-8, bound 1e-8.
     scene = retrieval_scene()
     kw = dict(t1=RETRIEVAL_T1, solver="kvaerno5", rtol=1e-8, atol=1e-8, n_saves=41)
     hybrid = jt.simulate(scene, "hybrid:3,8", **kw)
@@ -233,7 +232,7 @@ def test_retrieval_merges_beads_and_agrees_with_ritz():
                                rtol=1e-12)
     energy, work, lost, remesh = (np.asarray(a) for a in (hybrid.energy, hybrid.deployer_work, hybrid.dissipated,
                                                           hybrid.remesh_energy))
-    assert np.max(np.abs(energy - energy[0] + lost - work - remesh)) < 2e-3 * np.max(np.abs(work))
+    assert np.max(np.abs(energy - energy[0] + lost - work - remesh)) < 1e-8 * np.max(np.abs(work))
 
 
 def test_shortest_length_is_refused_before_compiling():

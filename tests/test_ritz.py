@@ -259,15 +259,16 @@ def test_deployment_agrees_with_bead_model(deployment_run):
 
 
 def test_deployment_energy_budget(deployment_run):
-    # E(t) − E(0) + dissipated − deployer work = 0 holds for the continuum. The Galerkin equations satisfy it
-    # only to the discretisation error: while deploying, the material velocity v = r_t + c r_σ has a part
-    # (c r_σ ≠ 0 at σ = 0) outside the test space. Measured: 2.5e-5 of max |E| (Ritz:3); the deployer work itself
-    # is ~|E|, so the check bites.
+    # E(t) − E(0) + dissipated − deployer work = 0. The material velocity v = r_t + c r_σ lies in the basis plus
+    # the exit's test function ψ = 1 − σ, for which the Galerkin equations and the exit force (the weak form's
+    # reaction, docs/ritz.md §4) hold together, so the budget is exact up to the integrator (rtol 1e-7 on states
+    # scaled by L0 and M(L0/T)²). Measured: 1.7e-11 of max |E| (2.5e-5 with the exit force read from the curve's
+    # slope); the deployer work itself is ~|E|, so the check bites.
     ritz = deployment_run
     energy, work, lost = (np.asarray(a) for a in (ritz.energy, ritz.deployer_work, ritz.dissipated))
     scale = np.max(np.abs(energy))
     assert np.max(np.abs(work)) > 0.5 * scale
-    assert np.max(np.abs(energy - energy[0] + lost - work)) < 1e-4 * scale
+    assert np.max(np.abs(energy - energy[0] + lost - work)) < 1e-8 * scale
 
 
 # -- gradients --------------------------------------------------------------------------------------------------

@@ -73,6 +73,11 @@ class AbstractGalerkin(AbstractTetherModel):
     def line_coefficients(self) -> np.ndarray:
         """The coefficients c_i, shape (size,), of the straight line Σ φ_i(σ) c_i = σ."""
 
+    @abc.abstractmethod
+    def exit_function(self, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """ψ(σ) and ψ'(σ) of a test function with ψ(0) = 1 and ψ(1) = 0 outside the basis (the one r(0) = 0 takes
+        away), for the exit force as the weak form's reaction there (`exit_force`)."""
+
     @property
     def capacity(self):
         return self.n_samples
@@ -174,14 +179,15 @@ class AbstractGalerkin(AbstractTetherModel):
         elastic = dphi.T @ ((w * tension)[:, None] * k["tangent"])
         return distributed.at[0].add(end_mass * end_load) - elastic
 
-    def line_loads(self, t, q, qd, lengths, scene, current) -> tuple[Float[Array, "m 3"], Scalar]:
-        """Generalised force [N] of the loads along the segment, ∫ φ_i f ds, and their power ∫ f·v ds [W], ds =
-        ℓ(1 + ε) dσ the stretched length (`line_load` needs only the velocity normal to the line, so the transport
-        speed along it drops out)."""
+    def line_loads(self, t, q, qd, lengths, scene, current) -> tuple[Float[Array, "m 3"], Scalar,
+                                                                        Float[Array, "quad 3"]]:
+        """Generalised force [N] of the loads along the segment, ∫ φ_i f ds, their power ∫ f·v ds [W], and the loads
+        at the quadrature points times their weights in ds [N], ds = ℓ(1 + ε) dσ the stretched length (`line_load`
+        needs only the velocity normal to the line, so the transport speed along it drops out)."""
         w, phi, _, k = self.at_quadrature(q, qd, lengths, scene)
         stretched = w * lengths[0] * (1.0 + k["strain"])
         load = line_load(scene, t, k["r"], k["v"], k["tangent"], current) * stretched[:, None]
-        return phi.T @ load, jnp.sum(load * k["v"])
+        return phi.T @ load, jnp.sum(load * k["v"]), load
 
     def segment_energy(self, t, q, qd, lengths, scene, end_mass) -> Scalar:
         """Jacobi energy [J] of the segment and its end mass (kinetic + field potential + strain)."""
@@ -205,14 +211,34 @@ class AbstractGalerkin(AbstractTetherModel):
         damping = k["tension"] - scene.tether.law.elastic_tension(k["strain"], scene.tether.EA)
         return lengths[0] * jnp.sum(w * damping * k["strain_rate"])
 
-    def exit_power(self, q, qd, lengths, scene) -> Scalar:
+    def exit_force(self, t, q, qd, qdd, lengths, scene, line_load_points=None) -> Float[Array, " 3"]:
+        """The force −N₀τ₀ [N] the deployer exerts on the tether at the exit, as the reaction of the weak form
+        to the test function ψ (`exit_function`, ψ(0) = 1) that r(0) = 0 removes:
+
+            −N₀τ₀ = ρℓ ∫₀¹ ψ (a − f) dσ + ∫₀¹ N τ ψ' dσ − ∫ ψ f_line ds,   a = r_tt + a_transport,
+
+        given the accelerations `qdd` (and the line loads at the quadrature points, weighted, if any). It is
+        the variationally consistent boundary flux of finite elements, more accurate than N and τ read from the
+        curve's slope at σ = 0 (an end derivative)."""
+        sigma, w, phi, _, _ = self._quadrature()
+        _, _, _, k = self.at_quadrature(q, qd, lengths, scene)
+        psi, dpsi = self.exit_function(sigma)
+        inertia = phi @ qdd + k["transport"] - scene.field.acceleration(t, k["r"], k["v"])
+        force = (scene.tether.density * lengths[0] * (w * psi) @ inertia
+                 + (w * dpsi * k["tension"]) @ k["tangent"])
+        if line_load_points is not None:
+            force = force - psi @ line_load_points
+        return force
+
+    def exit_power(self, t, q, qd, qdd, lengths, scene, line_load_points=None) -> Scalar:
         """Power [W] the deployer puts into the deployed tether: the energy the material crossing the exit brings
-        in at ℓ̇ [½ρ|v₀|² + W(ε₀)] (the field potential is zero at the origin) plus the work of the exit force
-        −N₀τ₀ on the material velocity v₀ = ℓ̇(1 + ε₀)τ₀ there."""
+        in at ℓ̇, ℓ̇ [½ρ|v₀|² + W(ε₀)] (the field potential is zero at the origin), plus the work of the exit force
+        −N₀τ₀ (`exit_force`) on the material velocity there, v₀ = ℓ̇ r_σ(0)/ℓ."""
         k = self.at(q, qd, lengths, scene, np.zeros(1))
-        eps, n0 = k["strain"][0], k["tension"][0]
-        kinetic = 0.5 * scene.tether.density * jnp.sum(k["v"][0] ** 2)
-        return lengths[1] * (kinetic + scene.tether.law.elastic_energy(eps, scene.tether.EA) - n0 * (1.0 + eps))
+        v0 = k["v"][0]
+        carried = 0.5 * scene.tether.density * jnp.sum(v0**2) + scene.tether.law.elastic_energy(k["strain"][0],
+                                                                                               scene.tether.EA)
+        return lengths[1] * carried + jnp.dot(self.exit_force(t, q, qd, qdd, lengths, scene, line_load_points), v0)
 
     # -- the model interface --------------------------------------------------------------------------------------
 
@@ -233,14 +259,14 @@ class AbstractGalerkin(AbstractTetherModel):
         dynamic = length_state.has_length_dynamics(scene)
         # The end body is the curve's end σ = 1, q_1 (φ_i(1) = δ_i1), moving at q̇_1 (the transport speed is zero
         # there); the platform is fixed.
-        external, powers = None, []
+        external, powers, load_points = None, [], None
         if has_external_work(scene):
             zero = jnp.zeros(3)
             end_force, _, force_power = body_forces(scene, t, q[0], qd[0], zero, zero)
             external = jnp.zeros_like(q).at[0].set(end_force)
             if has_tether_loads(scene):
                 current = tether_current(scene, t, q[0], qd[0], zero, zero)
-                along, along_power = self.line_loads(t, q, qd, lengths, scene, current)
+                along, along_power, load_points = self.line_loads(t, q, qd, lengths, scene, current)
                 external, force_power = external + along, force_power + along_power
             if scene.field.time_dependent:
                 force_power = force_power + self.segment_field_power(t, q, qd, lengths, scene, scene.end_body.mass)
@@ -255,7 +281,8 @@ class AbstractGalerkin(AbstractTetherModel):
             lengths = (lengths[0], lengths[1], length_state.acceleration(reading, scene))
         qdd = self._accelerations(t, q, qd, lengths, scene, external)
         dissipation = self.segment_dissipation(q, qd, lengths, scene)
-        deployer = self.exit_power(q, qd, lengths, scene) if scene.variable_length else jnp.asarray(0.0)
+        deployer = (self.exit_power(t, q, qd, qdd, lengths, scene, load_points) if scene.variable_length
+                    else jnp.asarray(0.0))
         dy = (y[1] / time, qdd * (time / length_scale),
               jnp.stack([dissipation, deployer, *powers]) / self.energy_scale(scene))
         if dynamic:

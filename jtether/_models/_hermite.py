@@ -97,6 +97,13 @@ class Hermite(AbstractGalerkin):
         offsets = np.arange(self.elements)[:, None]
         return ((offsets + 0.5 * (x + 1.0)) / self.elements).ravel(), np.tile(0.5 * w / self.elements, self.elements)
 
+    def exit_function(self, sigma):
+        # r_0's own function: the first element's H₁, zero beyond it.
+        x = np.asarray(sigma, float) * self.elements
+        inside = x < 1.0
+        h, dh, _ = hermite_cubics(np.where(inside, x, 1.0))
+        return np.where(inside, h[:, 0], 0.0), np.where(inside, dh[:, 0] * self.elements, 0.0)
+
     def line_coefficients(self):
         n = self.elements
         coefficients = np.full(self.size, 1.0 / n)  # every slope of r = σ is 1, as h r' = 1/n

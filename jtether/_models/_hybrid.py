@@ -192,18 +192,19 @@ class Hybrid(AbstractTetherModel):
 
     def _external(self, t, q, qd, rb, vb, n, lengths, scene):
         """Loads from outside, (on the beads (capacity_beads, 3) [N], generalised on the Ritz segment (m, 3) [N],
-        their power [W]): the end body's force on row 0 and the loads along the links (each split between its
-        rows; c's share is the Ritz segment's, φ_i(1) = δ_i1) and along the Ritz segment."""
+        their power [W], the loads at the Ritz segment's quadrature points (weighted; None without loads along
+        the tether)): the end body's force on row 0 and the loads along the links (each split between its rows;
+        c's share is the Ritz segment's, φ_i(1) = δ_i1) and along the Ritz segment."""
         zero = jnp.zeros(3)
         end_force, _, power = body_forces(scene, t, rb[0], vb[0], zero, zero)
-        on_beads, on_ritz = jnp.zeros_like(rb).at[0].set(end_force), jnp.zeros_like(q)
+        on_beads, on_ritz, load_points = jnp.zeros_like(rb).at[0].set(end_force), jnp.zeros_like(q), None
         if has_tether_loads(scene):
             current = tether_current(scene, t, rb[0], vb[0], zero, zero)
             r, v = self._link_nodes(q, qd, rb, vb, n)
             rows = jnp.arange(self.capacity_beads)
             on_rows = segment_loads(scene, t, r, v, current, points_per_segment(self.capacity_beads), rows < n)
             along_beads = jnp.where((rows < n)[:, None], on_rows[:-1], 0.0)
-            along_ritz, ritz_power = self.ritz.line_loads(t, q, qd, lengths, scene, current)
+            along_ritz, ritz_power, load_points = self.ritz.line_loads(t, q, qd, lengths, scene, current)
             along_ritz = along_ritz.at[0].add(on_rows[n])
             on_beads, on_ritz = on_beads + along_beads, on_ritz + along_ritz
             power = power + jnp.sum(along_beads * vb) + jnp.dot(on_rows[n], qd[0]) + ritz_power
@@ -212,7 +213,7 @@ class Hybrid(AbstractTetherModel):
             beads = jnp.where(rows_active, self._bead_masses(n, scene) * scene.field.power(t, rb, vb), 0.0)
             half_link = 0.5 * scene.tether.density * self.segment_length
             power = power + jnp.sum(beads) + self.ritz.segment_field_power(t, q, qd, lengths, scene, half_link)
-        return on_beads, on_ritz, power
+        return on_beads, on_ritz, power, load_points
 
     def _links(self, q, qd, rb, vb, n, scene):
         """The chain end body … bead n − 1, c: tangents (toward c), strains, strain rates and tensions of the
@@ -252,10 +253,10 @@ class Hybrid(AbstractTetherModel):
         q, qd, rb, vb = self._unscale(y, scene)
         lengths = self._lengths(t, y, n, scene)
         dynamic = length_state.has_length_dynamics(scene)
-        external, powers = None, []
+        external, powers, load_points = None, [], None
         if has_external_work(scene):  # the end body is bead row 0; the platform is fixed
-            *external, force_power = self._external(t, q, qd, rb, vb, n, lengths, scene)
-            powers = [force_power]
+            on_beads, on_ritz, force_power, load_points = self._external(t, q, qd, rb, vb, n, lengths, scene)
+            external, powers = (on_beads, on_ritz), [force_power]
         if dynamic:
             # L̈ = α + βN(σ = 0); the deployer reads the end body (a bead: its acceleration does not involve L̈).
             exit = self.ritz.at(q, qd, lengths, scene, np.zeros(1))
@@ -274,7 +275,8 @@ class Hybrid(AbstractTetherModel):
         damping = tension - jnp.where(link_active, law.elastic_tension(strain, EA), 0.0)
         dissipation = (jnp.sum(damping * self.segment_length * strain_rate)
                        + self.ritz.segment_dissipation(q, qd, lengths, scene))
-        deployer = self.ritz.exit_power(q, qd, lengths, scene) if scene.variable_length else jnp.asarray(0.0)
+        deployer = (self.ritz.exit_power(t, q, qd, qdd, lengths, scene, load_points) if scene.variable_length
+                    else jnp.asarray(0.0))
         dy = (y[1] / time, qdd * (time / length), jnp.where(active, y[3] / time, 0.0), accel * (time / length),
               jnp.stack([dissipation, deployer, *powers]) / self.energy_scale(scene))
         if dynamic:

@@ -87,6 +87,10 @@ class Ritz(AbstractGalerkin):
     def line_coefficients(self):
         return np.eye(self.order)[0]  # φ_1 = σ
 
+    def exit_function(self, sigma):
+        sigma = np.asarray(sigma, float)
+        return 1.0 - sigma, -np.ones_like(sigma)
+
 
 register("ritz", "ritz:m", "m global shape functions (integrated Legendre) on the deployed length, fixed "
          "platform", lambda argument, scene: Ritz(integer_argument("ritz:m", argument, "order m")))
