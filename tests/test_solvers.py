@@ -218,9 +218,11 @@ def test_leapfrog_refusals():
     with pytest.raises(ValueError, match="variable length"):
         jt.simulate(deploying, "bead:4", t1=10.0, solver="leapfrog")
     orbit = libration_scene(theta_deg=1.0, alpha=1e-3)
-    for spec in ("ritz:3", "dumbbell", "hybrid:2,4"):
+    for spec in ("dumbbell", "hybrid:2,4"):  # no drift split (ritz:m and hermite:n have one)
         with pytest.raises(ValueError, match="leapfrog"):
             jt.simulate(orbit, spec, t1=10.0, solver="leapfrog")
+        with pytest.raises(ValueError, match="'newmark' solver needs a state"):
+            jt.simulate(orbit, spec, t1=10.0, solver="newmark")
     with pytest.raises(ValueError, match="ts must increase strictly from t0 to t1"):
         jt.simulate(LINE, "bead:4", t1=T1, solver="leapfrog", ts=[0.5, 1.0])
     with pytest.raises(ValueError, match="substeps"):
