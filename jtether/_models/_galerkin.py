@@ -4,8 +4,9 @@ coefficient is the end body): seed §2.2 (Eqs. 2.5–2.12, global shape function
 Hermite-cubic finite elements, `Hermite`) are this one weak form in two bases (docs/ritz.md, docs/hermite.md).
 
 σ = 0 at the deployer, σ = 1 at the end body, σ = natural distance from the deployer / deployed length ℓ(t); the
-curve is r(σ, t) = Σ_i φ_i(σ) q_i(t), and a concrete model gives the basis, a quadrature rule on [0, 1] and the
-coefficients of the straight line r = σ.
+curve is r(σ, t) = Σ_i φ_i(σ) q_i(t), and a concrete model gives the basis, a quadrature rule on [0, 1], the
+coefficients of the straight line r = σ and the exit's test function (for the exit force as the weak form's
+reaction, which closes the energy budget while the length changes).
 """
 
 import abc
