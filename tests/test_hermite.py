@@ -281,6 +281,16 @@ def test_newmark_adapts_its_step(undamped_libration):
     assert drifts[1] < 1e-8 and drifts[0] < 1e-6, drifts
 
 
+def test_leapfrog_runs_the_elements_at_fixed_length(undamped_libration):
+    # The drift split q̇ = p/T lets the fixed-step leapfrog (stability-bound step, second order) run the Galerkin
+    # models. One orbit of the 5° soft-line libration against Kvaerno5 at rtol 1e-11: measured 1.33e-9 of L.
+    scene, reference = undamped_libration
+    traj = jt.simulate(scene, HERMITE, t1=ORBIT, n_saves=N_SAVES, solver="leapfrog", rtol=1e-8, atol=1e-8)
+    assert traj.settings["solver"] == "leapfrog"
+    error = np.max(np.linalg.norm(np.asarray(traj.end_position - reference.end_position), axis=-1)) / 1e3
+    assert error < 1e-8, error
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("solver", ["kvaerno5", "newmark"])
 def test_gradient_through_a_deployment(solver):
