@@ -33,6 +33,7 @@ import lineax as lx
 import optimistix as optx
 
 from ._newton import StageNewton
+from ._solvers import split_drift_state
 
 _tree_combine = lambda a, x, b, y: jax.tree_util.tree_map(lambda xi, yi: a * xi + b * yi, x, y)  # noqa: E731
 
@@ -73,15 +74,8 @@ class Newmark(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver):
     def order(self, terms):
         return 2 if self.gamma == 0.5 else 1
 
-    @staticmethod
-    def _split(y):
-        if not isinstance(y, tuple) or len(y) < 2:
-            raise ValueError("Newmark needs a state tuple (q, *rest) with q the drift part; got "
-                             f"{type(y).__name__}")
-        return y[0], y[1:]
-
     def init(self, terms, t0, t1, y0, args):
-        self._split(y0)
+        split_drift_state(y0, "Newmark")
         return terms.vf(t0, y0, args)
 
     def func(self, terms, t0, y0, args):
@@ -90,7 +84,7 @@ class Newmark(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver):
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         f0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args), lambda: solver_state)
         h = t1 - t0
-        q0, rest0 = self._split(y0)
+        q0, rest0 = split_drift_state(y0, "Newmark")
         v0, g0 = f0[0], f0[1:]
         gamma, beta = self.gamma, self.beta
 

@@ -75,6 +75,14 @@ class _SubsteppedSolver(dfx.AbstractSolver):
         return self if loop == self.loop else dataclasses.replace(self, loop=loop)
 
 
+def split_drift_state(y, solver: str):
+    """(q, rest) of a state tuple (q, *rest) whose dq/dt is the model's drift of the rest, or a `ValueError` naming
+    `solver`, which needs that split."""
+    if not isinstance(y, tuple) or len(y) < 2:
+        raise ValueError(f"{solver} needs a state tuple (q, *rest) with q the drift part; got {type(y).__name__}")
+    return y[0], y[1:]
+
+
 def _first_leaf(tree):
     return jax.tree_util.tree_leaves(tree)[0]
 
@@ -173,10 +181,7 @@ class SubsteppedLeapfrog(_SubsteppedSolver):
 
     @staticmethod
     def _split(y):
-        if not isinstance(y, tuple) or len(y) < 2:
-            raise ValueError("SubsteppedLeapfrog needs a state tuple (q, *rest) with q the drift part; got "
-                             f"{type(y).__name__}")
-        return y[0], y[1:]
+        return split_drift_state(y, "SubsteppedLeapfrog")
 
     def init(self, terms, t0, t1, y0, args):
         self._split(y0)

@@ -221,9 +221,8 @@ class AbstractGalerkin(AbstractTetherModel):
         given the accelerations `qdd` (and the line loads at the quadrature points, weighted, if any). It is
         the variationally consistent boundary flux of finite elements, more accurate than N and τ read from the
         curve's slope at σ = 0 (an end derivative)."""
-        sigma, w, phi, _, _ = self._quadrature()
-        _, _, _, k = self.at_quadrature(q, qd, lengths, scene)
-        psi, dpsi = self.exit_function(sigma)
+        w, phi, _, k = self.at_quadrature(q, qd, lengths, scene)
+        psi, dpsi = self.exit_function(self.quadrature_rule()[0])
         inertia = phi @ qdd + k["transport"] - scene.field.acceleration(t, k["r"], k["v"])
         force = (scene.tether.density * lengths[0] * (w * psi) @ inertia
                  + (w * dpsi * k["tension"]) @ k["tangent"])
