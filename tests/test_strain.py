@@ -16,9 +16,10 @@ import numpy as np
 import pytest
 
 import jtether as jt
-from helpers import (IN_PLANE_PERIOD, OMEGA, ORBIT, OUT_OF_PLANE_PERIOD, assert_gradient_matches, axial_beta,
-                     check_case, convergence_order, eigenvalues_with_roundoff, exact_hooke, hanging_line, jacobian,
-                     libration_scene, zero_crossing_period)
+from helpers import (IN_PLANE_PERIOD, OMEGA, ORBIT, OUT_OF_PLANE_PERIOD, THETA_STAR, assert_gradient_matches,
+                     axial_beta, check_case, convergence_order, eigenvalues_with_roundoff, exact_hooke,
+                     exponential_deployment, exponential_deployment_t1, hanging_line, jacobian, libration_scene,
+                     zero_crossing_period)
 
 N_SAVES = 401
 STRAIN = jt.Strain(8)
@@ -45,9 +46,9 @@ def test_scenes_it_cannot_represent_raise_before_compiling():
     massless = jt.Scene(base.field, jt.Tether(1000.0, 0.0, 1e4, jt.Hooke()), base.end_body)
     with pytest.raises(ValueError, match="density must be > 0"):
         jt.simulate(massless, "strain:4", t1=1.0)
-    deploying = jt.Scene(base.field, base.tether, base.end_body, deployer=jt.UniformRate(1.0, 2000.0))
-    with pytest.raises(ValueError, match="fixed length"):
-        jt.simulate(deploying, "strain:4", t1=1.0)
+    with pytest.raises(ValueError, match=r"capacity 3 is too small.*needs capacity ≥ 8"):
+        jt.simulate(jt.Scene(base.field, base.tether, base.end_body, deployer=jt.UniformRate(1.0, 2000.0)),
+                    "strain:8", t1=1.0, capacity=3)
     rows = jt.Scene(base.field, base.tether, base.end_body, initial=jt.ExplicitNodes(np.zeros((5, 3)),
                                                                                       np.zeros((5, 3))))
     with pytest.raises(ValueError, match="6 points"):
@@ -217,3 +218,121 @@ def test_max_frequency_bounds_the_jacobian():
     model = jt.Strain(6)
     fastest = np.max(np.abs(np.linalg.eigvals(jacobian(model, scene)).imag))
     assert 1.0 <= model.max_frequency(scene) / fastest < 1.01, (model.max_frequency(scene), fastest)
+
+
+# -- deployment and retrieval (seed Eqs. 2.44–2.52) -----------------------------------------------------------------
+
+
+def test_remeshing_keeps_the_other_points_in_place():
+    # A split of the exit cell and a merge of it with its neighbour change the exit cell's beads only: every other
+    # point keeps its position and velocity to round-off (docs/strain.md §4), on a perturbed state of a deployment
+    # (three cells) and of a retrieval (ten).
+    from test_deployment import retrieval_scene
+
+    for scene in (exponential_deployment(500.0), retrieval_scene()):
+        model = jt.Strain(10).sized_for(scene)
+        (x, xd, energies), n = model.initial_state(scene)
+        noise = 0.01 * jax.random.normal(jax.random.PRNGKey(n), (2, n + 1, 4))
+        x = x.at[: n + 1].add(noise[0])
+        x = x.at[:, :3].divide(jnp.linalg.norm(x[:, :3], axis=1, keepdims=True))
+        y = (x, xd.at[: n + 1].add(noise[1]), energies)
+        t = 100.0
+        before = model.observe(t, y, (scene, n))
+        changes = [(model.remove, n - 1)] + ([(model.insert, n)] if n < model.max_active else [])
+        for remesh, kept in changes:
+            y_new, n_new = remesh(t, y, n, scene)
+            after = model.observe(t, y_new, (scene, n_new))
+            assert abs(n_new - n) == 1 and int(after.active.sum()) == n_new + 2
+            for name in ("positions", "velocities"):
+                old, new = np.asarray(getattr(before, name))[:kept], np.asarray(getattr(after, name))[:kept]
+                assert np.max(np.abs(new - old)) < 1e-12 * np.max(np.abs(old)), (remesh.__name__, name)
+            unit = np.linalg.norm(np.asarray(y_new[0][: n_new + 1, :3]), axis=1)
+            assert np.max(np.abs(unit - 1.0)) < 1e-14
+
+
+@pytest.fixture(scope="module")
+def deployment():
+    # 500 m → 2 km at L̇/L = 0.3ω from the dumbbell's steady angle (tests/test_hermite.py's scene), cells of 200 m.
+    scene, t1 = exponential_deployment(500.0), exponential_deployment_t1(500.0)
+    return scene, jt.simulate(scene, "strain:10", t1=t1, n_saves=101, solver="kvaerno5", rtol=1e-9, atol=1e-9)
+
+
+def test_deployment_holds_the_steady_angle_and_closes_the_budget(deployment):
+    # The angle holds θ* to the tether-mass effect (ρL/M ≤ 2e-3: measured 7.6e-5 rad, as bead:10 and hermite:2);
+    # E − E(0) + dissipated − deployer work − remesh jumps closes to the solver tolerance (measured 3.3e-13 of max
+    # |E|: the deployer power is the model's exact energy balance, docs/strain.md §4); the beads carry ρL(t); cells
+    # are split at L = (n − 1 + 1.5)h, so 500 m → 2 km splits 3 cells into 10.
+    scene, traj = deployment
+    assert np.max(np.abs(np.asarray(traj.theta) - THETA_STAR)) < 4e-4
+    energy, budget = np.asarray(traj.energy), np.asarray(traj.budget)
+    assert np.max(np.abs(budget - budget[0])) < 1e-10 * np.max(np.abs(energy))
+    assert np.max(np.abs(np.asarray(traj.deployer_work))) > 0.5 * np.max(np.abs(energy))
+    rho_l = float(scene.tether.density) * np.asarray(traj.length)
+    assert np.max(np.abs(np.asarray(traj.tether_mass) - rho_l)) < 1e-13 * rho_l.max()
+    assert (traj.stats["inserted"], traj.stats["removed"]) == (7, 0)
+    assert int(traj.active[-1].sum()) == 12  # end body, 10 beads, exit
+    assert float(np.min(np.where(np.asarray(traj.active[:, 1:]), np.asarray(traj.tensions), np.inf))) > 0
+
+
+@pytest.mark.slow
+def test_uniform_retrieval_libration_grows_as_one_over_length():
+    # tests/test_deployment.py's retrieval, 2 km → 800 m at 0.1 m/s (six merges): the linearised dumbbell's
+    # u = θL − 2L̇/(3ω) keeps its amplitude (measured ratio 1.00583, the dumbbell's 1.00589) and θ follows the
+    # dumbbell's to its tether-mass effect (measured 6.0e-4 of max |θ|; bead:10 is asked within 0.05); the budget
+    # closes across the merges (measured 4.1e-13 of the work; the merges' own jumps 1.3e-6 of it). Slow: ~90 s.
+    from test_deployment import RETRIEVAL_RATE, RETRIEVE_T1, retrieval_scene
+
+    scene = retrieval_scene()
+    kw = dict(t1=RETRIEVE_T1, n_saves=401, rtol=1e-9, atol=1e-9)
+    strain, dumbbell = jt.simulate(scene, "strain:10", solver="kvaerno5", **kw), jt.simulate(scene, "dumbbell", **kw)
+    assert (strain.stats["inserted"], strain.stats["removed"]) == (0, 6)
+    u = np.asarray(strain.theta) * np.asarray(strain.length) - 2 * RETRIEVAL_RATE / (3 * OMEGA)
+    half = len(u) // 2
+    assert abs(np.max(np.abs(u[half:])) / np.max(np.abs(u[:half])) - 1) < 0.01
+    assert np.max(np.abs(np.asarray(strain.theta - dumbbell.theta))) < 5e-3 * np.max(np.abs(np.asarray(dumbbell.theta)))
+    budget, work = np.asarray(strain.budget), np.max(np.abs(np.asarray(strain.deployer_work)))
+    assert np.max(np.abs(budget - budget[0])) < 1e-10 * work and abs(float(strain.remesh_energy[-1])) < 1e-4 * work
+    assert float(np.min(np.asarray(strain.tension_platform))) > 0.0
+
+
+@pytest.mark.slow
+def test_deployment_agrees_with_bead_and_hermite(deployment):
+    # The same deployment with hermite:2 (errors ~1e-9 of L, docs/benchmark.md) as the reference: strain:N and
+    # bead:N are second-order lumpings with errors of the same size (measured at N = 10: 1.7e-6 and 1.6e-6 of L on
+    # the end body, deployer work within 2e-5 of hermite's for both), and strain:20 is ~4× closer. Slow: ~90 s.
+    scene, strain = deployment
+    t1 = exponential_deployment_t1(500.0)
+    kw = dict(t1=t1, n_saves=101, solver="kvaerno5", rtol=1e-9, atol=1e-9)
+    reference, bead, fine = (jt.simulate(scene, spec, **kw) for spec in ("hermite:2", "bead:10", "strain:20"))
+
+    def distance(traj):
+        return np.max(np.linalg.norm(np.asarray(traj.end_position - reference.end_position), axis=1)) / 2000.0
+
+    coarse_error, bead_error, fine_error = distance(strain), distance(bead), distance(fine)
+    assert coarse_error < 3e-6 and coarse_error < 2 * bead_error, (coarse_error, bead_error)
+    assert 3.0 < coarse_error / fine_error < 5.0, (coarse_error, fine_error)
+    work = float(reference.deployer_work[-1])
+    for traj in (strain, bead):
+        assert abs(float(traj.deployer_work[-1]) / work - 1) < 5e-5
+
+
+@pytest.mark.slow
+def test_gradient_through_insertions_and_a_removal():
+    # tests/test_gradients.py's out-and-back profile (100 m → 382 m → 300 m over 10⁴ s), strain:3 sized for the
+    # peak (h = 127 m: two splits out, one merge back), d(final θ)/d(profile coefficients, end mass) against central
+    # differences to 1e-4. Slow: the reverse-mode compile through the remeshing scan.
+    def scene_of(p):
+        return jt.Scene(jt.HillFrame(OMEGA), jt.Tether(100.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(p[2]),
+                        initial=jt.Equilibrium(0.05), deployer=jt.SmoothProfile(1e4, 300.0, p[:2]))
+
+    p0 = np.array([2.0, 2.0, 100.0])
+    model = jt.DeployingStrain.for_scene(scene_of(jnp.asarray(p0)), 3)
+
+    def run(p):
+        return jt.simulate(scene_of(p), model, solver="kvaerno5", t1=10500.0, n_saves=101, rtol=1e-9, atol=1e-9,
+                           max_steps=8192)
+
+    forward = run(p0)
+    assert (forward.stats["inserted"], forward.stats["removed"]) == (2, 1)
+    assert float(np.min(forward.tension_platform)) > 0.0
+    assert_gradient_matches(lambda p: run(p).theta[-1], p0)
