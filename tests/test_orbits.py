@@ -244,6 +244,7 @@ mass = 50.0
     assert np.isclose(float(by_axis.mean_motion), float(field.mean_motion), rtol=1e-14)
 
 
+@pytest.mark.slow  # 57 s, the reverse-mode compile; the default run checks the frame's values and a body-force gradient
 def test_gradient_through_the_orbit_and_the_current():
     # simulate is differentiable through the eccentric frame (Kepler's equation by a fixed number of Newton steps)
     # and through the loads along the line: d θ(t1)/d(e, ν₀, I) for a rigid dumbbell carrying a current, over one

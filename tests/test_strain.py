@@ -58,6 +58,39 @@ def test_scenes_it_cannot_represent_raise_before_compiling():
 # -- the seed's equations as printed --------------------------------------------------------------------------------
 
 
+def trapezoid_matrix(nodes, weights, end_over_rho):
+    """The seed's matrix of Eqs. 2.38/2.46 discretised by the trapezoid rule: row i, column j is w_j Ĝ(s_i, s_j),
+    Ĝ = M/ρ + L − max(s, σ), w the trapezoid weights of the nodes."""
+    g_hat = end_over_rho + nodes[-1] - np.maximum.outer(nodes, nodes)
+    return g_hat * weights[None, :]
+
+
+def test_the_seeds_inverse_matrices_with_their_errata():
+    # Station keeping: the printed M⁻¹ (tridiagonal: rows (2, −2), (−1, 2, −1), (−2, 2(a + 1)/a), over h², a =
+    # M/(ρh)) is the inverse of the trapezoid matrix. Deployment: rows 0 and 1 of the printed M̂⁻¹ are right; row 2
+    # is (−1, 2, −1), not (−1, 2/(η + h), −1), and the last row is (−2, 2(M + ρh)/M), as at station keeping (the
+    # print scatters it over two rows). Both inverses are what turn 2.38 and 2.46 into 2.40–2.42 and 2.47–2.50.
+    n, h, eta, rho, mass = 6, 0.5, 0.7, 2.0, 5.0
+    a = mass / (rho * h)
+    station = trapezoid_matrix(np.arange(n + 1) * h, np.r_[h / 2, np.full(n - 1, h), h / 2], mass / rho)
+    printed = np.zeros((n + 1, n + 1))
+    printed[0, :2] = 2, -2
+    for j in range(1, n):
+        printed[j, j - 1:j + 2] = -1, 2, -1
+    printed[n, n - 1:] = -2, 2 * (a + 1) / a
+    assert np.allclose(np.linalg.inv(station) * h**2, printed, atol=1e-12)
+    nodes = np.r_[0.0, eta + np.arange(n) * h]
+    deploying = trapezoid_matrix(nodes, np.r_[eta / 2, (h + eta) / 2, np.full(n - 2, h), h / 2], mass / rho)
+    printed[0, :2] = 2 * h**2 / eta**2, -2 * h**2 / eta**2
+    printed[1, :3] = -2 * h**2 / (eta * (eta + h)), 2 * h / eta, -2 * h / (eta + h)
+    printed[n, n - 1:] = -2, 2 * (mass + rho * h) / mass
+    assert np.allclose(np.linalg.inv(deploying) * h**2, printed, atol=1e-12)
+    # y(0) of 2.46 needs (M/ρ + L − ξ)g, not the printed (M/ρ)g: only then is g's whole share (2/η)g in w_0
+    # (Eq. 2.47) and none in the other rows.
+    share = np.linalg.inv(deploying) @ (mass / rho + nodes[-1] - nodes)
+    assert np.isclose(share[0], 2 / eta) and np.allclose(share[1:], 0.0, atol=1e-10)
+
+
 def seed_accelerations(model, scene, y):
     """ε̈_j and τ̈_j from seed Eqs. 2.40–2.42 (no line loads, no end force) and the matrix of Eq. 2.43, nodes
     numbered from the exit as in the seed; q_j = p′(s_j) = −a(r′, ṙ′) for the linear Hill field a(r, ṙ)."""

@@ -98,6 +98,15 @@ def _accelerations(x, xd, link_accel, strain, strain_rate, unit, normal_rate, ti
     return xd / time, jnp.concatenate([tangent_accel, strain_accel[:, None]], axis=1) * time
 
 
+def _axial_strain_accel(tension, unit, masses, ell0):
+    """The part of ε̈ the tensions' along-line components give, τ̂_j·(a_j − a_{j+1})/ℓ0_j with a the points'
+    accelerations under the tensions alone: the axial stiffness and damping, the stiff part of the vector field."""
+    pull = tension[:, None] * unit
+    accel = (-pull + jnp.pad(pull[:-1], ((1, 0), (0, 0)))) / masses[:, None]
+    link_accel = accel - jnp.pad(accel[1:], ((0, 1), (0, 0)))
+    return _dot(unit, link_accel) / ell0
+
+
 def _point_accelerations(scene, t, r, v, masses, tension, unit, active):
     """Accelerations [m/s²] of the moving points (all rows of `r` but the last, the exit) under the links'
     tensions, the field, the end body's force and the line loads, and the external forces' power [W]. `active`
@@ -246,6 +255,22 @@ class Strain(AbstractTetherModel):
         if has_external_work(scene):
             derivative = derivative + (force_power / self.energy_scale(scene),)
         return derivative
+
+    @property
+    def has_stiff_part(self):
+        return True
+
+    def stiff_part(self, t, y, scene):
+        """The axial part of the vector field: dε/dt = ε̇ and the tensions' share of ε̈ (`_axial_strain_accel`),
+        zero elsewhere; the rest, lateral motion and field, is slow (docs/strain.md §7)."""
+        _, time = self.scales(scene)
+        strain, strain_rate, unit, _ = _tangent_frame(y[0], y[1] / time)
+        tension = scene.tether.law.tension(strain, strain_rate, scene.tether.EA)
+        accel = _axial_strain_accel(tension, unit, self.point_masses(scene), self.link_lengths(scene))
+        zero = jnp.zeros_like(y[0][:, :3])
+        dx = jnp.concatenate([zero, (strain_rate * 1.0)[:, None]], axis=1)
+        dxd = jnp.concatenate([zero, (accel * time)[:, None]], axis=1)
+        return (dx, dxd) + tuple(jnp.zeros_like(leaf) for leaf in y[2:])
 
     def observe(self, t, y, scene):
         *_, r, v, tension = self._state(t, y, scene)
