@@ -76,11 +76,13 @@ RK4_ESTIMATE_LIMIT = 0.05
 STRUCTURED_MIN_BLOCKS = 10
 
 _IMPLICIT = {"kvaerno3": dfx.Kvaerno3, "kvaerno5": dfx.Kvaerno5}
-SOLVERS = ("tsit5", "dopri5", "dopri8", *_IMPLICIT)
+# Implicit–explicit: the model's `stiff_part` implicit, the rest explicit (docs/strain.md §7).
+_IMEX = {"kencarp3": dfx.KenCarp3, "kencarp4": dfx.KenCarp4, "kencarp5": dfx.KenCarp5}
+SOLVERS = ("tsit5", "dopri5", "dopri8", *_IMPLICIT, *_IMEX)
 
 
 def newton_kvaerno(cls, linear_solver: lx.AbstractLinearSolver = lx.AutoLinearSolver(well_posed=None)):
-    """`cls` (a diffrax Kvaerno solver) whose stages are solved by `StageNewton` at the step-size controller's
+    """`cls` (a diffrax Kvaerno or KenCarp solver) whose stages are solved by `StageNewton` at the step-size controller's
     tolerances, with `linear_solver` for its Newton steps.
 
     diffrax's default VeryChord root finder misreads slow Newton convergence as divergence on tether chains
@@ -105,9 +107,16 @@ def linear_solver_for(scene: Scene, model: AbstractTetherModel) -> lx.AbstractLi
 
 def named_solver(name: str, scene: Scene, model: AbstractTetherModel) -> dfx.AbstractSolver:
     """The solver `name` (one of `SOLVERS`) for this model: the implicit ones with `newton_kvaerno` and
-    `linear_solver_for`."""
+    `linear_solver_for`, the implicit–explicit ones on the model's stiff part with its `stiff_layout`."""
     if name in _IMPLICIT:
         return newton_kvaerno(_IMPLICIT[name], linear_solver_for(scene, model))
+    if name in _IMEX:
+        if not model.has_stiff_part:
+            raise ValueError(f"solver {name!r} treats a model's stiff part implicitly and the rest explicitly; model "
+                             f"{model.spec} declares no such split (the strain model 'strain:N' does)")
+        layout = model.stiff_layout(scene)
+        linear_solver = lx.AutoLinearSolver(well_posed=None) if layout is None else BorderedBlockTridiagonal(layout)
+        return newton_kvaerno(_IMEX[name], linear_solver)
     return {"tsit5": dfx.Tsit5, "dopri5": dfx.Dopri5, "dopri8": dfx.Dopri8}[name]()
 
 

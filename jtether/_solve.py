@@ -38,7 +38,7 @@ def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress
 
         event = dfx.Event(margin)
     sol = dfx.diffeqsolve(
-        dfx.ODETerm(model.vector_field), solver, t0, t1, dt0, y0, args=scene, saveat=saveat,
+        terms_for(solver, model.vector_field, model.stiff_part), solver, t0, t1, dt0, y0, args=scene, saveat=saveat,
         stepsize_controller=controller, max_steps=max_steps, progress_meter=progress_meter, adjoint=adjoint,
         throw=throw, event=event,
     )
@@ -51,6 +51,18 @@ def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress
     out.update(t_reached=sol.ts[1][0], result=_checked(result, out, throw), stats=sol.stats,
                remesh_energy=jnp.zeros_like(ts_saved), inserted=jnp.asarray(0), removed=jnp.asarray(0))
     return out
+
+
+def terms_for(solver, vector_field, stiff_part):
+    """diffrax's terms for `solver`: the vector field, or for an implicit–explicit solver (KenCarp) the pair
+    (vector field − stiff part, stiff part), explicit and implicit."""
+    if not isinstance(solver, (dfx.KenCarp3, dfx.KenCarp4, dfx.KenCarp5)):
+        return dfx.ODETerm(vector_field)
+
+    def explicit(t, y, args):
+        return jax.tree_util.tree_map(jnp.subtract, vector_field(t, y, args), stiff_part(t, y, args))
+
+    return dfx.MultiTerm(dfx.ODETerm(explicit), dfx.ODETerm(stiff_part))
 
 
 def for_span(scene, t0, t1, field_size):
@@ -102,7 +114,8 @@ def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps
     length dynamics that reaches the end of its length range stops the run."""
     scene = for_span(scene, t0, t1, field_size)
     y0, n0 = model.initial_state(scene)
-    term = dfx.ODETerm(lambda t, y, args: model.vector_field(t, y, args[:2]))
+    term = terms_for(solver, lambda t, y, args: model.vector_field(t, y, args[:2]),
+                     lambda t, y, args: model.stiff_part(t, y, args[:2]))
     kinks = scene.deployer.kink_times(scene.tether.length)
     never = t1 + (t1 - t0) + 1.0
     n_saves = ts.shape[0]

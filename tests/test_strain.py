@@ -9,8 +9,11 @@ Compiles are shared: the runs use `Strain(8)` with `N_SAVES` save times, Kvaerno
 the undamped checks).
 """
 
+from pathlib import Path
+
 import diffrax as dfx
 import jax
+import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -369,3 +372,41 @@ def test_gradient_through_insertions_and_a_removal():
     assert (forward.stats["inserted"], forward.stats["removed"]) == (2, 1)
     assert float(np.min(forward.tension_platform)) > 0.0
     assert_gradient_matches(lambda p: run(p).theta[-1], p0)
+
+
+# -- the implicit–explicit split (docs/strain.md §7) -----------------------------------------------------------------
+
+
+def s1_stiff():
+    return jt.load_scene(str(Path(__file__).parents[1] / "examples" / "scenes" / "s1_stiff.toml")).scene
+
+
+def test_the_stiff_part_carries_the_axial_modes_and_the_rest_is_slow():
+    # On S1-stiff (20 km, EA 2e6 N) the stiff part's Jacobian has the full vector field's fastest rate (the top
+    # axial mode, = max_frequency), and what is left for the explicit stages is ~1000× slower: the lateral modes
+    # (measured at N = 6: 38.0 rad/s against 0.040 rad/s).
+    scene, model = s1_stiff(), jt.Strain(6)
+    y = model.initial_state(scene)
+    full = jacobian(model, scene)
+    flat, unravel = jax.flatten_util.ravel_pytree(y)
+    stiff = np.asarray(jax.jacfwd(lambda f: jax.flatten_util.ravel_pytree(
+        model.stiff_part(0.0, unravel(f), scene))[0])(flat))
+    fastest, stiffest, rest = (np.max(np.abs(np.linalg.eigvals(a))) for a in (full, stiff, full - stiff))
+    assert abs(stiffest / fastest - 1) < 1e-6 and abs(fastest / model.max_frequency(scene) - 1) < 1e-3
+    assert rest < 2e-3 * fastest, (rest, fastest)
+
+
+def test_kencarp_meets_the_tolerance_on_a_stiff_line():
+    # Half an orbit of S1-stiff on strain:6: KenCarp4 (axial implicit, lateral explicit) at rtol 1e-5 stays within
+    # rtol of Kvaerno5 at 1e-11, in tether lengths (measured 2.3e-7 in 97 steps), where Kvaerno5 itself at 1e-5 is
+    # 2.0e-4 off, 20× the tolerance (docs/strain.md §7). The bead model has no such split and is refused.
+    scene = s1_stiff()
+    t1 = np.pi / float(scene.field.mean_motion)
+    model = jt.Strain(6)
+    kw = dict(t1=t1, n_saves=11)
+    reference = jt.simulate(scene, model, solver="kvaerno5", rtol=1e-11, atol=1e-11, **kw)
+    imex = jt.simulate(scene, model, solver="kencarp4", rtol=1e-5, atol=1e-5, **kw)
+    error = np.max(np.linalg.norm(np.asarray(imex.end_position - reference.end_position), axis=1)) / 2e4
+    assert error < 1e-5 and imex.stats["num_steps"] < 300, (error, imex.stats["num_steps"])
+    with pytest.raises(ValueError, match="declares no such split"):
+        jt.simulate(scene, "bead:4", solver="kencarp4", t1=10.0)

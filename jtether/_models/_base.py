@@ -55,7 +55,9 @@ class AbstractTetherModel(eqx.Module):
     - `lumping`: what the default model's error estimates read (None: no estimate);
     - `length_limits`, `length_limit_reason`: the deployed lengths a run may reach, and why it stopped at one;
     - `end_tensions`: the tension at the platform and at the end body, as the model itself has them;
-    - `jacobian_layout`: where the nodes are in the state, for the implicit solvers' O(N) linear solve.
+    - `jacobian_layout`: where the nodes are in the state, for the implicit solvers' O(N) linear solve;
+    - `has_stiff_part`: `stiff_part` is the stiff part of the vector field (its axial modes), the rest non-stiff,
+      for the implicit–explicit solvers, with `stiff_layout` for their linear solve.
     """
 
     # The number of segments of the node view: `observe` returns capacity + 1 node rows, platform included.
@@ -151,6 +153,19 @@ class AbstractTetherModel(eqx.Module):
         """The state's node leaves and the nodes that couple beyond their neighbours (`BlockLayout`), so that an
         implicit solver's Newton steps solve a block-tridiagonal system with a border in O(N); None (the
         default): the Jacobian is taken as dense."""
+        return None
+
+    @property
+    def has_stiff_part(self) -> bool:
+        return False
+
+    def stiff_part(self, t: Scalar, y: PyTree[Array], args) -> PyTree[Array]:
+        """The stiff part of `vector_field` (for a model with `has_stiff_part`): an implicit–explicit solver
+        treats it implicitly and `vector_field` − it explicitly."""
+        raise NotImplementedError(f"model {self.spec} declares no stiff part")
+
+    def stiff_layout(self, scene: Scene) -> BlockLayout | None:
+        """`jacobian_layout` of `stiff_part`'s Jacobian (None: dense)."""
         return None
 
     def length_limits(self, scene: Scene) -> tuple[Scalar, Scalar]:

@@ -13,9 +13,11 @@ the seed's 2.40–2.42 for the Hill field and keeps the chain's exact energy bal
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._block_solve import BlockLayout
 from .._controllers import DeployerReading
 from .._forces import body_forces
 from .._scene import ExplicitNodes, Scene
@@ -98,13 +100,33 @@ def _accelerations(x, xd, link_accel, strain, strain_rate, unit, normal_rate, ti
     return xd / time, jnp.concatenate([tangent_accel, strain_accel[:, None]], axis=1) * time
 
 
-def _axial_strain_accel(tension, unit, masses, ell0):
+def _axial_strain_accel(tension, unit, masses, ell0, moving=None):
     """The part of ε̈ the tensions' along-line components give, τ̂_j·(a_j − a_{j+1})/ℓ0_j with a the points'
-    accelerations under the tensions alone: the axial stiffness and damping, the stiff part of the vector field."""
+    accelerations under the tensions alone: the axial stiffness and damping, the stiff part of the vector field.
+    `moving` masks the points of a padded chain (None: all move; the exit, past the last row, is fixed)."""
     pull = tension[:, None] * unit
     accel = (-pull + jnp.pad(pull[:-1], ((1, 0), (0, 0)))) / masses[:, None]
+    if moving is not None:
+        accel = jnp.where(moving[:, None], accel, 0.0)
     link_accel = accel - jnp.pad(accel[1:], ((0, 1), (0, 0)))
     return _dot(unit, link_accel) / ell0
+
+
+def _stiff_part(y, time, scene, masses, ell0, active):
+    """The axial part of the scaled vector field (`Strain.stiff_part`); `active` masks a padded chain's links."""
+    strain, strain_rate, unit, _ = _tangent_frame(y[0], y[1] / time)
+    tension = scene.tether.law.tension(strain, strain_rate, scene.tether.EA)
+    safe = ell0
+    if active is not None:
+        tension = jnp.where(active, tension, 0.0)
+        safe = jnp.where(active, ell0, 1.0)
+    accel = _axial_strain_accel(tension, unit, masses, safe, active)
+    if active is not None:
+        strain_rate, accel = jnp.where(active, strain_rate, 0.0), jnp.where(active, accel, 0.0)
+    zero = jnp.zeros_like(y[0][:, :3])
+    dx = jnp.concatenate([zero, strain_rate[:, None]], axis=1)
+    dxd = jnp.concatenate([zero, (accel * time)[:, None]], axis=1)
+    return (dx, dxd) + tuple(jax.tree_util.tree_map(jnp.zeros_like, y[2:]))
 
 
 def _point_accelerations(scene, t, r, v, masses, tension, unit, active):
@@ -262,15 +284,14 @@ class Strain(AbstractTetherModel):
 
     def stiff_part(self, t, y, scene):
         """The axial part of the vector field: dε/dt = ε̇ and the tensions' share of ε̈ (`_axial_strain_accel`),
-        zero elsewhere; the rest, lateral motion and field, is slow (docs/strain.md §7)."""
+        zero elsewhere; the rest (the lateral motion, the field, the spin term of ε̈) is slow (docs/strain.md §7)."""
         _, time = self.scales(scene)
-        strain, strain_rate, unit, _ = _tangent_frame(y[0], y[1] / time)
-        tension = scene.tether.law.tension(strain, strain_rate, scene.tether.EA)
-        accel = _axial_strain_accel(tension, unit, self.point_masses(scene), self.link_lengths(scene))
-        zero = jnp.zeros_like(y[0][:, :3])
-        dx = jnp.concatenate([zero, (strain_rate * 1.0)[:, None]], axis=1)
-        dxd = jnp.concatenate([zero, (accel * time)[:, None]], axis=1)
-        return (dx, dxd) + tuple(jnp.zeros_like(leaf) for leaf in y[2:])
+        return _stiff_part(y, time, scene, self.point_masses(scene), self.link_lengths(scene), None)
+
+    def stiff_layout(self, scene):
+        """Node rows of x and ẋT: a node's axial equations read its neighbours only (the energies are the
+        border)."""
+        return BlockLayout((0, 1))
 
     def observe(self, t, y, scene):
         *_, r, v, tension = self._state(t, y, scene)
@@ -508,6 +529,24 @@ class DeployingStrain(AbstractTetherModel):
         powers = [force_power] if has_external_work(scene) else []
         energies = jnp.stack([dissipation, deployer_power, *powers]) / self.energy_scale(scene)
         return (dx, dxd, energies) + tail
+
+    @property
+    def has_stiff_part(self):
+        return True
+
+    def stiff_part(self, t, y, args):
+        """As `Strain.stiff_part`, on the active links (the pay-out terms of ü are slow, and explicit)."""
+        scene, n_active = args
+        _, time = self.scales(scene)
+        length, _, _ = self.kinematics(t, y, scene)
+        cells, _, _ = self.cells(n_active, length - (n_active - 1) * self.segment_length, 0.0, 0.0)
+        active = jnp.arange(self.capacity_cells + 1) <= n_active
+        return _stiff_part(y, time, scene, self.masses(cells, scene), self.links(cells), active)
+
+    def stiff_layout(self, scene):
+        """Node rows of x and ẋT (padding included: its equations are zero); the energies and the length states are
+        the border."""
+        return BlockLayout((0, 1))
 
     def observe(self, t, y, args):
         scene, n_active = args
