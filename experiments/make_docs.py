@@ -120,7 +120,8 @@ def t_machines(_=None):
              ("term_cost.json", "python experiments/term_cost.py"),
              ("implicit_cost.json", "python experiments/implicit_cost.py"),
              ("auto_tolerance.json", "python experiments/auto_tolerance.py"),
-             ("hermite_solvers.json", "python experiments/hermite_solvers.py")]
+             ("hermite_solvers.json", "python experiments/hermite_solvers.py"),
+             ("strain_solvers.json", "python experiments/strain_solvers.py")]
     rows = []
     for name, command in files:
         d = load(name)
@@ -556,6 +557,24 @@ def t_hermite_solvers(_=None):
                   "run [s] (median)"], rows)
 
 
+def t_strain_solvers(_=None):
+    d = load("strain_solvers.json")
+    rows = []
+    for r in d["rows"]:
+        steps = thousands(r["steps"]) if not r.get("substeps") else f"{r['steps']} × {thousands(r['substeps'])}"
+        floor = r.get("floor_seconds")
+        rows.append([r["model"], r["solver"], f"{r['rtol']:g}", f"{r['error']:.1e}", f"{r['error_total']:.1e}", steps,
+                     f"{r['run_seconds']:.3g}", "—" if floor is None else f"{floor:.2g}",
+                     "—" if floor is None else f"{r['run_seconds'] / floor:.0f}×"])
+    return table(["model", "solver", "rtol", "solver error / L", "total error / L", "steps", "run [s] (median)",
+                  "floor [s]", "run / floor"], rows)
+
+
+def t_strain_eval_costs(_=None):
+    d = load("strain_solvers.json")
+    return table(["evaluation", "µs (median)"], [[k, f"{v:.2f}"] for k, v in d["eval_microseconds"].items()])
+
+
 MODEL_COLUMNS = ("dumbbell", "dumbbell:elastic", "bead:2", "bead:4", "bead:8", "bead:16", "bead:32", "bead:64")
 
 
@@ -640,6 +659,8 @@ TABLES = {
     "auto_tolerance": t_auto_tolerance,
     "implicit_scenes": t_implicit_scenes,
     "hermite_solvers": t_hermite_solvers,
+    "strain_solvers": t_strain_solvers,
+    "strain_eval_costs": t_strain_eval_costs,
 }
 
 

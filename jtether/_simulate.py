@@ -46,7 +46,8 @@ def simulate(
       lumping error at t1 (`model_error_estimate`, with a 1.5 margin) is at most `accuracy`, a relative end-body
       error (docs/benchmark.md, "The default model").
     - `t1`, `t0`: end and start times [s]; `ts`: save times (default `n_saves` equally spaced).
-    - `solver`: a diffrax solver, a name ('rk4', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3', 'kvaerno5') or
+    - `solver`: a diffrax solver, a name ('rk4', 'leapfrog', 'newmark', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3',
+      'kvaerno5', 'kencarp3', 'kencarp4', 'kencarp5') or
       None/'auto' for the automatic choice (`default_solver`: rk4, Tsit5, Dopri8 or Kvaerno5 from the scene, the
       save times and rtol). 'rk4' takes a fixed step: the stability limit of `max_rate`, or shorter where its
       phase error on the slow motion would exceed rtol; its local error estimate (`stats['error_estimate']`, in
@@ -55,7 +56,9 @@ def simulate(
       (`settings['fallback']` says why, and its compile and run times are added), and an 'rk4' asked for by name
       warns. 'leapfrog' is sized likewise (`SubsteppedLeapfrog`: second order, one force evaluation per step,
       stable to h·Ω ≈ 1.1–2 by damping; fixed-length chain models only; no error estimate); never chosen
-      automatically.
+      automatically. 'newmark' (seed §2.5, for models with a drift split) and 'kencarp3', 'kencarp4', 'kencarp5'
+      (implicit–explicit: the model's `stiff_part` implicit, the rest explicit; for models that declare it, e.g.
+      'strain:N', docs/strain.md §7) are named only.
     - `rtol`, `atol`: tolerances of the PID step-size controller, applied to the scaled state (positions in tether
       lengths, velocities in tether lengths per slow time unit).
     - `dt0`: first step (None: diffrax's automatic choice; (t1 − t0)·1e-4 for variable length); `max_steps`: step

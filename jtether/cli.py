@@ -592,7 +592,8 @@ def build_parser() -> argparse.ArgumentParser:
                      "automatic choice'), 'rk4' (fixed step at the stability limit), 'leapfrog' (likewise, "
                      "second order, one force evaluation a step), 'newmark' (seed §2.5's implicit Newmark, adaptive), "
                      "'tsit5', 'dopri5', 'dopri8', "
-                     "'kvaerno3', 'kvaerno5' (overrides run.solver)")
+                     "'kvaerno3', 'kvaerno5', 'kencarp3', 'kencarp4', 'kencarp5' (implicit-explicit, for 'strain:N') "
+                     "(overrides run.solver)")
     _run_options(run, "overrides")
     run.add_argument("--animate", metavar="OUT.gif|OUT.mp4", help="also draw the tether's shape over time, in "
                                                                   "the x–z plane and out of it (.mp4 needs ffmpeg)")
@@ -616,7 +617,7 @@ def build_parser() -> argparse.ArgumentParser:
     action = mc.add_argument("--model", help="%(models)s")
     action.models = _Lazy(lambda: _model_help("run.model"))
     mc.add_argument("--solver", help="an adaptive solver ('auto', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3', "
-                                     "'kvaerno5'; overrides run.solver)")
+                                     "'kvaerno5', 'kencarp3', 'kencarp4', 'kencarp5'; overrides run.solver)")
     _run_options(mc, "overrides")
     mc.add_argument("--processes", type=_number("--processes", 1, integer=True), default=1,
                     help="processes sharing the sweep (jax.distributed): start the same command once per process, "
