@@ -410,3 +410,19 @@ def test_kencarp_meets_the_tolerance_on_a_stiff_line():
     assert error < 1e-5 and imex.stats["num_steps"] < 300, (error, imex.stats["num_steps"])
     with pytest.raises(ValueError, match="declares no such split"):
         jt.simulate(scene, "bead:4", solver="kencarp4", t1=10.0)
+
+
+@pytest.mark.slow
+def test_gradient_through_kencarp_equals_central_differences():
+    # Reverse mode through the implicit–explicit solve (the stage roots differentiated by the implicit function
+    # theorem): d θ(t1)/d(θ0, EA) over a tenth of an orbit of S1-stiff on strain:4 at rtol 1e-9, against central
+    # differences to 1e-4 (their truncation at a 1e-4 relative step: ~1e-8; the solver noise 1e-9/1e-4 = 1e-5).
+    base = s1_stiff()
+    t1 = 0.2 * np.pi / float(base.field.mean_motion)
+
+    def final_theta(p):
+        tether = jt.Tether(base.tether.length, base.tether.density, p[1], base.tether.law)
+        scene = jt.Scene(base.field, tether, base.end_body, initial=jt.Equilibrium(p[0]))
+        return jt.simulate(scene, jt.Strain(4), solver="kencarp4", t1=t1, n_saves=3, rtol=1e-9, atol=1e-9).theta[-1]
+
+    assert_gradient_matches(final_theta, np.array([np.radians(10.0), 2e6]))

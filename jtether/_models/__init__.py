@@ -11,5 +11,5 @@ from ._deploying_bead import DeployingBead as DeployingBead
 from ._ritz import Ritz as Ritz
 from ._hermite import Hermite as Hermite
 from ._hybrid import Hybrid as Hybrid
-from ._strain import DeployingStrain as DeployingStrain, Strain as Strain
+from ._strain import AbstractStrain as AbstractStrain, DeployingStrain as DeployingStrain, Strain as Strain
 from ._dumbbell import ElasticDumbbell as ElasticDumbbell, RigidDumbbell as RigidDumbbell

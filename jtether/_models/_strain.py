@@ -158,7 +158,29 @@ def _point_accelerations(scene, t, r, v, masses, tension, unit, active):
     return accel, force_power
 
 
-class Strain(AbstractTetherModel):
+class AbstractStrain(AbstractTetherModel):
+    """What both strain models share: the name, the drift split (dx/dt = ẋ) and the stiff part's existence."""
+
+    n_segments: eqx.AbstractVar[int]
+
+    @property
+    def spec(self):
+        return f"strain:{self.n_segments}"
+
+    @property
+    def has_drift(self):
+        return True
+
+    def drift(self, rest, scene):
+        _, time = self.scales(scene)
+        return rest[0] / time
+
+    @property
+    def has_stiff_part(self):
+        return True
+
+
+class Strain(AbstractStrain):
     """N segments of natural length h = L/N with nodes at s = jh (j = 0 the exit at the fixed platform, j = N the
     end body), each node carrying ε_j, τ_j and their rates. Rows are ordered from the end body (row 0 is node N),
     as in every node view.
@@ -188,20 +210,8 @@ class Strain(AbstractTetherModel):
             raise ValueError(f"strain model: n_segments must be an integer ≥ 1; got {n!r}")
 
     @property
-    def spec(self):
-        return f"strain:{self.n_segments}"
-
-    @property
     def capacity(self):
         return self.n_segments + 1
-
-    @property
-    def has_drift(self):
-        return True
-
-    def drift(self, rest, scene):
-        _, time = self.scales(scene)
-        return rest[0] / time
 
     def sized_for(self, scene, capacity=None):
         """Under a changing length, cells of L_max/N split and merged at the exit (`DeployingStrain`)."""
@@ -278,10 +288,6 @@ class Strain(AbstractTetherModel):
             derivative = derivative + (force_power / self.energy_scale(scene),)
         return derivative
 
-    @property
-    def has_stiff_part(self):
-        return True
-
     def stiff_part(self, t, y, scene):
         """The axial part of the vector field: dε/dt = ε̇ and the tensions' share of ε̈ (`_axial_strain_accel`),
         zero elsewhere; the rest (the lateral motion, the field, the spin term of ε̈) is slow (docs/strain.md §7)."""
@@ -338,7 +344,7 @@ class Strain(AbstractTetherModel):
                 jnp.max(jnp.abs(_dot(tangent, tangent_rate)), axis=-1))
 
 
-class DeployingStrain(AbstractTetherModel):
+class DeployingStrain(AbstractStrain):
     """`Strain` under a deployed length that changes in time (seed Eqs. 2.44–2.52), in fixed-capacity padded arrays.
 
     The line is n cells from the end body: n − 1 of natural length h, the cell at the exit of η = L(t) − (n − 1)h,
@@ -394,24 +400,12 @@ class DeployingStrain(AbstractTetherModel):
         return cls(n_segments, capacity, h, _active_cells(initial, h, remove_below), **thresholds)
 
     @property
-    def spec(self):
-        return f"strain:{self.n_segments}"
-
-    @property
     def capacity(self):
         return self.capacity_cells + 1
 
     @property
     def max_active(self) -> int:
         return self.capacity_cells
-
-    @property
-    def has_drift(self):
-        return True
-
-    def drift(self, rest, scene):
-        _, time = self.scales(scene)
-        return rest[0] / time
 
     def remeshes(self, scene):
         return True
@@ -529,10 +523,6 @@ class DeployingStrain(AbstractTetherModel):
         powers = [force_power] if has_external_work(scene) else []
         energies = jnp.stack([dissipation, deployer_power, *powers]) / self.energy_scale(scene)
         return (dx, dxd, energies) + tail
-
-    @property
-    def has_stiff_part(self):
-        return True
 
     def stiff_part(self, t, y, args):
         """As `Strain.stiff_part`, on the active links (the pay-out terms of ü are slow, and explicit)."""
