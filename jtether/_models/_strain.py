@@ -57,8 +57,9 @@ def _link_vectors(ell0, ell0_rate, strain, strain_rate, unit, normal_rate):
 
 def _link_vectors_of(x, xd):
     """(1 + ε)τ̂ and its rate for every row of x = (τ, ε) with rate ẋ (physical units)."""
-    strain, strain_rate, unit, normal_rate = _tangent_frame(x, xd)
-    return (1.0 + strain)[:, None] * unit, strain_rate[:, None] * unit + (1.0 + strain)[:, None] * normal_rate
+    ones = jnp.ones(x.shape[0])
+    *_, u, u_rate = _link_vectors(ones, 0.0 * ones, *_tangent_frame(x, xd))
+    return u, u_rate
 
 
 def _state_from_link_vectors(u, u_rate, time):
@@ -96,7 +97,8 @@ def _accelerations(x, xd, link_accel, strain, strain_rate, unit, normal_rate, ti
     drive = link_accel - 2.0 * strain_rate[:, None] * normal_rate
     drive = drive - _dot(unit, drive)[:, None] * unit
     # The radial term keeps τ·τ̇ and |τ|² first integrals of the state itself.
-    tangent_accel = drive / stretch[:, None] - (_dot(tangent_rate, tangent_rate) / _dot(tangent, tangent))[:, None] * tangent
+    radial = _dot(tangent_rate, tangent_rate) / _dot(tangent, tangent)
+    tangent_accel = drive / stretch[:, None] - radial[:, None] * tangent
     return xd / time, jnp.concatenate([tangent_accel, strain_accel[:, None]], axis=1) * time
 
 
@@ -504,7 +506,8 @@ class DeployingStrain(AbstractStrain):
         ell0 = c["ell0"]
         safe = jnp.where(c["active_links"], ell0, 1.0)
         link_accel = accel - jnp.pad(accel[1:], ((0, 1), (0, 0)))
-        link_accel = (link_accel - ell0_accel[:, None] * c["u"] - 2.0 * c["ell0_rate"][:, None] * c["u_rate"]) / safe[:, None]
+        pay_out = ell0_accel[:, None] * c["u"] + 2.0 * c["ell0_rate"][:, None] * c["u_rate"]
+        link_accel = (link_accel - pay_out) / safe[:, None]
         dx, dxd = _accelerations(y[0], y[1], link_accel, c["strain"], c["strain_rate"], c["unit"], c["normal_rate"],
                                  time)
         mask = c["active_links"][:, None]
@@ -636,6 +639,6 @@ def _active_cells(length: float, h: float, remove_below: float) -> int:
     return max(1, math.floor(length / h - remove_below + 1e-12) + 1)
 
 
-register("strain", "strain:N", "N segments in strain and unit-tangent variables (seed §2.4; cells of L_max/N split and merged at the exit "
-         "under a changing length)",
+register("strain", "strain:N", "N segments in strain and unit-tangent variables (seed §2.4; cells of L_max/N split "
+         "and merged at the exit under a changing length)",
          lambda argument, scene: Strain(integer_argument("strain:N", argument, "N")))
