@@ -13,7 +13,7 @@ from ._block_solve import BorderedBlockTridiagonal
 from ._defaults import RTOL
 from ._models import AbstractTetherModel
 from ._models._base import scales
-from ._newton import StageChord, StageNewton
+from ._newton import StageNewton
 from ._scene import Scene
 from ._newmark import Newmark
 from ._solvers import SubsteppedLeapfrog, SubsteppedRK4, leapfrog_substep, stable_substep
@@ -82,8 +82,8 @@ SOLVERS = ("tsit5", "dopri5", "dopri8", *_IMPLICIT, *_IMEX)
 
 
 def newton_kvaerno(cls, linear_solver: lx.AbstractLinearSolver = lx.AutoLinearSolver(well_posed=None)):
-    """`cls` (a diffrax Kvaerno solver) whose stages are solved by `StageNewton` at the step-size controller's
-    tolerances, with `linear_solver` for its Newton steps.
+    """`cls` (a diffrax Kvaerno or KenCarp solver) whose stages are solved by `StageNewton` at the step-size
+    controller's tolerances, with `linear_solver` for its Newton steps.
 
     diffrax's default VeryChord root finder misreads slow Newton convergence as divergence on tether chains
     and rejects many steps (measured: 526 steps against 69 on a 5-bead chain); a full Newton solve at the
@@ -107,8 +107,9 @@ def linear_solver_for(scene: Scene, model: AbstractTetherModel) -> lx.AbstractLi
 
 def named_solver(name: str, scene: Scene, model: AbstractTetherModel) -> dfx.AbstractSolver:
     """The solver `name` (one of `SOLVERS`) for this model: the implicit ones with `newton_kvaerno` and
-    `linear_solver_for`, the implicit–explicit ones on the model's stiff part, their stages solved by `StageChord`
-    with its `stiff_layout`."""
+    `linear_solver_for`, the implicit–explicit ones on the model's stiff part with its `stiff_layout`. (A chord
+    method, one Jacobian a stage, took the same steps 1.8× faster on S1-stiff at rtol 1e-5 but stalled at 1e-4,
+    399 986 rejected steps in 658 s of the orbit, where Newton takes 135 steps: docs/strain.md §7.)"""
     if name in _IMPLICIT:
         return newton_kvaerno(_IMPLICIT[name], linear_solver_for(scene, model))
     if name in _IMEX:
@@ -117,7 +118,7 @@ def named_solver(name: str, scene: Scene, model: AbstractTetherModel) -> dfx.Abs
                              f"{model.spec} declares no such split (the strain model 'strain:N' does)")
         layout = model.stiff_layout(scene)
         linear_solver = lx.AutoLinearSolver(well_posed=None) if layout is None else BorderedBlockTridiagonal(layout)
-        return _IMEX[name](root_finder=dfx.with_stepsize_controller_tols(StageChord)(linear_solver=linear_solver))
+        return newton_kvaerno(_IMEX[name], linear_solver)
     return {"tsit5": dfx.Tsit5, "dopri5": dfx.Dopri5, "dopri8": dfx.Dopri8}[name]()
 
 

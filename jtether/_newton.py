@@ -39,14 +39,3 @@ class StageNewton(optx.Newton):
         result = optx.RESULTS.where(linsolve_fail, state.result, optx.RESULTS.successful)
         return linsolve_fail | converged, result
 
-
-class StageChord(optx.Chord):
-    """`optimistix.Chord` (the Jacobian taken once, at the first iterate) with `StageNewton`'s test on the update.
-    For the implicit–explicit solvers, whose implicit part (a model's axial stiffness) is linear in its unknowns
-    while the line is taut: one Jacobian a stage instead of one an iteration, the same steps, 1.8× faster per step
-    on S1-stiff at strain:10 (KenCarp4 at rtol 1e-5: 0.12 s against 0.22 s, 193 steps either way). Where the
-    implicit part is nonlinear (a slack link) the chord converges linearly, and its last update then understates
-    the error left by the factor 1/(1 − rate)."""
-
-    def terminate(self, fn, y, args, options, state, tags):
-        return StageNewton.terminate(self, fn, y, args, options, state, tags)
