@@ -557,6 +557,10 @@ def t_hermite_solvers(_=None):
                   "run [s] (median)"], rows)
 
 
+def _times(ratio):
+    return f"{ratio:.0f}×" if ratio >= 10 else f"{ratio:.2g}×"
+
+
 def t_strain_solvers(_=None):
     d = load("strain_solvers.json")
     rows = []
@@ -565,7 +569,7 @@ def t_strain_solvers(_=None):
         floor = r.get("floor_seconds")
         rows.append([r["model"], r["solver"], f"{r['rtol']:g}", f"{r['error']:.1e}", f"{r['error_total']:.1e}", steps,
                      f"{r['run_seconds']:.3g}", "—" if floor is None else f"{floor:.2g}",
-                     "—" if floor is None else f"{r['run_seconds'] / floor:.0f}×"])
+                     "—" if floor is None else _times(r["run_seconds"] / floor)])
     return table(["model", "solver", "rtol", "solver error / L", "total error / L", "steps", "run [s] (median)",
                   "floor [s]", "run / floor"], rows)
 
