@@ -350,17 +350,18 @@ class DeployingStrain(AbstractStrain):
     """`Strain` under a deployed length that changes in time (seed Eqs. 2.44–2.52), in fixed-capacity padded arrays.
 
     The line is n cells from the end body: n − 1 of natural length h, the cell at the exit of η = L(t) − (n − 1)h,
-    each with its mass on a bead at its middle (the seed's 2.47–2.50 are this chain, as 2.40–2.42 are at fixed
-    length). Link k joins point k and point k + 1 (point 0 the end body, points 1..n the beads, point n + 1 the exit
+    each with its mass on a bead at its middle (the chain the seed's 2.40–2.42 are at fixed length; its 2.47–2.50
+    differ in the exit cell, docs/strain.md §4–§5). Link k joins point k and point k + 1 (point 0 the end body, points 1..n the beads, point n + 1 the exit
     at the origin) with natural length (c_{k−1} + c_k)/2, c the cell lengths: the two links at the exit bead grow at
     L̇/2 each, and the exit bead gains mass at ρL̇, arriving with its velocity (no thrust). Rows past the exit are
     padding (links of zero length).
 
     When η > `insert_above`·h the exit cell splits into a cell of h and a new exit cell of η − h; when η <
     `remove_below`·h the exit cell merges with its neighbour (Eq. 2.52's band [0.5h, 1.5h), widened to 0.4 so
-    that a split does not land on the threshold). As in the seed, a new node's state is interpolated linearly
-    between its neighbours (here (1 + ε)τ and its rate, which keeps every point in place) and a merge deletes
-    node 1; the engine records the energy jump.
+    that a split does not land on the threshold). As in the seed, a new node's (1 + ε)τ is interpolated linearly
+    between its neighbours and a merge deletes node 1; the rates, and node 0 at a merge, are set so that every
+    point but the exit cell's beads keeps its position and velocity (`insert`, `remove`). The engine records the
+    energy jump.
 
     State (scaled by L_max = n_segments·h and its slow time T): `(x, ẋT, energy)` plus `(L, L̇T)/L_max` under
     length dynamics, x of shape (capacity + 1, 4) with columns (τx, τy, τz, ε), row 0 the link at the end body;
