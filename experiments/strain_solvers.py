@@ -23,6 +23,7 @@ import jax
 import numpy as np
 
 import jtether as jt
+from hermite_solvers import distance
 from results_io import write_json_atomic
 from work_precision import machine_info
 
@@ -69,10 +70,6 @@ def eval_microseconds(fn, y, args, count=20_000):
         jax.block_until_ready(loop(y))
         times.append(time.perf_counter() - start)
     return 1e6 * statistics.median(times) / count
-
-
-def distance(a, b, length):
-    return float(np.max(np.linalg.norm(np.asarray(a.end_position - b.end_position), axis=-1)) / length)
 
 
 def main():
