@@ -230,3 +230,99 @@ class _Ravel(eqx.Module):
         sizes = np.cumsum([int(np.prod(leaf.shape)) for leaf in leaves[:-1]])
         parts = jnp.split(flat, sizes)
         return jax.tree_util.tree_unflatten(treedef, [p.reshape(leaf.shape) for p, leaf in zip(parts, leaves)])
+
+
+class StiffLayout(eqx.Module):
+    """Where an implicit–explicit model's stiff part acts (`AbstractTetherModel.stiff_layout`): the `columns` of
+    each node block of `nodes` (indices into a node's variables, its row of each node leaf in order). The stiff
+    part's rows outside these columns are zero, and within them a node reads its neighbours and itself only."""
+
+    nodes: BlockLayout
+    columns: tuple[int, ...] = eqx.field(static=True)
+
+    def indices(self, structure: PyTree) -> np.ndarray:
+        """The flat indices of the stiff variables, shape (n, b): node i's b = len(columns) variables."""
+        if self.nodes.border_rows:
+            raise ValueError("a stiff layout's nodes have no border: the variables outside its columns are the rest")
+        blocks, _ = self.nodes.indices(structure)
+        if any(not 0 <= c < blocks.shape[1] for c in self.columns) or len(set(self.columns)) != len(self.columns):
+            raise ValueError(f"columns must be distinct indices into a node's {blocks.shape[1]} variables; "
+                             f"got {self.columns}")
+        return blocks[:, list(self.columns)]
+
+
+class _StiffState(eqx.Module):
+    factors: _Factors
+    operator: lx.AbstractLinearOperator
+    flat: _Ravel
+    transposed: bool = eqx.field(static=True)
+
+
+class StiffBlockTridiagonal(lx.AbstractLinearSolver):
+    """A lineax solver for the Newton steps of an implicit–explicit stage, I − c·∂g/∂y with g the stiff part of
+    a `StiffLayout`: exact, in O(n b³) with b the few stiff variables a node has (the strain model: ε and ε̇).
+
+    g's rows outside the stiff variables s are zero, so the matrix's rows there are the identity's, and in the
+    order (s, rest) it is block upper triangular,
+
+        [A  B] [x_s]   [f_s]
+        [0  I] [x_r] = [f_r]:   x_r = f_r,  x_s = A⁻¹(f_s − B f_r),
+
+    A block tridiagonal in b × b node blocks. Assembly takes 3b products (A's columns in three colours, as
+    `BorderedBlockTridiagonal`), the solve one more (B f_r, a product with f_r alone), where the bordered solve
+    of the whole node blocks takes 3·(all node variables) + 2·(border) and inverts their full blocks: on
+    strain:10, 8 variables a node and 3 border states, 103 µs against 9 µs for one assembly and solve
+    (docs/strain.md §7). The node pivots are those of I + c·C + c²·K on the axial modes, at least 1 as in
+    `BorderedBlockTridiagonal`."""
+
+    layout: StiffLayout
+
+    def init(self, operator: lx.AbstractLinearOperator, options: dict[str, Any]):
+        del options
+        if operator.in_size() != operator.out_size():
+            raise ValueError("StiffBlockTridiagonal needs a square operator")
+        flat = _Ravel(operator.in_structure())
+        blocks = self.layout.indices(operator.in_structure())
+        n, b = blocks.shape
+        seeds = np.zeros((3, b, operator.in_size()))
+        for i in range(n):
+            seeds[i % 3, np.arange(b), blocks[i]] = 1.0
+        products = jax.vmap(lambda x: flat.ravel(operator.mv(flat.unravel(x))))(
+            jnp.asarray(seeds.reshape(3 * b, -1))).reshape(3, b, -1)
+        at_nodes = products[:, :, blocks]  # (colour, column j, node i, row)
+        colour, node = np.arange(n) % 3, np.arange(n)
+        diag = jnp.swapaxes(at_nodes[colour, :, node, :], 1, 2)
+        lower = jnp.swapaxes(at_nodes[np.roll(colour, 1), :, node, :], 1, 2).at[0].set(0.0)
+        upper = jnp.swapaxes(at_nodes[np.roll(colour, -1), :, node, :], 1, 2).at[n - 1].set(0.0)
+        no_border = jnp.zeros((n, b, 0)), jnp.zeros((0, n, b)), jnp.zeros((0, 0))
+        return _StiffState(_factor(lower, diag, upper, *no_border), operator, flat, False)
+
+    def compute(self, state: _StiffState, vector, options):
+        del options
+        blocks = self.layout.indices(state.flat.structure)
+        v = state.flat.ravel(vector)
+        rest = v.at[blocks].set(0.0)
+        if not state.transposed:
+            coupled = state.flat.ravel(state.operator.mv(state.flat.unravel(rest)))[blocks]
+            solution = rest.at[blocks].set(_thomas(state.factors, v[blocks] - coupled))
+        else:
+            # Transposed, [[Aᵀ, 0], [Bᵀ, I]]: x_s = A⁻ᵀ f_s, then x_r = f_r − Bᵀ x_s.
+            stiff = _thomas(state.factors, v[blocks])
+            placed = jnp.zeros_like(v).at[blocks].set(stiff)
+            coupled = state.flat.ravel(state.operator.transpose().mv(state.flat.unravel(placed)))
+            solution = (rest - coupled.at[blocks].set(0.0)).at[blocks].set(stiff)
+        return state.flat.unravel(solution), lx.RESULTS.successful, {}
+
+    def transpose(self, state: _StiffState, options):
+        f = state.factors
+        swap = lambda a: jnp.swapaxes(a, -1, -2)  # noqa: E731
+        lower = jnp.concatenate([jnp.zeros_like(f.upper[:1]), swap(f.upper[:-1])])
+        upper = jnp.concatenate([swap(f.lower[1:]), jnp.zeros_like(f.lower[:1])])
+        factors = _factor(lower, swap(f.diag), upper, f.border_cols, f.border_rows, f.corner)
+        return _StiffState(factors, state.operator, state.flat, not state.transposed), options
+
+    def conj(self, state, options):
+        return state, options  # real operators only
+
+    def assume_full_rank(self):
+        return True

@@ -9,7 +9,7 @@ import jax
 import lineax as lx
 import numpy as np
 
-from ._block_solve import BorderedBlockTridiagonal
+from ._block_solve import BorderedBlockTridiagonal, StiffBlockTridiagonal
 from ._defaults import RTOL
 from ._models import AbstractTetherModel
 from ._models._base import scales
@@ -117,7 +117,7 @@ def named_solver(name: str, scene: Scene, model: AbstractTetherModel) -> dfx.Abs
             raise ValueError(f"solver {name!r} treats a model's stiff part implicitly and the rest explicitly; model "
                              f"{model.spec} declares no such split (the strain model 'strain:N' does)")
         layout = model.stiff_layout(scene)
-        linear_solver = lx.AutoLinearSolver(well_posed=None) if layout is None else BorderedBlockTridiagonal(layout)
+        linear_solver = lx.AutoLinearSolver(well_posed=None) if layout is None else StiffBlockTridiagonal(layout)
         return newton_kvaerno(_IMEX[name], linear_solver)
     return {"tsit5": dfx.Tsit5, "dopri5": dfx.Dopri5, "dopri8": dfx.Dopri8}[name]()
 

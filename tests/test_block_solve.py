@@ -12,7 +12,11 @@ Checked:
   tension); and the structured solve
   of the stage matrix I − h·a·J built from that Jacobian equals the dense one;
 - a Kvaerno5 run with the structured solve equals one with the dense LU to the step-size controller's tolerance
-  (the two Newton iterations converge to the same roots; only round-off and the iteration count differ).
+  (the two Newton iterations converge to the same roots; only round-off and the iteration count differ);
+- the strain models' `stiff_layout` covers their stiff part's Jacobian (zero rows outside ε and ε̇, neighbours only
+  within), on a perturbed damped 3-D line and on a padded deploying chain, and the implicit–explicit stage solve
+  (`StiffBlockTridiagonal`) and its transpose equal the dense solve of I − c·∂g/∂y there (c·|∂g/∂y| up to 10³, a
+  stiff stage: 1e-10 relative).
 """
 
 import diffrax as dfx
@@ -25,7 +29,7 @@ import pytest
 
 import jtether as jt
 from helpers import OMEGA
-from jtether._block_solve import BlockLayout, BorderedBlockTridiagonal
+from jtether._block_solve import BlockLayout, BorderedBlockTridiagonal, StiffBlockTridiagonal, StiffLayout
 from jtether._choice import STRUCTURED_MIN_BLOCKS, linear_solver_for, newton_kvaerno
 
 
@@ -148,3 +152,60 @@ def test_kvaerno5_structured_equals_dense():
     # Both runs meet rtol 1e-9 locally; their end bodies differ by the global error of either, ≪ 1e-6 of L.
     difference = float(np.max(np.abs(np.asarray(structured.positions[-1] - dense.positions[-1]))))
     assert difference < 1e-6 * 2000.0, difference
+
+
+@eqx.filter_jit
+def _stiff_solves(layout, matrix, rhs):
+    solver = StiffBlockTridiagonal(layout)
+    state = solver.init(_operator(matrix, rhs), {})
+    solution, result, _ = solver.compute(state, rhs, {})
+    solution_t, _, _ = solver.compute(solver.transpose(state, {})[0], rhs, {})
+    return solution, solution_t, result
+
+
+def _strain_cases():
+    damped = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(2000.0, 5e-3, 1e5, jt.KelvinVoigt(0.05)), jt.EndBody(20.0),
+                      initial=jt.Equilibrium(theta=0.2, phi=0.1, theta_rate=1e-4))
+    deploying = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(100.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(100.0),
+                         initial=jt.Equilibrium(0.05), deployer=jt.SmoothProfile(1e4, 300.0, (2.0, 2.0)))
+    return {"strain, damped 3-D": (damped, jt.Strain(6)),
+            "deploying strain, padded": (deploying, jt.DeployingStrain.for_scene(deploying, 3, capacity=8))}
+
+
+@pytest.mark.parametrize("name", list(_strain_cases()))
+def test_stiff_layout_covers_the_stiff_part_and_solves_its_stage(name):
+    scene, model = _strain_cases()[name]
+    if model.remeshes(scene):
+        y0, n0 = model.initial_state(scene)
+        args = (scene, n0)
+        assert n0 + 1 < model.capacity_cells + 1  # padding rows present
+    else:
+        y0, args = model.initial_state(scene), scene
+    layout = model.stiff_layout(scene)
+    rng = np.random.default_rng(2)
+    y = _unflat(_flat(y0) + 1e-3 * rng.normal(size=_flat(y0).size) * (1.0 + np.abs(_flat(y0))), y0)
+    jacobian = np.asarray(jax.jit(jax.jacfwd(lambda flat: _flat(model.stiff_part(10.0, _unflat(flat, y0), args))))(
+        _flat(y)))
+    stiff = layout.indices(y0)
+    allowed = np.zeros(jacobian.shape, bool)
+    for i in range(stiff.shape[0]):
+        allowed[stiff[i], :] = True  # a stiff row may read any variable (B reads the tangents)
+        for k in range(stiff.shape[0]):
+            if abs(i - k) > 1:
+                allowed[np.ix_(stiff[i], stiff[k])] = False
+    assert np.all(jacobian[~allowed] == 0.0), np.argwhere((jacobian != 0.0) & ~allowed)[:5]
+    stage = np.eye(jacobian.shape[0]) - 1e3 / np.max(np.abs(jacobian)) * jacobian
+    rhs = _unflat(rng.normal(size=stage.shape[0]), y0)
+    solution, solution_t, result = _stiff_solves(layout, jnp.asarray(stage), rhs)
+    assert result == lx.RESULTS.successful
+    for got, matrix in ((solution, stage), (solution_t, stage.T)):
+        exact = np.linalg.solve(matrix, _flat(rhs))
+        np.testing.assert_allclose(_flat(got), exact, rtol=1e-10, atol=1e-10 * np.max(np.abs(exact)))
+
+
+def test_stiff_layout_refuses_columns_it_does_not_have():
+    like = (jnp.zeros((4, 3)), jnp.zeros((4, 3)))
+    with pytest.raises(ValueError, match="distinct indices into a node's 6 variables"):
+        StiffLayout(BlockLayout((0, 1)), (2, 6)).indices(like)
+    with pytest.raises(ValueError, match="no border"):
+        StiffLayout(BlockLayout((0, 1), (0,)), (2,)).indices(like)

@@ -8,7 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import PyTree
 
-from .._block_solve import BlockLayout
+from .._block_solve import BlockLayout, StiffLayout
 from .._custom_types import Array, Bool, Float, Scalar
 from .._scene import Scene
 
@@ -164,8 +164,9 @@ class AbstractTetherModel(eqx.Module):
         treats it implicitly and `vector_field` − it explicitly."""
         raise NotImplementedError(f"model {self.spec} declares no stiff part")
 
-    def stiff_layout(self, scene: Scene) -> BlockLayout | None:
-        """`jacobian_layout` of `stiff_part`'s Jacobian (None: dense)."""
+    def stiff_layout(self, scene: Scene) -> StiffLayout | None:
+        """The variables `stiff_part` acts on, node by node (`StiffLayout`), for the implicit–explicit solvers'
+        Newton steps in O(N) (None: a dense solve)."""
         return None
 
     def length_limits(self, scene: Scene) -> tuple[Scalar, Scalar]:

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._block_solve import BlockLayout
+from .._block_solve import BlockLayout, StiffLayout
 from .._controllers import DeployerReading
 from .._forces import body_forces
 from .._scene import ExplicitNodes, Scene
@@ -297,9 +297,9 @@ class Strain(AbstractStrain):
         return _stiff_part(y, time, scene, self.point_masses(scene), self.link_lengths(scene), None)
 
     def stiff_layout(self, scene):
-        """Node rows of x and ẋT: a node's axial equations read its neighbours only (the energies are the
-        border)."""
-        return BlockLayout((0, 1))
+        """ε and ε̇ of the node rows of x and ẋT (columns 3 and 7 of a node's (x, ẋT) row): a node's axial
+        equations read its neighbours only, and the stiff part's other rows are zero."""
+        return StiffLayout(BlockLayout((0, 1)), columns=(3, 7))
 
     def observe(self, t, y, scene):
         *_, r, v, tension = self._state(t, y, scene)
@@ -538,9 +538,8 @@ class DeployingStrain(AbstractStrain):
         return _stiff_part(y, time, scene, self.masses(cells, scene), self.links(cells), active)
 
     def stiff_layout(self, scene):
-        """Node rows of x and ẋT (padding included: its equations are zero); the energies and the length states are
-        the border."""
-        return BlockLayout((0, 1))
+        """As `Strain.stiff_layout`, padding included (its axial equations are zero)."""
+        return StiffLayout(BlockLayout((0, 1)), columns=(3, 7))
 
     def observe(self, t, y, args):
         scene, n_active = args
