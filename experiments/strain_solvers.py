@@ -36,7 +36,7 @@ GRID = (("bead:10", "leapfrog", (1e-6,)), ("bead:10", "rk4", (1e-6,)), ("bead:10
         ("strain:10", "kencarp4", (1e-4, 1e-5, 1e-6, 1e-7)), ("strain:10", "kencarp5", (1e-5, 1e-6)),
         ("strain:10", "kencarp3", (1e-5, 1e-6)))
 # Evaluations a step: KenCarp3/4/5 have 4/6/8 stages, each an explicit and a stiff evaluation, the stiff ones
-# solved by Newton (2 iterations, each a structured Jacobian of 3·8 + 2·m products, not counted in the floor).
+# solved by Newton (each iteration an axial solve of 3·2 + 1 products, `StiffBlockTridiagonal`: not in the floor).
 STAGES = {"kencarp3": 4, "kencarp4": 6, "kencarp5": 8}
 
 
