@@ -52,6 +52,14 @@ IMPLICIT_MIN_RTOL = 1.0e-7
 # Dopri8's 0.082 s; S1-stiff 0.057 s against 0.19 s), so that case keeps Tsit5, as does variable length (Dopri8
 # was not measured there).
 DOPRI8_RTOL = 1.0e-9
+# Implicit–explicit (KenCarp4, the stiff part implicit) for models that declare their stiff part (`has_stiff_part`:
+# the strain model), measured on strain:10 (experiments/results/strain_auto.json, one run). Under a changing length
+# whenever the run is stability-bound: S2-taut at rtol 1e-6, 0.15 s (error 0.04 × rtol) against Tsit5's 36 s
+# (1.3 M steps). At a fixed length where the stiffness ratio exceeds STIFFNESS_RATIO_IMPLICIT and rtol is at least
+# KENCARP_MIN_RTOL: S1-stiff (5.6e4) at 1e-6 0.11 s against rk4's 1.16 s and the leapfrog's 0.65 s, at 1e-8 0.37 s
+# against 0.75 s and 0.63 s, at 1e-10 1.79 s against rk4's 0.85 s (its steps grow as rtol^-1/3 where rk4's stay at
+# the stability step); on S1-soft (5.6e3) rk4 was faster at every rtol and KenCarp4 missed by 3.3–3.4×.
+KENCARP_MIN_RTOL = 1.0e-8
 # rk4 is used only where it is accurate at its stability-bound step: its phase error on a slow mode ω_s after a
 # span τ is ≈ ω_s τ (ω_s h)⁴/120 (classical RK4 on y' = iωy), which must not exceed rtol. ω_s = this factor over
 # the slow time scale T (libration in orbit is √3/T in plane and 2/T out of plane; a pendulum in uniform gravity
@@ -230,6 +238,10 @@ def default_solver(scene: Scene, model: AbstractTetherModel, ts=None, rtol: floa
       exceeds `STIFFNESS_RATIO_IMPLICIT` and rtol ≥ `IMPLICIT_MIN_RTOL`, else Dopri8 if rtol ≤ `DOPRI8_RTOL`,
       else Tsit5.
 
+    A model with a stiff part (`has_stiff_part`: the strain model) gets KenCarp4 (its stiff part implicit) where
+    the run is stability-bound and the length changes, or the stiffness ratio exceeds `STIFFNESS_RATIO_IMPLICIT`
+    and rtol ≥ `KENCARP_MIN_RTOL`; otherwise the rules above.
+
     The thresholds and the measurements behind them are in the module constants and docs/benchmark.md."""
     name = _auto_name(scene, model, ts, rtol, sweep)
     if name == "rk4":
@@ -243,7 +255,11 @@ def _auto_name(scene, model, ts, rtol, sweep):
     # Without usable save times the span is unknown: the accuracy bound is then not applied.
     h_stable, h_accurate = _rk4_substeps(scene, model, times, rtol)
     stability_bound = h_stable < h_accurate
-    if scene.variable_length or model.remeshes(scene):
+    variable = scene.variable_length or model.remeshes(scene)
+    if model.has_stiff_part and stability_bound and (variable or (
+            stiffness_ratio(scene, model) > STIFFNESS_RATIO_IMPLICIT and rtol >= KENCARP_MIN_RTOL)):
+        return "kencarp4"
+    if variable:
         return "kvaerno5" if stability_bound and damping > HEAVY_DAMPING_VARIABLE else "tsit5"
     if not stability_bound:
         return "tsit5"

@@ -48,17 +48,17 @@ def simulate(
     - `t1`, `t0`: end and start times [s]; `ts`: save times (default `n_saves` equally spaced).
     - `solver`: a diffrax solver, a name ('rk4', 'leapfrog', 'newmark', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3',
       'kvaerno5', 'kencarp3', 'kencarp4', 'kencarp5') or
-      None/'auto' for the automatic choice (`default_solver`: rk4, Tsit5, Dopri8 or Kvaerno5 from the scene, the
-      save times and rtol). 'rk4' takes a fixed step: the stability limit of `max_rate`, or shorter where its
+      None/'auto' for the automatic choice (`default_solver`: rk4, Tsit5, Dopri8, Kvaerno5 or, for a model with a
+      stiff part, KenCarp4, from the scene, the save times and rtol). 'rk4' takes a fixed step: the stability limit of `max_rate`, or shorter where its
       phase error on the slow motion would exceed rtol; its local error estimate (`stats['error_estimate']`, in
       tether lengths) is checked after the run: past 0.05 × rtol (`RK4_ESTIMATE_LIMIT`) the automatic choice
       reruns with `jt.fallback_solver`
       (`settings['fallback']` says why, and its compile and run times are added), and an 'rk4' asked for by name
       warns. 'leapfrog' is sized likewise (`SubsteppedLeapfrog`: second order, one force evaluation per step,
       stable to h·Ω ≈ 1.1–2 by damping; fixed-length chain models only; no error estimate); never chosen
-      automatically. 'newmark' (seed §2.5, for models with a drift split) and 'kencarp3', 'kencarp4', 'kencarp5'
-      (implicit–explicit: the model's `stiff_part` implicit, the rest explicit; for models that declare it, e.g.
-      'strain:N', docs/strain.md §7) are named only.
+      automatically. 'newmark' (seed §2.5, for models with a drift split) is named only; 'kencarp3', 'kencarp4',
+      'kencarp5' (implicit–explicit: the model's `stiff_part` implicit, the rest explicit; for models that declare
+      it, e.g. 'strain:N', docs/strain.md §7) are named, and 'auto' picks KenCarp4 for such a model on a stiff run.
     - `rtol`, `atol`: tolerances of the PID step-size controller, applied to the scaled state (positions in tether
       lengths, velocities in tether lengths per slow time unit).
     - `dt0`: first step (None: diffrax's automatic choice; (t1 − t0)·1e-4 for variable length); `max_steps`: step
