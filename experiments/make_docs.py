@@ -579,6 +579,57 @@ def t_strain_eval_costs(_=None):
     return table(["evaluation", "µs (median)"], [[k, f"{v:.2f}"] for k, v in d["eval_microseconds"].items()])
 
 
+def t_strain_auto(_=None):
+    d = load("strain_auto.json")
+    rows = []
+    for r in d["rows"]:
+        if "failed" in r:
+            rows.append([r["scene"], r["solver"], f"{r['rtol']:g}", "failed", "—", "—", "—", "—"])
+            continue
+        steps = thousands(r["steps"]) if not r.get("substeps") else f"{r['steps']} × {thousands(r['substeps'])}"
+        rows.append([r["scene"], r["solver"], f"{r['rtol']:g}", f"{r['error']:.1e}", f"{r['error'] / r['rtol']:.2g}",
+                     steps, f"{r['run_seconds']:.3g}", r["auto"]])
+    return table(["scene", "solver", "rtol", "error / L", "error / rtol", "steps", "run [s] (median)",
+                  "auto picks"], rows)
+
+
+def t_strain_lumping(_=None):
+    d = load("strain_lumping.json")
+    rows = []
+    for name, sc in d["scenes"].items():
+        for r in sc["rows"]:
+            if "end" not in r:
+                rows.append([name, r["model"], "—", "—", "—", "—", r.get("skipped") or r.get("failed", "")[:60]])
+                continue
+            error = f"{r['error']:.1e}" if "error" in r else "—"
+            estimate = f"{r['estimate']:.1e}" if r.get("estimate") is not None else "—"
+            rows.append([name, r["model"], r["solver"], error, estimate, f"{r['run_seconds']:.3g}",
+                         f"{thousands(r['steps'])} steps, least tension {r['min_tension']:.2g} N"])
+    return table(["scene", "model", "solver (rtol 1e-9)", "error / L_max", "bead estimate", "run [s]", "notes"],
+                 rows)
+
+
+def t_strain_niche_lumping(_=None):
+    d = load("strain_niche.json")
+    rows = []
+    for label, case in d["lumping"].items():
+        for r in case["rows"]:
+            rows.append([label, r["model"], f"{r['error']:.1e}", f"{r['bead_error']:.1e}", f"{r['bead_estimate']:.1e}",
+                         f"{r['error'] / r['bead_estimate']:.2f}"])
+    return table(["scene", "model", "strain error / L", "bead:N error", "bead:N estimate", "strain / estimate"], rows)
+
+
+def t_strain_niche_cost(_=None):
+    rows = []
+    for label, d in load("strain_niche.json")["cost"].items():
+        for r in d["rows"]:
+            steps = thousands(r["steps"]) if not r.get("substeps") else f"{r['steps']} × {thousands(r['substeps'])}"
+            rows.append([label, r["model"], r["solver"], f"{r['rtol']:g}", f"{r['error']:.1e}", steps,
+                         f"{r['run_seconds']:.3g}", f"{r['stiffness_ratio']:.2g}"])
+    return table(["scene", "model", "solver", "rtol", "error / L", "steps", "run [s] (median)", "stiffness ratio"],
+                 rows)
+
+
 MODEL_COLUMNS = ("dumbbell", "dumbbell:elastic", "bead:2", "bead:4", "bead:8", "bead:16", "bead:32", "bead:64")
 
 
@@ -665,6 +716,10 @@ TABLES = {
     "hermite_solvers": t_hermite_solvers,
     "strain_solvers": t_strain_solvers,
     "strain_eval_costs": t_strain_eval_costs,
+    "strain_auto": t_strain_auto,
+    "strain_lumping": t_strain_lumping,
+    "strain_niche_lumping": t_strain_niche_lumping,
+    "strain_niche_cost": t_strain_niche_cost,
 }
 
 

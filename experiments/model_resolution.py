@@ -108,7 +108,8 @@ def canonical():
     return out
 
 
-def calibration():
+def calibration_cases():
+    """(label, scene, t1, bead counts) of the calibration part: variants of S1-soft, S4a and S4b."""
     s1 = jt.load_scene(SCENES / "s1_soft.toml")
     sa, sb = jt.load_scene(SCENES / "s4a_swing.toml").scene, jt.load_scene(SCENES / "s4b_hang.toml").scene
     orbit, t_orbit = s1.scene, float(s1.run.t1)
@@ -125,8 +126,11 @@ def calibration():
               ("S4b, t1 = 10 s", sb, 10.0), ("S4b, density 0.01 (mu 0.1)", density(sb, 0.01), 5.0),
               ("S4b geometry, equilibrium start at 20 deg", initial(sb, jt.Equilibrium(theta=math.radians(20))), 5.0),
               ("S4b geometry, equilibrium start at 60 deg", initial(sb, jt.Equilibrium(theta=math.radians(60))), 5.0)]
-    return {label: measure(label, scene, t1, (4, 8, 16) if scene is orbit or "S1" in label else ground)
-            for label, scene, t1 in cases}
+    return [(label, scene, t1, (4, 8, 16) if scene is orbit or "S1" in label else ground) for label, scene, t1 in cases]
+
+
+def calibration():
+    return {label: measure(label, scene, t1, ns) for label, scene, t1, ns in calibration_cases()}
 
 
 def held_out_scenes():

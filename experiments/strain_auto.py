@@ -66,7 +66,7 @@ def main():
             for solver in solvers:
                 try:
                     traj, first, median = run(scene, t1, MODEL, solver, rtol, repeats, max_steps=4_000_000)
-                except Exception as error:  # a solver that fails here is a row that says so
+                except jt.SimulationError as error:  # a solver that fails here is a row that says so
                     out["rows"].append(dict(scene=name, solver=solver, rtol=rtol, failed=str(error)[:300]))
                     print(f"  {name:9s} {solver:9s} {rtol:g}: FAILED {str(error)[:120]}", flush=True)
                     continue

@@ -6,13 +6,15 @@ slack and tumbling hard cases), strain:N (N = 4 … 32, cells of L_max/N, KenCar
 ~0.03 × rtol on S2-taut: strain_auto.json) and bead:N (N = 4 … 16, the automatic solver at rtol 1e-9) run to t1.
 The continuum answer is the Richardson extrapolation of strain:16 and strain:32 at the order observed from 8, 16,
 32; each model's error is its end-body distance from it at t1 over the longest deployed length, beside the
-default model's estimate for bead:N (`model_error_estimate`). Runs longer than `--budget` seconds are skipped
-and recorded as such.
+default model's estimate for bead:N (`model_error_estimate`). Once a run takes longer than `--budget` seconds
+the finer ones of that model are skipped and recorded as such. Each scene's result replaces its entry in the JSON
+(the others are kept), so scenes can be rerun one by one.
 
 Run:  python experiments/strain_lumping.py [--scenes s2_taut,s3_taut,...]     Writes results/strain_lumping.json.
 """
 
 import argparse
+import json
 import math
 import time
 import warnings
@@ -56,8 +58,9 @@ def main():
     parser.add_argument("--scenes", default="s2_taut,s3_taut,s2_deploy,s3_retrieve")
     parser.add_argument("--budget", type=float, default=120.0, help="skip a model's finer runs past this [s]")
     args = parser.parse_args()
-    out = dict(started=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), machine=machine_info(), rtol=RTOL,
-               scenes={})
+    path = RESULTS / "strain_lumping.json"
+    out = json.loads(path.read_text()) if path.exists() else dict(scenes={})
+    out.update(started=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), machine=machine_info(), rtol=RTOL)
     for name in args.scenes.split(","):
         loaded = jt.load_scene(str(SCENES / f"{name}.toml"))
         scene, t1 = loaded.scene, float(loaded.run.t1)
@@ -72,7 +75,7 @@ def main():
                     continue
                 try:
                     row = one(scene, spec, solver, t1)
-                except Exception as error:  # a failed run is a row that says so
+                except jt.SimulationError as error:  # a failed run is a row that says so
                     rows.append(dict(model=spec, failed=str(error)[:300]))
                     print(f"  {name} {spec}: FAILED {str(error)[:150]}", flush=True)
                     over = True
@@ -82,22 +85,27 @@ def main():
                 print(f"  {name} {spec} ({row['solver']}): {row['run_seconds']:.3g} s, {row['steps']} steps, "
                       f"least tension {row['min_tension']:.3g} N", flush=True)
         ends = {r["model"]: np.asarray(r["end"]) for r in rows if "end" in r}
-        d1 = np.linalg.norm(ends["strain:16"] - ends["strain:8"])
-        d2 = np.linalg.norm(ends["strain:32"] - ends["strain:16"])
-        order = math.log2(d1 / d2)
-        p = max(1.0, min(order, 2.0))  # extrapolate at the observed order, between first and second
-        continuum = ends["strain:32"] + (ends["strain:32"] - ends["strain:16"]) / (2**p - 1)
-        for r in rows:
-            if "end" in r:
-                r["error"] = float(np.linalg.norm(np.asarray(r["end"]) - continuum) / scale)
-                if r["model"].startswith("bead:"):
-                    r["estimate"] = jt.model_error_estimate(scene, r["model"], t1)
-        out["scenes"][name] = dict(title=loaded.name, toml=(SCENES / f"{name}.toml").read_text(), t1=t1,
-                                   error_scale=scale, observed_order=order, extrapolation_order=p,
-                                   continuum_end=continuum.tolist(), rows=rows)
-        print(f"{name}: strain order {order:.2f}; " + ", ".join(
-            f"{r['model']} {r['error']:.2e}" for r in rows if "error" in r), flush=True)
-        write_json_atomic(RESULTS / "strain_lumping.json", out)
+        result = dict(title=loaded.name, toml=(SCENES / f"{name}.toml").read_text(), t1=t1, error_scale=scale,
+                      rows=rows)
+        if all(f"strain:{n}" in ends for n in STRAIN_N[-3:]):
+            d1 = np.linalg.norm(ends["strain:16"] - ends["strain:8"])
+            d2 = np.linalg.norm(ends["strain:32"] - ends["strain:16"])
+            order = math.log2(d1 / d2)
+            p = max(1.0, min(order, 2.0))  # extrapolate at the observed order, between first and second
+            continuum = ends["strain:32"] + (ends["strain:32"] - ends["strain:16"]) / (2**p - 1)
+            for r in rows:
+                if "end" in r:
+                    r["error"] = float(np.linalg.norm(np.asarray(r["end"]) - continuum) / scale)
+                    if r["model"].startswith("bead:"):
+                        r["estimate"] = jt.model_error_estimate(scene, r["model"], t1)
+            result.update(observed_order=order, extrapolation_order=p, continuum_end=continuum.tolist())
+            print(f"{name}: strain order {order:.2f}; " + ", ".join(
+                f"{r['model']} {r['error']:.2e}" for r in rows if "error" in r), flush=True)
+        else:
+            result["no_continuum"] = "the finer strain runs were skipped or failed: no extrapolation"
+            print(f"{name}: no continuum (finer strain runs skipped)", flush=True)
+        out["scenes"][name] = result
+        write_json_atomic(path, out)
 
 
 if __name__ == "__main__":

@@ -156,6 +156,12 @@ def _taut_rate(scene, model):
     return 0.5 * (alpha * omega**2 + omega * math.sqrt((alpha * omega) ** 2 - 4.0))
 
 
+def damping_factor(scene: Scene, model: AbstractTetherModel) -> float:
+    """The taut top mode's rate over Ω_max: 1 up to critical damping (αΩ_max ≤ 2), larger when it is
+    overdamped (`HEAVY_DAMPING_FIXED`, `HEAVY_DAMPING_VARIABLE`)."""
+    return _taut_rate(scene, model) / float(model.max_frequency(scene))
+
+
 def stiffness_ratio(scene: Scene, model: AbstractTetherModel) -> float:
     """The fastest rate (`max_rate`: the highest natural frequency, or the damping rate where that is larger)
     times the slow time scale (≈ 1/ω in orbit)."""
@@ -250,7 +256,7 @@ def default_solver(scene: Scene, model: AbstractTetherModel, ts=None, rtol: floa
 
 
 def _auto_name(scene, model, ts, rtol, sweep):
-    damping = _taut_rate(scene, model) / float(model.max_frequency(scene))
+    damping = damping_factor(scene, model)
     times = _rk4_ts(ts)
     # Without usable save times the span is unknown: the accuracy bound is then not applied.
     h_stable, h_accurate = _rk4_substeps(scene, model, times, rtol)

@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 
+from ._choice import HEAVY_DAMPING_FIXED, KENCARP_MIN_RTOL, STIFFNESS_RATIO_IMPLICIT, damping_factor, stiffness_ratio
 from ._defaults import ACCURACY
 from ._fields import FreeSpace, HillFrame, UniformGravity
 from ._models import AbstractTetherModel, model_from_spec
@@ -38,6 +39,13 @@ DUMBBELL_SWING = 0.047
 # Variable length (S2, S3; bead:2–32): insertions and removals make the chain first order in ℓ: c·μ/N with
 # μ = ρL_max/M.
 BEAD_VARIABLE = 1.3
+# The strain model's chain (`Lumping('midpoint')`: beads at the segments' midpoints, the end body alone) at a fixed
+# length: its end-body error was 0.42–0.50 of bead:N's, and at most 0.51 of bead:N's estimate, on the 8
+# fixed-length orbit scenes of the calibration (S1-soft, S1-stiff and the S1-soft variants, N = 4–32:
+# experiments/strain_niche.py, part `lumping`): the midpoint rule's error is half the trapezoid's, of the other
+# sign. Under a changing length its error was 1.0–1.3 of bead:N's (4.7 on S3-taut at N = 8; S2, S2-taut, S3-taut,
+# N = 4–16: experiments/strain_lumping.py) and at most 0.95 of bead:N's estimate, which it keeps there.
+MIDPOINT_FIXED = 0.55
 # The direction the static line hangs in: +z (down) on the ground, ±z (the local vertical) in orbit.
 VERTICAL = np.array([0.0, 0.0, 1.0])
 # The estimates are multiplied by this margin before they are compared with the accuracy asked.
@@ -159,13 +167,18 @@ def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: flo
     model = model_from_spec(model, scene) if isinstance(model, str) else model
     L, rho, M = float(scene.tether.length), float(scene.tether.density), float(scene.end_body.mass)
     lumping = model.lumping
-    beads = lumping.segments if lumping is not None and lumping.kind == "beads" else None
+    beads = lumping.segments if lumping is not None and lumping.kind in ("beads", "midpoint") else None
     kind, reason = _slack(scene)
     if kind == "variable":
         if beads is None:
-            raise ValueError(f"no error estimate for {model.spec} under a changing length; the rule covers bead:N")
+            raise ValueError(f"no error estimate for {model.spec} under a changing length; the rule covers bead:N "
+                             "and strain:N")
         _, longest = scene.deployer.length_range(L)
         return BEAD_VARIABLE * rho * longest / M / beads
+    if lumping is not None and lumping.kind == "midpoint":
+        if isinstance(scene.field, UniformGravity):
+            raise ValueError(f"no calibrated error estimate for {model.spec} on the ground (its fit covers orbits)")
+        return MIDPOINT_FIXED * model_error_estimate(scene, model_from_spec(f"bead:{beads}"), t1, t0)
     if lumping is None:
         raise ValueError(f"no error estimate for {model.spec}; the rule covers 'dumbbell', 'dumbbell:elastic' and "
                          "'bead:N'")
@@ -201,13 +214,42 @@ def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: flo
     return mu * (strain * (BEAD_LIBRATION[0] + BEAD_LIBRATION[1] * x) + BEAD_RINGING * ringing) / beads**2
 
 
-def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY,
-                  t0: float = 0.0) -> AbstractTetherModel:
+def _strain_in_place_of_beads(scene: Scene, beads: int, accuracy: float, t0: float, t1: float,
+                              rtol: float) -> AbstractTetherModel | None:
+    """strain:M for a taut fixed-length line in orbit where bead:`beads` has its top axial mode overdamped (the
+    automatic solver then gives it Kvaerno5) and strain:M gets KenCarp4 at this rtol, M the fewest segments whose
+    estimate meets the accuracy; None otherwise. Measured (experiments/strain_niche.py, part `damped`: S1-stiff's
+    line with Kelvin–Voigt α = 0.1 s, docs/benchmark.md "Where the strain model is the cheapest")."""
+    if not isinstance(scene.field, HillFrame) or rtol < KENCARP_MIN_RTOL:
+        return None
+    if damping_factor(scene, model_from_spec(f"bead:{beads}")) <= HEAVY_DAMPING_FIXED * (1.0 + 1e-6):
+        return None
+    c = model_error_estimate(scene, model_from_spec("strain:1"), t1, t0)
+    segments = max(MIN_BEADS, math.ceil((SAFETY * c / accuracy) ** 0.5 - 1e-9))
+    if segments > MAX_BEADS_FIXED:
+        return None
+    strain = model_from_spec(f"strain:{segments}")
+    try:
+        strain.check_scene(scene)
+    except ValueError:
+        return None  # e.g. a free platform, which the strain model does not have
+    return strain if stiffness_ratio(scene, strain) > STIFFNESS_RATIO_IMPLICIT else None
+
+
+def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY, t0: float = 0.0,
+                  rtol: float | None = None) -> AbstractTetherModel:
     """The model `simulate(scene, model="auto", accuracy=...)` uses: the cheapest of the rigid dumbbell, the
     elastic dumbbell and bead:N (N = 2 … 64; 16 under a changing length, beads of L_max/N) whose
     `model_error_estimate` times `SAFETY` is at most `accuracy` (a relative end-body error at t1). Where the
     line can go slack (`slack_reason`) or the length changes, only beads. Where no bead count within the cap
-    reaches the accuracy, or the scene is one no fit covers, the cap is used and a warning says why."""
+    reaches the accuracy, or the scene is one no fit covers, the cap is used and a warning says why.
+
+    `rtol`: the run's tolerance where its solver is chosen automatically too (`simulate` passes it then; None: the
+    solver is the caller's). With it, a taut fixed-length line in orbit whose chosen bead:N has its top axial
+    mode overdamped (αΩ_max > 2, where the automatic solver gives bead:N Kvaerno5) gets the strain model instead,
+    strain:M with M from its own estimate (half the bead chain's: `MIDPOINT_FIXED`), where rtol ≥
+    `KENCARP_MIN_RTOL` and strain:M's stiffness ratio exceeds `STIFFNESS_RATIO_IMPLICIT` (so that it runs under
+    KenCarp4, its stiff axial part implicit)."""
     if not is_concrete((scene, t0, t1, accuracy)):
         raise ValueError("model='auto' reads the scene's values, which are traced here: under jax.grad/jit/vmap "
                          "pass the model (jt.default_model(scene, t1, accuracy) outside gives the same choice)")
@@ -231,6 +273,10 @@ def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY,
     # bead:N's estimate is c/N^order: solve for N.
     c = model_error_estimate(scene, model_from_spec("bead:1"), t1, t0)
     n = max(MIN_BEADS, math.ceil((SAFETY * c / accuracy) ** (1.0 / order) - 1e-9))
+    if kind == "taut" and rtol is not None:
+        strain = _strain_in_place_of_beads(scene, min(n, cap), accuracy, t0, t1, float(rtol))
+        if strain is not None:
+            return strain
     if n > cap:
         warnings.warn(f"model='auto': no bead count up to {cap} reaches the accuracy {accuracy:g} asked on this "
                       f"scene; using bead:{cap}, estimated error {c / cap**order:.2g} (docs/benchmark.md, 'The "

@@ -41,7 +41,9 @@ def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0
         raise ValueError(f"scene must be a jtether.Scene or SceneFile; got {type(scene).__name__}")
     automatic = isinstance(model, str) and model == "auto"
     if automatic:
-        model = default_model(scene, t1, accuracy, t0)
+        # The strain model is a candidate only where the solver is automatic too (it is cheapest under KenCarp4).
+        automatic_solver = solver is None or (isinstance(solver, str) and solver == "auto")
+        model = default_model(scene, t1, accuracy, t0, rtol if automatic_solver else None)
     elif isinstance(model, str):
         model = model_from_spec(model, scene)
     if not isinstance(model, AbstractTetherModel):

@@ -140,3 +140,44 @@ def test_max_rate_bounds_the_slack_mode_of_a_dashpot():
     assert fastest <= jt.max_rate(scene, model) * (1 + 1e-9)
     # α·λ_max(K/m) = (1.5/Ω)(2 + √2)k/m ≈ 1.28Ω here; the taut root is Ω (αΩ ≤ 2): the slack mode binds.
     assert fastest > 1.2 * omega
+
+
+def damped_s1_stiff():
+    """S1-stiff's line with S2-taut's damping (Kelvin–Voigt α = 0.1 s): bead:N's top axial mode is overdamped
+    from N = 4 (αΩ_max > 2)."""
+    sf = scene_file("s1_stiff")
+    return eqx.tree_at(lambda s: s.tether.law, sf.scene, jt.KelvinVoigt(0.1)), float(sf.run.t1)
+
+
+def test_strain_estimate_is_the_midpoint_share_of_the_beads():
+    # The strain chain's beads sit at the segments' midpoints: at a fixed length in orbit its estimate is
+    # MIDPOINT_FIXED (0.55) of bead:N's (measured 0.42–0.50 of bead:N's error, experiments/strain_niche.py); under
+    # a changing length bead:N's own; on the ground none (not calibrated there).
+    scene, t1 = damped_s1_stiff()
+    for n in (4, 10):
+        assert math.isclose(jt.model_error_estimate(scene, f"strain:{n}", t1),
+                            rule.MIDPOINT_FIXED * jt.model_error_estimate(scene, f"bead:{n}", t1), rel_tol=1e-12)
+    deploying = scene_file("s2_taut")
+    assert jt.model_error_estimate(deploying.scene, "strain:8", deploying.run.t1) == jt.model_error_estimate(
+        deploying.scene, "bead:8", deploying.run.t1)
+    with pytest.raises(ValueError, match="on the ground"):
+        jt.model_error_estimate(scene_file("s4b_hang").scene, "strain:8", 5.0)
+
+
+def test_auto_takes_the_strain_model_where_the_bead_chain_is_overdamped():
+    # docs/benchmark.md "Where the strain model is the cheapest": with the solver automatic too (rtol given) and
+    # at rtol ≥ 1e-8, an overdamped bead:N gives way to strain:M under KenCarp4, M from the strain estimate.
+    scene, t1 = damped_s1_stiff()
+    assert jt.default_model(scene, t1, 1e-9).spec == "bead:14"  # the solver is the caller's
+    assert jt.default_model(scene, t1, 1e-9, rtol=1e-8).spec == "strain:10"
+    assert jt.default_model(scene, t1, 1e-9, rtol=1e-10).spec == "bead:14"  # KenCarp4 loses to rk4 there
+    strain = jt.default_model(scene, t1, 1e-9, rtol=1e-8)
+    assert 1.5 * jt.model_error_estimate(scene, strain, t1) <= 1e-9
+    assert 1.5 * jt.model_error_estimate(scene, f"strain:{strain.n_segments - 1}", t1) > 1e-9  # the fewest
+    assert jt.default_solver(scene, strain, np.linspace(0.0, t1, 101), 1e-8)[0] == "kencarp4"
+    # Light damping (S1-stiff as it is: bead:14's top mode is not overdamped) keeps the beads, as does a scene
+    # the strain model refuses (a free platform).
+    light = scene_file("s1_stiff").scene
+    assert jt.default_model(light, t1, 1e-9, rtol=1e-8).spec == "bead:14"
+    free = eqx.tree_at(lambda s: s.platform, scene, jt.Platform(False, 1e4))
+    assert jt.default_model(free, t1, 1e-9, rtol=1e-8).spec.startswith("bead:")

@@ -30,7 +30,8 @@ class Nodes(eqx.Module):
 
 class Lumping(NamedTuple):
     """How a model lumps the tether, for the default model's error estimates: a massless rigid link ('rigid'), a
-    massless elastic link ('elastic'), or `segments` equal segments with their mass at the nodes ('beads')."""
+    massless elastic link ('elastic'), `segments` equal segments with their mass at the nodes ('beads'), or at
+    their midpoints ('midpoint': the strain model's trapezoid weights)."""
 
     kind: str
     segments: int = 1

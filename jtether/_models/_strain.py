@@ -25,7 +25,7 @@ from .._validation import is_concrete
 from .._tether_loads import (has_external_work, has_tether_loads, points_per_segment, segment_loads,
                              tether_current)
 from . import _length_state as length_state
-from ._base import AbstractTetherModel, Nodes, scales_at
+from ._base import AbstractTetherModel, Lumping, Nodes, scales_at
 from ._chain import initial_nodes
 from ._registry import integer_argument, register
 
@@ -180,6 +180,10 @@ class AbstractStrain(AbstractTetherModel):
     @property
     def has_stiff_part(self):
         return True
+
+    @property
+    def lumping(self):
+        return Lumping("midpoint", self.n_segments)
 
 
 class Strain(AbstractStrain):
