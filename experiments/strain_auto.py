@@ -7,12 +7,15 @@ Scenes: S1-stiff and S1-soft (one orbit; stiffness ratios 5.6e4 and 5.6e3), S2-t
 (tests/helpers.py's `libration_scene`: 1 km, ρL/M = 1e-3, Kelvin–Voigt α = 4 s, the top axial mode overdamped
 at 400 km; 6000 s from 1° off the vertical). Error: the largest end-body
 distance over 101 saves, over the longest deployed length, against the same model under Dopri8 at rtol 1e-12
-(`solver error`). Run time: median of `--repeats` compiled runs, all in this one process.
+(`solver error`; on the heavily damped libration, which Dopri8 cannot cross in 4 M steps, Kvaerno5 at rtol 1e-12,
+an independent implicit family). Run time: median of `--repeats` compiled runs, all in this one process. Each
+scene's rows replace that scene's in the JSON (`--scenes` reruns some).
 
 Run:  python experiments/strain_auto.py [--quick]     Writes results/strain_auto.json.
 """
 
 import argparse
+import json
 import time
 from pathlib import Path
 
@@ -45,11 +48,18 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="one repeat")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--scenes", default=",".join(name for name, _ in GRID))
     args = parser.parse_args()
     repeats = 1 if args.quick else args.repeats
-    out = dict(started=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), machine=machine_info(), model=MODEL,
-               n_saves=101, repeats=repeats, scenes={}, rows=[])
+    path = RESULTS / "strain_auto.json"
+    out = json.loads(path.read_text()) if path.exists() else dict(scenes={}, rows=[])
+    out.update(started=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), machine=machine_info(), model=MODEL,
+               n_saves=101, repeats=repeats)
+    chosen = args.scenes.split(",")
     for name, solvers in GRID:
+        if name not in chosen:
+            continue
+        out["rows"] = [r for r in out["rows"] if r["scene"] != name]
         if name == "damped_libration":
             scene, t1, title = damped_libration()
         else:
@@ -60,7 +70,9 @@ def main():
             scene.tether.length)
         out["scenes"][name] = dict(title=title, toml=jt.dump_scene(scene, name=title), t1=t1,
                                    stiffness_ratio=jt.stiffness_ratio(scene, jt.model_from_spec(MODEL, scene)))
-        reference, _, _ = run(scene, t1, MODEL, "dopri8", 1e-12, 0, max_steps=4_000_000)
+        reference_solver = "kvaerno5" if name == "damped_libration" else "dopri8"
+        reference, _, _ = run(scene, t1, MODEL, reference_solver, 1e-12, 0, max_steps=4_000_000)
+        out["scenes"][name]["reference"] = f"{MODEL}, {reference_solver} at rtol 1e-12"
         for rtol in TOLERANCES:
             auto, _, _ = run(scene, t1, MODEL, "auto", rtol, 0)
             for solver in solvers:
@@ -77,7 +89,7 @@ def main():
                 out["rows"].append(row)
                 print(f"  {name:9s} {solver:9s} {rtol:g}: error {row['error']:.2e} ({row['error'] / rtol:.2g}× rtol) "
                       f"steps {row['steps']} run {median:.3g} s  [auto: {row['auto']}]", flush=True)
-        write_json_atomic(RESULTS / "strain_auto.json", out)
+        write_json_atomic(path, out)
 
 
 if __name__ == "__main__":

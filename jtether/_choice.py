@@ -53,12 +53,14 @@ IMPLICIT_MIN_RTOL = 1.0e-7
 # was not measured there).
 DOPRI8_RTOL = 1.0e-9
 # Implicit–explicit (KenCarp4, the stiff part implicit) for models that declare their stiff part (`has_stiff_part`:
-# the strain model), measured on strain:10 (experiments/results/strain_auto.json, one run). Under a changing length
-# whenever the run is stability-bound: S2-taut at rtol 1e-6, 0.15 s (error 0.04 × rtol) against Tsit5's 36 s
-# (1.3 M steps). At a fixed length where the stiffness ratio exceeds STIFFNESS_RATIO_IMPLICIT and rtol is at least
-# KENCARP_MIN_RTOL: S1-stiff (5.6e4) at 1e-6 0.11 s against rk4's 1.16 s and the leapfrog's 0.65 s, at 1e-8 0.37 s
-# against 0.75 s and 0.63 s, at 1e-10 1.79 s against rk4's 0.85 s (its steps grow as rtol^-1/3 where rk4's stay at
-# the stability step); on S1-soft (5.6e3) rk4 was faster at every rtol and KenCarp4 missed by 3.3–3.4×.
+# the strain model), measured on strain:10 (experiments/results/strain_auto.json, one run, medians of 2). Under a
+# changing length whenever the run is stability-bound: S2-taut at rtol 1e-6, 0.11 s (error 0.04 × rtol) against
+# Tsit5's 56 s (1.3 M steps, the exit cell's axial modes). At a fixed length where the stiffness ratio exceeds
+# STIFFNESS_RATIO_IMPLICIT and rtol is at least KENCARP_MIN_RTOL: S1-stiff (5.6e4) at 1e-6 0.12 s against rk4's
+# 0.98 s and the leapfrog's 0.65 s, at 1e-8 0.41 s against 1.09 s and 0.64 s, at 1e-10 2.0 s against rk4's 1.0 s
+# (its steps grow as rtol^-1/3 where rk4's stay at the stability step); on S1-soft (5.6e3) rk4 was faster at every
+# rtol and KenCarp4 missed by 3.1–3.4×. On a heavily damped light line (the damped libration there) KenCarp4 meets
+# the tolerance where Kvaerno5 misses it 35–63× at 1e-6 and 1e-8, at 8–18× Kvaerno5's cost.
 KENCARP_MIN_RTOL = 1.0e-8
 # rk4 is used only where it is accurate at its stability-bound step: its phase error on a slow mode ω_s after a
 # span τ is ≈ ω_s τ (ω_s h)⁴/120 (classical RK4 on y' = iωy), which must not exceed rtol. ω_s = this factor over

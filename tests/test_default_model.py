@@ -181,3 +181,16 @@ def test_auto_takes_the_strain_model_where_the_bead_chain_is_overdamped():
     assert jt.default_model(light, t1, 1e-9, rtol=1e-8).spec == "bead:14"
     free = eqx.tree_at(lambda s: s.platform, scene, jt.Platform(False, 1e4))
     assert jt.default_model(free, t1, 1e-9, rtol=1e-8).spec.startswith("bead:")
+
+
+@pytest.mark.slow
+def test_auto_strain_pick_meets_the_accuracy():
+    # The damped S1-stiff at accuracy 1e-8 with the solver automatic (rtol 1e-8): strain:4 under KenCarp4; its end
+    # body at t1 within 1e-8 of L of hermite:4 under Kvaerno5 at rtol 1e-11 (the converged line: lumping ~1e-10).
+    # Slow: the hermite reference.
+    scene, t1 = damped_s1_stiff()
+    auto = jt.simulate(scene, t1=t1, n_saves=2, accuracy=1e-8, rtol=1e-8, atol=1e-8)
+    assert (auto.settings["model"], auto.settings["solver"]) == ("strain:4", "kencarp4")
+    reference = jt.simulate(scene, "hermite:4", t1=t1, n_saves=2, solver="kvaerno5", rtol=1e-11, atol=1e-11)
+    error = float(np.linalg.norm(np.asarray(auto.end_position[-1] - reference.end_position[-1]))) / 20000.0
+    assert error <= 1e-8, error

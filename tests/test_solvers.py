@@ -280,9 +280,9 @@ def test_auto_picks_tsit5_for_variable_length(name):
 
 def test_auto_picks_kencarp4_for_a_model_with_a_stiff_part():
     # strain:10 declares its axial part stiff (experiments/results/strain_auto.json, one run): on S1-stiff (ratio
-    # 5.6e4) KenCarp4 at rtol 1e-6 and 1e-8 (0.11 s and 0.37 s against rk4's 1.16 s and 0.75 s), rk4 at 1e-10
-    # (0.85 s against 1.79 s); on S1-soft (5.6e3) rk4 at every rtol; on S2-taut (a deployment) KenCarp4 at any rtol
-    # (0.15 s against Tsit5's 36 s at 1e-6). bead:10 on the same scenes is unchanged (it declares no stiff part).
+    # 5.6e4) KenCarp4 at rtol 1e-6 and 1e-8 (0.12 s and 0.41 s against rk4's 0.98 s and 1.09 s), rk4 at 1e-10
+    # (1.0 s against 2.0 s); on S1-soft (5.6e3) rk4 at every rtol; on S2-taut (a deployment) KenCarp4 at any rtol
+    # (0.11 s against Tsit5's 56 s at 1e-6). bead:10 on the same scenes is unchanged (it declares no stiff part).
     stiff, t1 = benchmark_scene("s1_stiff")
     assert [auto(stiff, "strain:10", t1, rtol=r)[0] for r in (1e-6, 1e-8, 1e-10)] == ["kencarp4", "kencarp4", "rk4"]
     assert auto(stiff, "strain:10", t1, rtol=1e-8, sweep=True)[0] == "kencarp4"

@@ -332,6 +332,25 @@ def test_uniform_retrieval_libration_grows_as_one_over_length():
 
 
 @pytest.mark.slow
+def test_libration_agrees_with_ritz_and_bead_on_s1():
+    # S1-soft, one orbit, 10° libration: ritz:6 (its Galerkin modes converge fast here: within 4e-11 of L of
+    # hermite:8 over the orbit, measured) is the continuum; strain:8 and bead:8 differ from it by their lumping,
+    # strain:8's about half of bead:8's (measured 8.3e-8 and 1.8e-7: the midpoint rule against the trapezoid, as on
+    # the 8 calibration scenes of experiments/strain_niche.py) and within its own estimate. Slow: three one-orbit
+    # runs at rtol 1e-11.
+    loaded = Path(__file__).parents[1] / "examples" / "scenes" / "s1_soft.toml"
+    scene = jt.load_scene(str(loaded)).scene
+    t1, length = 2 * np.pi / float(scene.field.mean_motion), float(scene.tether.length)
+    run = dict(t1=t1, n_saves=101, rtol=1e-11, atol=1e-11)
+    ritz, strain, bead = (np.asarray(jt.simulate(scene, spec, solver=solver, **run).end_position)
+                          for spec, solver in (("ritz:6", "auto"), ("strain:8", "rk4"), ("bead:8", "rk4")))
+    strain_error, bead_error = (np.max(np.linalg.norm(x - ritz, axis=1)) / length for x in (strain, bead))
+    assert 0.35 < strain_error / bead_error < 0.6, (strain_error, bead_error)
+    at_t1 = np.linalg.norm(strain[-1] - ritz[-1]) / length  # what the estimate is for
+    assert at_t1 < jt.model_error_estimate(scene, "strain:8", t1), at_t1
+
+
+@pytest.mark.slow
 def test_deployment_agrees_with_bead_and_hermite(deployment):
     # The same deployment with hermite:2 (errors ~1e-9 of L, docs/benchmark.md) as the reference: strain:N and
     # bead:N are second-order lumpings with errors of the same size (measured at N = 10: 1.7e-6 and 1.6e-6 of L on
