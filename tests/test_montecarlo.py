@@ -275,7 +275,9 @@ def test_sharded_equals_unsharded(tmp_path):
         assert_same_to_solver_tolerance(d["theta_a"], a, d["theta_b"], b)
 
 
+@pytest.mark.slow
 def test_two_processes_share_a_resumed_sweep(sweep, tmp_path):
+    # Slow (16 s: two spawned processes compile the sweep; the default run is near its 10-minute budget).
     # `jtether mc --processes 2` as two local processes joined by JAX's distributed runtime, resuming the
     # reference sweep's directory with its second chunk deleted: process 0 owns chunk 0 (resumed, not run) and
     # process 1 chunk 1 (run again). Both return the whole sweep; process 0 writes the summary, which equals the
