@@ -262,8 +262,15 @@ def test_max_frequency_bounds_the_jacobian():
 def test_remeshing_keeps_the_other_points_in_place():
     # A split of the exit cell and a merge of it with its neighbour change the exit cell's beads only: every other
     # point keeps its position and velocity to round-off (docs/strain.md §4), on a perturbed state of a deployment
-    # (three cells) and of a retrieval (ten).
+    # (three cells) and of a retrieval (ten). The merge's two new links take the old strains averaged over the
+    # material they cover, so the line's total stretch Σ ℓ0·ε is unchanged to round-off (keeping a link's (1 + ε)τ
+    # instead, the first version, changed it by 2 % here: the chords' O(δ²) across the bends between links).
     from test_deployment import retrieval_scene
+
+    def stretch(model, t, y, n, scene):
+        length, _, _ = model.kinematics(t, y, scene)
+        cells, _, _ = model.cells(n, length - (n - 1) * model.segment_length, 0.0, 0.0)
+        return float(jnp.sum(model.links(cells)[: n + 1] * y[0][: n + 1, 3]))
 
     for scene in (exponential_deployment(500.0), retrieval_scene()):
         model = jt.Strain(10).sized_for(scene)
@@ -284,6 +291,9 @@ def test_remeshing_keeps_the_other_points_in_place():
                 assert np.max(np.abs(new - old)) < 1e-12 * np.max(np.abs(old)), (remesh.__name__, name)
             unit = np.linalg.norm(np.asarray(y_new[0][: n_new + 1, :3]), axis=1)
             assert np.max(np.abs(unit - 1.0)) < 1e-14
+            if remesh == model.remove:
+                total, total_new = stretch(model, t, y, n, scene), stretch(model, t, y_new, n_new, scene)
+                assert abs(total_new - total) < 1e-12 * abs(total), (total, total_new)
 
 
 @pytest.fixture(scope="module")

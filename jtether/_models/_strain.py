@@ -616,27 +616,57 @@ class DeployingStrain(AbstractStrain):
         return (x, xd) + tuple(y[2:]), n_active + 1
 
     def remove(self, t, y, n_active, scene):
-        """Seed Eq. 2.52, case 2: node 1 goes and the exit cell merges with its neighbour. The seed keeps node 0's
-        values; here node 0 takes the (1 + ε)τ and rate that keep every remaining point's position and velocity
-        (the links' vector sums from the exit), so that only the two exit beads, now one, change."""
+        """Seed Eq. 2.52, case 2: node 1 goes and the exit cell (η) merges with its neighbour (h). The seed keeps
+        node 0's values. Here the two new links (the merged cell's exit link, and the link from its bead to the next
+        point b2) take the old strains averaged over the material they cover, and their rates likewise, and every
+        point from b2 on keeps its position and velocity: the merged bead M is where the two links of those
+        lengths meet, in the plane of b2 and the old polyline, its velocity the old beads' mass-weighted one with
+        its component along the exit link set by that link's strain rate. Keeping a link's (1 + ε)τ instead (an
+        earlier version) moved the strains by the chords' O(δ²) across the bends δ between links, which at the
+        strains of a taut tether in orbit (1e-5) was a jump of 10× the strain (S3-taut, docs/strain.md §4)."""
         _, time = self.scales(scene)
         length, rate, _ = self.kinematics(t, y, scene)
         h = self.segment_length
         eta = length - (n_active - 1) * h
         x, xd = y[0], y[1]
-        u, u_rate = _link_vectors_of(x, xd / time)
-        exit_row = n_active
-        u0, u1, u2 = u[exit_row], u[exit_row - 1], u[exit_row - 2]
-        d0, d1, d2 = u_rate[exit_row], u_rate[exit_row - 1], u_rate[exit_row - 2]
-        # Before: links η/2 (u0), (η + h)/2 (u1), then (h + c)/2 (u2), c = h or 0 at the end body; after: (η + h)/2
-        # (node 0), (η + h + c)/2 (u2). The two exit links grow at L̇/2 before and after.
-        merged = (eta * u0 + (eta + h) * u1 - eta * u2) / (eta + h)
-        merged_rate = (eta * d0 + (eta + h) * d1 - eta * d2 + rate * (u0 + u1 - merged - u2)) / (eta + h)
-        new_x, new_xd = _state_from_link_vectors(merged[None], merged_rate[None], time)
+        strain, strain_rate, unit, normal_rate = _tangent_frame(x, xd / time)
+        e = n_active  # the exit link's row; the links at rows e − 1 and e − 2 follow toward the end body
+        rows = jnp.stack([e, e - 1, e - 2])
+        beyond = jnp.where(n_active >= 3, h, 0.0)  # the cell past the neighbour (0: the end body)
+        ell0 = jnp.stack([eta / 2, (eta + h) / 2, (h + beyond) / 2])
+        ell0_rate = jnp.stack([rate / 2, rate / 2, 0.0])
+        links, link_rates, _, _ = _link_vectors(ell0, ell0_rate, strain[rows], strain_rate[rows], unit[rows],
+                                                normal_rate[rows])
+        b0, v0 = links[0], link_rates[0]
+        b1, v1 = b0 + links[1], v0 + link_rates[1]
+        b2, v2 = b1 + links[2], v1 + link_rates[2]
+        # The new links' natural lengths, and the strains (and rates) averaged over the material each covers.
+        new_ell0 = jnp.stack([(eta + h) / 2, (eta + h + beyond) / 2])
+        weights = jnp.array([[eta, h, 0.0], [0.0, eta, h + beyond]]) / jnp.stack([eta + h, eta + h + beyond])[:, None]
+        new_strain, new_strain_rate = weights @ strain[rows], weights @ strain_rate[rows]
+        stretched = new_ell0 * (1.0 + new_strain)
+        # M on the two spheres |M| = stretched[0], |b2 − M| = stretched[1], toward the old polyline's point there.
+        chord = jnp.linalg.norm(b2)
+        along_chord = b2 / chord
+        a = (stretched[0] ** 2 - stretched[1] ** 2 + chord**2) / (2.0 * chord)
+        polyline = (eta * b0 + h * b1) / (eta + h)
+        off = polyline - jnp.dot(polyline, along_chord) * along_chord
+        off_size = jnp.linalg.norm(off)
+        normal = jnp.where(off_size > 0, off / jnp.where(off_size > 0, off_size, 1.0), 0.0)
+        merged = a * along_chord + jnp.sqrt(jnp.maximum(stretched[0] ** 2 - a**2, 0.0)) * normal
+        # Its velocity: the mass-weighted one, corrected along the exit link to that link's averaged strain rate.
+        guess = (eta * v0 + h * v1) / (eta + h)
+        exit_unit = merged / jnp.linalg.norm(merged)
+        exit_length_rate = (rate / 2) * (1.0 + new_strain[0]) + new_ell0[0] * new_strain_rate[0]
+        merged_velocity = guess + (exit_length_rate - jnp.dot(exit_unit, guess)) * exit_unit
+        points = jnp.stack([b2, merged, jnp.zeros(3)])
+        velocities = jnp.stack([v2, merged_velocity, jnp.zeros(3)])
+        new_x, new_xd = _state_from_points(points, velocities, new_ell0[::-1], jnp.full(2, rate / 2), time)
         padding = jnp.array([0.0, 0.0, 1.0, 0.0])
-        x = x.at[exit_row - 1].set(new_x[0]).at[exit_row].set(padding)
-        xd = xd.at[exit_row - 1].set(new_xd[0]).at[exit_row].set(0.0)
+        x = x.at[e - 2].set(new_x[0]).at[e - 1].set(new_x[1]).at[e].set(padding)
+        xd = xd.at[e - 2].set(new_xd[0]).at[e - 1].set(new_xd[1]).at[e].set(0.0)
         return (x, xd) + tuple(y[2:]), n_active - 1
+
 
 def _active_cells(length: float, h: float, remove_below: float) -> int:
     """Active cells for a deployed `length`: the most n ≥ 1 with η = length − (n − 1)h ≥ remove_below·h."""
