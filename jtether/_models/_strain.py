@@ -363,9 +363,9 @@ class DeployingStrain(AbstractStrain):
     When η > `insert_above`·h the exit cell splits into a cell of h and a new exit cell of η − h; when η <
     `remove_below`·h the exit cell merges with its neighbour (Eq. 2.52's band [0.5h, 1.5h), widened to 0.4 so
     that a split does not land on the threshold). As in the seed, a new node's (1 + ε)τ is interpolated linearly
-    between its neighbours and a merge deletes node 1; the rates, and node 0 at a merge, are set so that every
-    point but the exit cell's beads keeps its position and velocity (`insert`, `remove`). The engine records the
-    energy jump.
+    between its neighbours and a merge deletes node 1; the rates are set so that every point but the exit cell's
+    beads keeps its position and velocity, and a merge's two new links take the old strains averaged over their
+    material (`insert`, `remove`). The engine records the energy jump.
 
     State (scaled by L_max = n_segments·h and its slow time T): `(x, ẋT, energy)` plus `(L, L̇T)/L_max` under
     length dynamics, x of shape (capacity + 1, 4) with columns (τx, τy, τz, ε), row 0 the link at the end body;
