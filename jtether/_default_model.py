@@ -43,8 +43,8 @@ BEAD_VARIABLE = 1.3
 # length: its end-body error was 0.42–0.50 of bead:N's, and at most 0.51 of bead:N's estimate, on the 8
 # fixed-length orbit scenes of the calibration (S1-soft, S1-stiff and the S1-soft variants, N = 4–32:
 # experiments/strain_niche.py, part `lumping`): the midpoint rule's error is half the trapezoid's, of the other
-# sign. Under a changing length its error was 1.0–1.3 of bead:N's (4.7 on S3-taut at N = 8; S2, S2-taut, S3-taut,
-# N = 4–16: experiments/strain_lumping.py) and at most 0.95 of bead:N's estimate, which it keeps there.
+# sign. Under a changing length its error was 0.9–1.6 of bead:N's (S2, S2-taut, S3-taut, N = 4–16:
+# experiments/strain_lumping.py) and at most 0.95 of bead:N's estimate, which it keeps there.
 MIDPOINT_FIXED = 0.55
 # The direction the static line hangs in: +z (down) on the ground, ±z (the local vertical) in orbit.
 VERTICAL = np.array([0.0, 0.0, 1.0])
