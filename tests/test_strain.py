@@ -325,7 +325,7 @@ def test_uniform_retrieval_libration_grows_as_one_over_length():
     # tests/test_deployment.py's retrieval, 2 km → 800 m at 0.1 m/s (six merges): the linearised dumbbell's
     # u = θL − 2L̇/(3ω) keeps its amplitude (measured ratio 1.00583, the dumbbell's 1.00589) and θ follows the
     # dumbbell's to its tether-mass effect (measured 6.0e-4 of max |θ|; bead:10 is asked within 0.05); the budget
-    # closes across the merges (measured 4.1e-13 of the work; the merges' own jumps 1.3e-6 of it). Slow: ~90 s.
+    # closes across the merges (measured 3.4e-13 of the work; the merges' own jumps 1.3e-6 of it). Slow: ~90 s.
     from test_deployment import RETRIEVAL_RATE, RETRIEVE_T1, retrieval_scene
 
     scene = retrieval_scene()
