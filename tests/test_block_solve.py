@@ -50,9 +50,8 @@ def _operator(matrix, like):
 
 
 @eqx.filter_jit
-def _structured_solves(layout, matrix, rhs):
-    """(A⁻¹ rhs, A⁻ᵀ rhs) by the structured solver, compiled: run op by op, its unrolled levels take seconds."""
-    solver = BorderedBlockTridiagonal(layout)
+def _structured_solves(solver, matrix, rhs):
+    """(A⁻¹ rhs, A⁻ᵀ rhs) by a structured solver, compiled: run op by op, its unrolled levels take seconds."""
     state = solver.init(_operator(matrix, rhs), {})
     solution, result, _ = solver.compute(state, rhs, {})
     solution_t, _, _ = solver.compute(solver.transpose(state, {})[0], rhs, {})
@@ -80,7 +79,7 @@ def test_solve_and_transpose_match_dense(rows, width, extra, border_rows):
     allowed = _allowed(layout, like)
     matrix = np.where(allowed, rng.normal(size=allowed.shape), 0.0) + 10.0 * np.eye(allowed.shape[0])
     rhs = _unflat(rng.normal(size=allowed.shape[0]), like)
-    solution, solution_t, result = _structured_solves(layout, jnp.asarray(matrix), rhs)
+    solution, solution_t, result = _structured_solves(BorderedBlockTridiagonal(layout), jnp.asarray(matrix), rhs)
     assert result == lx.RESULTS.successful
     np.testing.assert_allclose(_flat(solution), np.linalg.solve(matrix, _flat(rhs)), rtol=1e-12, atol=1e-13)
     np.testing.assert_allclose(_flat(solution_t), np.linalg.solve(matrix.T, _flat(rhs)), rtol=1e-12, atol=1e-13)
@@ -124,7 +123,7 @@ def test_layout_covers_the_jacobian(name):
     assert np.count_nonzero(jacobian[allowed]) > 0
     stage = np.eye(jacobian.shape[0]) - 0.3 * jacobian
     rhs = _unflat(rng.normal(size=stage.shape[0]), y0)
-    solution, _, _ = _structured_solves(layout, jnp.asarray(stage), rhs)
+    solution, _, _ = _structured_solves(BorderedBlockTridiagonal(layout), jnp.asarray(stage), rhs)
     np.testing.assert_allclose(_flat(solution), np.linalg.solve(stage, _flat(rhs)), rtol=1e-10, atol=1e-12)
 
 
@@ -152,15 +151,6 @@ def test_kvaerno5_structured_equals_dense():
     # Both runs meet rtol 1e-9 locally; their end bodies differ by the global error of either, ≪ 1e-6 of L.
     difference = float(np.max(np.abs(np.asarray(structured.positions[-1] - dense.positions[-1]))))
     assert difference < 1e-6 * 2000.0, difference
-
-
-@eqx.filter_jit
-def _stiff_solves(layout, matrix, rhs):
-    solver = StiffBlockTridiagonal(layout)
-    state = solver.init(_operator(matrix, rhs), {})
-    solution, result, _ = solver.compute(state, rhs, {})
-    solution_t, _, _ = solver.compute(solver.transpose(state, {})[0], rhs, {})
-    return solution, solution_t, result
 
 
 def _strain_cases():
@@ -196,7 +186,7 @@ def test_stiff_layout_covers_the_stiff_part_and_solves_its_stage(name):
     assert np.all(jacobian[~allowed] == 0.0), np.argwhere((jacobian != 0.0) & ~allowed)[:5]
     stage = np.eye(jacobian.shape[0]) - 1e3 / np.max(np.abs(jacobian)) * jacobian
     rhs = _unflat(rng.normal(size=stage.shape[0]), y0)
-    solution, solution_t, result = _stiff_solves(layout, jnp.asarray(stage), rhs)
+    solution, solution_t, result = _structured_solves(StiffBlockTridiagonal(layout), jnp.asarray(stage), rhs)
     assert result == lx.RESULTS.successful
     for got, matrix in ((solution, stage), (solution_t, stage.T)):
         exact = np.linalg.solve(matrix, _flat(rhs))
