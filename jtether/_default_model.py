@@ -255,6 +255,8 @@ def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY, t0: float
                          "pass the model (jt.default_model(scene, t1, accuracy) outside gives the same choice)")
     check_real("accuracy", accuracy, low=0.0, low_open=True, high=1.0)
     check_real("t1", t1, low=float(t0), low_open=True)
+    if rtol is not None:
+        check_real("rtol", rtol, low=0.0, low_open=True)
     kind, reason = _slack(scene)
     cap, order = (MAX_BEADS_VARIABLE, 1) if kind == "variable" else (MAX_BEADS_FIXED, 2)
     if kind == "uncalibrated":

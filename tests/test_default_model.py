@@ -181,6 +181,8 @@ def test_auto_takes_the_strain_model_where_the_bead_chain_is_overdamped():
     assert jt.default_model(light, t1, 1e-9, rtol=1e-8).spec == "bead:14"
     free = eqx.tree_at(lambda s: s.platform, scene, jt.Platform(False, 1e4))
     assert jt.default_model(free, t1, 1e-9, rtol=1e-8).spec.startswith("bead:")
+    with pytest.raises(ValueError, match="rtol"):
+        jt.default_model(scene, t1, 1e-9, rtol=float("nan"))
 
 
 @pytest.mark.slow
