@@ -142,7 +142,9 @@ def test_linear_solver_choice():
     assert not isinstance(linear_solver_for(scene, jt.Ritz(4)), BorderedBlockTridiagonal)  # no layout: dense
 
 
+@pytest.mark.slow
 def test_kvaerno5_structured_equals_dense():
+    # Slow (20 s; the default run is at its 10-minute budget): the solve itself is checked against dense above.
     scene, model = _scenes()["damped"]
     run = dict(t1=300.0, n_saves=2, rtol=1e-9, atol=1e-9)
     structured = jt.simulate(scene, model, solver=newton_kvaerno(dfx.Kvaerno5, linear_solver_for(scene, model)),

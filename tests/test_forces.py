@@ -318,7 +318,9 @@ def test_schedule_interpolates_and_holds():
     assert np.allclose(np.asarray(force(jt.BodyReading(99.0, zero, zero, zero, zero))), [2.0, -4.0, 6.0])
 
 
+@pytest.mark.slow
 def test_gradient_through_a_feedback_law():
+    # Slow (21 s; the default run is at its budget): tests/test_feedback_laws.py differentiates through a law too.
     # simulate is differentiable, through a feedback law too: d θ(t1)/d(θ0, k_p, k_d) for a libration damped by an
     # end-body thruster (K_p = k_p mω², K_d = k_d mω, saturated at 0.05 N), by reverse mode, equals central
     # differences to 1e-6 at rtol 1e-10 (the differences' truncation, h = 1e-4 relative: ~1e-8).

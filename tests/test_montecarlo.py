@@ -258,7 +258,9 @@ np.savez({out!r}, theta_a=a.theta, theta_b=b.theta, **{{"a:" + k: v for k, v in 
 """
 
 
+@pytest.mark.slow
 def test_sharded_equals_unsharded(tmp_path):
+    # Slow (19 s: a fresh process compiles twice; the default run is at its 10-minute budget).
     # Chunks of 3 over 2 devices: padded to 4, so the padding is exercised too. The rigid dumbbell: it compiles
     # fastest, and this test pays for two compiles in a fresh process.
     path = tmp_path / "scene.toml"
