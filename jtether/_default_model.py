@@ -156,10 +156,11 @@ def slack_reason(scene: Scene) -> str | None:
 
 
 def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: float, t0: float = 0.0) -> float:
-    """The estimated relative end-body error at `t1` of `model` (a model or a spec: 'bead:N', 'dumbbell',
-    'dumbbell:elastic') against the continuum, as a fraction of the longest deployed length: the fits at the top
-    of this module, without the `SAFETY` margin (docs/benchmark.md, "The default model"). The fit is chosen by
-    the model's `lumping` (a rigid link, an elastic link or N beads). Raises ValueError for models with no
+    """The estimated relative end-body error at `t1` of `model` (a model or a spec: 'bead:N', 'strain:N',
+    'dumbbell', 'dumbbell:elastic') against the continuum, as a fraction of the longest deployed length: the fits
+    at the top of this module, without the `SAFETY` margin (docs/benchmark.md, "The default model"). The fit is
+    chosen by the model's `lumping` (a rigid link, an elastic link, N beads, or N beads at the segments' midpoints:
+    `MIDPOINT_FIXED` of the beads' at a fixed length in orbit). Raises ValueError for models with no
     `lumping` (Ritz, hybrid), for the links where the line can go slack or the length changes, and where the line
     can go slack in a way no fit covers (`slack_reason` says why)."""
     if not is_concrete((scene, t0, t1)):
@@ -180,8 +181,8 @@ def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: flo
             raise ValueError(f"no calibrated error estimate for {model.spec} on the ground (its fit covers orbits)")
         return MIDPOINT_FIXED * model_error_estimate(scene, model_from_spec(f"bead:{beads}"), t1, t0)
     if lumping is None:
-        raise ValueError(f"no error estimate for {model.spec}; the rule covers 'dumbbell', 'dumbbell:elastic' and "
-                         "'bead:N'")
+        raise ValueError(f"no error estimate for {model.spec}; the rule covers 'dumbbell', 'dumbbell:elastic', "
+                         "'bead:N' and 'strain:N'")
     rigid = lumping.kind == "rigid"
     if kind == "uncalibrated":
         raise ValueError(f"no calibrated error estimate for this scene: {reason}")
