@@ -602,11 +602,12 @@ def t_strain_lumping(_=None):
                 rows.append([name, r["model"], "—", "—", "—", "—", r.get("skipped") or r.get("failed", "")[:60]])
                 continue
             error = f"{r['error']:.1e}" if "error" in r else "—"
+            galerkin = f"{r['error_vs_galerkin']:.1e}" if "error_vs_galerkin" in r else "—"
             estimate = f"{r['estimate']:.1e}" if r.get("estimate") is not None else "—"
-            rows.append([name, r["model"], r["solver"], error, estimate, f"{r['run_seconds']:.3g}",
+            rows.append([name, r["model"], r["solver"], error, galerkin, estimate, f"{r['run_seconds']:.3g}",
                          f"{thousands(r['steps'])} steps, least tension {r['min_tension']:.2g} N"])
-    return table(["scene", "model", "solver (rtol 1e-9)", "error / L_max", "bead estimate", "run [s]", "notes"],
-                 rows)
+    return table(["scene", "model", "solver (rtol 1e-9)", "error / L_max (extrapolation)", "vs ritz:6 / L_max",
+                  "bead estimate", "run [s]", "notes"], rows)
 
 
 def t_strain_niche_lumping(_=None):

@@ -10,6 +10,10 @@ default model's estimate for bead:N (`model_error_estimate`). Once a run takes l
 the finer ones of that model are skipped and recorded as such. Each scene's result replaces its entry in the JSON
 (the others are kept), so scenes can be rerun one by one.
 
+On S2-taut a converged reference exists as well: ritz:6 and hermite:4 under Kvaerno5 at rtol 1e-9, which agree
+with each other to a few 1e-9 of L_max; there each run's distance from ritz:6 at t1 is recorded too
+(`error_vs_galerkin`), and the extrapolation is judged by it.
+
 Run:  python experiments/strain_lumping.py [--scenes s2_taut,s3_taut,...]     Writes results/strain_lumping.json.
 """
 
@@ -31,6 +35,8 @@ SCENES = Path(__file__).parent.parent / "examples" / "scenes"
 STRAIN_N = (4, 8, 16, 32)
 BEAD_N = (4, 8, 16)
 RTOL = 1e-9
+# Scenes with a converged Galerkin reference (the two must agree: their distance is recorded).
+GALERKIN_REFERENCE = {"s2_taut": ("ritz:6", "hermite:4")}
 
 
 def least_tension(traj):
@@ -87,6 +93,16 @@ def main():
         ends = {r["model"]: np.asarray(r["end"]) for r in rows if "end" in r}
         result = dict(title=loaded.name, toml=(SCENES / f"{name}.toml").read_text(), t1=t1, error_scale=scale,
                       rows=rows)
+        if name in GALERKIN_REFERENCE:
+            galerkin = {spec: np.asarray(jt.simulate(scene, spec, solver="kvaerno5", t1=t1, n_saves=2, rtol=RTOL,
+                                                     atol=RTOL, max_steps=4_000_000).end_position[-1])
+                        for spec in GALERKIN_REFERENCE[name]}
+            first, second = GALERKIN_REFERENCE[name]
+            result["galerkin_agreement"] = float(np.linalg.norm(galerkin[first] - galerkin[second]) / scale)
+            for r in rows:
+                if "end" in r:
+                    r["error_vs_galerkin"] = float(np.linalg.norm(np.asarray(r["end"]) - galerkin[first]) / scale)
+            print(f"{name}: {first} and {second} agree to {result['galerkin_agreement']:.2e}", flush=True)
         if all(f"strain:{n}" in ends for n in STRAIN_N[-3:]):
             d1 = np.linalg.norm(ends["strain:16"] - ends["strain:8"])
             d2 = np.linalg.norm(ends["strain:32"] - ends["strain:16"])
