@@ -103,8 +103,10 @@ def test_scene_file_accuracy():
         jt.parse_scene(text.replace("[run]", "[run]\naccuracy = 0.0"))
 
 
+@pytest.mark.slow
 def test_auto_model_meets_the_accuracy_on_a_held_out_scene():
-    """A scene in no fit (5 km at 800 km, ρL/M = 1, out-of-plane start, 2 orbits; H1 of model_resolution.py):
+    """Slow (30 s; the default run is at its 10-minute budget: 9 min 25 s and 10 min 10 s on two fresh clones).
+    A scene in no fit (5 km at 800 km, ρL/M = 1, out-of-plane start, 2 orbits; H1 of model_resolution.py):
     simulate(model='auto', accuracy=1e-5) picks bead:2; its end body at t1 is within 1e-5 of L of the continuum
     (Richardson from bead:4 and bead:8, whose own error is O(1e-9)); the estimate is above the measured error and
     within 2× of it (measured there: 1.22×)."""
