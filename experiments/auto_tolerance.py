@@ -2,10 +2,12 @@
 S1-stiff, S4a, S4b at their own settings, the variants that break a fixed step: S4a run on to 20 s through
 its slack whip, S1-stiff without damping, and the fixed-length hard cases of tests/test_hard_cases.py), at rtol 1e-6, 1e-8 and 1e-10: the solver auto runs (and whether it fell
 back from rk4 on its error estimate), the end body's largest error over the saves relative to the tether length
-against a Dopri8 reference at rtol = atol = 1e-13 with the same model, and rk4's estimate. Variable length
-(S2, S3 at bead:4; rk4 does not run them): the end body at t1 against work_precision.json's references.
+against a Dopri8 reference at rtol = atol = 1e-13 with the same model, and rk4's estimate. Variable length (rk4
+does not run it): the taut S2-taut and S3-taut at their own model, their largest error over 31 saves relative to
+the deployed length against the same reference; the slack S2 and tumbling S3 at bead:4, the end body at t1
+against work_precision.json's references.
 
-Run:  python experiments/auto_tolerance.py [--quick]      Writes results/auto_tolerance.json.
+Run:  python experiments/auto_tolerance.py [--quick | --taut-variable-only]      Writes results/auto_tolerance.json.
 """
 
 import argparse
@@ -66,6 +68,23 @@ def variable_length_cases():
     return out
 
 
+def taut_variable_length_cases():
+    """S2-taut (deployment 100 m → 20 km) and S3-taut (retrieval 10 km → 1 km) at their own settings (bead:10),
+    against Dopri8 at rtol = atol = 1e-13 with the same model, the end body's largest error over 31 saves relative
+    to the deployed length at each."""
+    out = {}
+    for name in ("s2_taut", "s3_taut"):
+        f = jt.load_scene(SCENES / f"{name}.toml")
+        out[name] = (f.scene, f.run.model, f.run.t1, 31)
+    return out
+
+
+def error_over_length(traj, reference):
+    """The end body's largest distance from the reference over the saves, relative to the deployed length."""
+    distance = np.linalg.norm(np.asarray(traj.positions[:, 0]) - np.asarray(reference.positions[:, 0]), axis=-1)
+    return float(np.max(distance / np.asarray(reference.length)))
+
+
 def end_error(traj, reference, length):
     end = np.asarray(traj.positions[:, 0])
     return float(np.max(np.linalg.norm(end - np.asarray(reference.positions[:, 0]), axis=-1)) / length)
@@ -74,10 +93,15 @@ def end_error(traj, reference, length):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="S4a only")
+    parser.add_argument("--taut-variable-only", action="store_true",
+                        help="rerun only the S2-taut and S3-taut rows, keeping the others of auto_tolerance.json")
     args = parser.parse_args()
     rtols = (1e-6, 1e-8, 1e-10)
     rows = []
-    for name, (scene, model, t1, n_saves) in cases(args.quick).items():
+    if args.taut_variable_only:
+        previous = json.loads((RESULTS / "auto_tolerance.json").read_text())
+        rows = [r for r in previous["rows"] if r["scene"] not in ("s2_taut", "s3_taut")]
+    for name, (scene, model, t1, n_saves) in ({} if args.taut_variable_only else cases(args.quick)).items():
         length = float(scene.tether.length)
         start = time.perf_counter()
         if name == "hard: stiff light":
@@ -105,6 +129,20 @@ def main():
                   f"{row['error']:.2g} ({row['error'] / rtol:.2g} rtol), {row['run_seconds']:.3g} s; rk4 error "
                   f"{row['rk4_error']:.2g}, estimate {row['rk4_estimate']:.2g}", flush=True)
     if not args.quick:
+        for name, (scene, model, t1, n_saves) in taut_variable_length_cases().items():
+            start = time.perf_counter()
+            reference = jt.simulate(scene, model, t1=t1, n_saves=n_saves, solver="dopri8", rtol=1e-13, atol=1e-13,
+                                    max_steps=10**7)
+            print(f"{name}: reference {time.perf_counter() - start:.1f} s", flush=True)
+            for rtol in rtols:
+                traj = jt.simulate(scene, model, t1=t1, n_saves=n_saves, rtol=rtol, atol=rtol, max_steps=10**7)
+                rows.append(dict(scene=name, model=model, t1=t1, rtol=rtol, solver=traj.settings["solver"],
+                                 fallback=traj.settings.get("fallback"), error=error_over_length(traj, reference),
+                                 run_seconds=traj.stats["run_seconds"], rk4_error=None, rk4_estimate=None,
+                                 rk4_run_seconds=None))
+                print(f"  rtol {rtol:g}: auto {rows[-1]['solver']} error {rows[-1]['error']:.2g} "
+                      f"({rows[-1]['error'] / rtol:.2g} rtol), {rows[-1]['run_seconds']:.3g} s", flush=True)
+    if not args.quick and not args.taut_variable_only:
         for name, (scene, model, t1, end, length) in variable_length_cases().items():
             for rtol in rtols[:2]:  # 1e-10 is below the S3 reference's own error
                 traj = jt.simulate(scene, model, t1=t1, n_saves=2, rtol=rtol, atol=rtol, max_steps=10**7)
@@ -115,6 +153,8 @@ def main():
                                  rk4_run_seconds=None))
                 print(f"{name} rtol {rtol:g}: auto {rows[-1]['solver']} error {error:.2g} ({error / rtol:.2g} rtol), "
                       f"{rows[-1]['run_seconds']:.3g} s", flush=True)
+    # The slack and tumbling scenes last, as a full run writes them.
+    rows.sort(key=lambda r: r["scene"] in ("s2_deploy", "s3_retrieve"))
     out = dict(description=__doc__.split("\n\n")[0],
                reference="dopri8 rtol = atol = 1e-13, same model (the stiff light hard case: rk4 at 1/4 of its step)",
                note="one run on a shared 2-core machine", limit=jt._choice.RK4_ESTIMATE_LIMIT, rows=rows)

@@ -61,7 +61,9 @@ def simulate(
       'kencarp5' (implicit–explicit: the model's `stiff_part` implicit, the rest explicit; for models that declare
       it, e.g. 'strain:N', docs/strain.md §7) are named, and 'auto' picks KenCarp4 for such a model on a stiff run.
     - `rtol`, `atol`: tolerances of the PID step-size controller, applied to the scaled state (positions in tether
-      lengths, velocities in tether lengths per slow time unit).
+      lengths, velocities in tether lengths per slow time unit). A model that inserts and removes nodes scales its
+      state by the longest length of the run; its atol applies relative to the deployed length at the start of
+      each solve between saves and remeshes, so that a short line is resolved as asked.
     - `dt0`: first step (None: diffrax's automatic choice; (t1 − t0)·1e-4 for variable length); `max_steps`: step
       cap (for variable length, of each solve between saves and remeshes).
     - `throw`: raise `SimulationError` if the solve does not reach `t1` (else return what was saved, with the

@@ -117,6 +117,7 @@ def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps
     term = terms_for(solver, lambda t, y, args: model.vector_field(t, y, args[:2]),
                      lambda t, y, args: model.stiff_part(t, y, args[:2]))
     kinks = scene.deployer.kink_times(scene.tether.length)
+    length_scale = model.scales(scene)[0]
     never = t1 + (t1 - t0) + 1.0
     n_saves = ts.shape[0]
 
@@ -151,7 +152,8 @@ def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps
         target = jnp.where(done, t, ts[jnp.minimum(i_save, n_saves - 1)])
         args = (scene, n, next_kink(t))
         sol = dfx.diffeqsolve(term, solver, t, target, dt, y, args=args, saveat=dfx.SaveAt(t1=True),
-                              stepsize_controller=controller, event=event, max_steps=max_steps, adjoint=adjoint,
+                              stepsize_controller=_at_length(controller, model.deployed_length(t, y, (scene, n))
+                                                             / length_scale), event=event, max_steps=max_steps, adjoint=adjoint,
                               throw=False)
         t_new = sol.ts[0]
         y_new = jax.tree_util.tree_map(lambda a: a[0], sol.ys)
@@ -196,6 +198,16 @@ def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps
     out.update(t_reached=t_end, result=_checked(failure, out, throw), stats=stats, remesh_energy=e_all[idx],
                inserted=inserted, removed=removed)
     return out
+
+
+def _at_length(controller, fraction):
+    """`controller` with its atol scaled by `fraction` (≤ 1) = the deployed length over the state's length scale
+    (the longest length of the run): the state is scaled by one length for the whole run, so an atol in its units
+    would be relative to L_max and, on a short line, many times looser than asked (a deployment 100 m → 20 km at
+    rtol = atol = 1e-6: 2 cm on the first 100 m, its line went slack and the end body ended 2.2e-4 of L off)."""
+    if not isinstance(controller, dfx.PIDController):
+        return controller
+    return eqx.tree_at(lambda c: c.atol, controller, controller.atol * jnp.minimum(fraction, 1.0))
 
 
 def failure_reason(result: RESULTS, scene, model, max_remesh) -> str:

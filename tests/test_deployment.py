@@ -134,3 +134,21 @@ def test_variable_length_runs_reuse_their_compile():
     # Both pass 1.5ℓ = 150 m (ℓ = 100 m) and no further: the cached executable ran the insertion too.
     assert first.stats["inserted"] == second.stats["inserted"] == 1
     assert not np.allclose(first.positions, second.positions)
+
+
+def test_tolerance_is_relative_to_the_deployed_length():
+    # A taut deployment 100 m → 4 km (S2-taut's line and rate, bead:4: ℓ = 1 km). Its state is scaled by the
+    # longest length, so an atol in those units would be 40× looser on the first 100 m than asked (there the line
+    # stretches 0.5 mm): applied relative to the deployed length at each solve, the automatic solver (Tsit5: the
+    # top mode lightly damped) at rtol = atol = 1e-5 keeps the end body within 10 × rtol of L(t) at every save of a
+    # run at 1e-8 (whose own error is ~1e-10 of L; measured 1.1e-6 of L, 0.11 × rtol, where the atol in the scaled
+    # units gave 5.2e-4, 52 × rtol, with the line slack at the first save) and the line taut.
+    scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(100.0, 3.3e-4, 2e4, jt.KelvinVoigt(0.1)), jt.EndBody(25.0),
+                     initial=jt.Equilibrium(0.5 * np.arcsin(0.4)), deployer=jt.Exponential(0.3 * OMEGA, 4000.0))
+    kw = dict(t1=0.999 * np.log(40.0) / (0.3 * OMEGA), n_saves=21)
+    reference = jt.simulate(scene, "bead:4", rtol=1e-8, atol=1e-8, **kw)
+    traj = jt.simulate(scene, "bead:4", rtol=1e-5, atol=1e-5, **kw)
+    assert traj.settings["solver"] == "tsit5"
+    error = np.linalg.norm(np.asarray(traj.positions[:, 0] - reference.positions[:, 0]), axis=-1)
+    assert np.max(error / np.asarray(reference.length)) < 10 * 1e-5
+    assert np.min(np.asarray(traj.tension_platform)[1:]) > 0.0

@@ -425,8 +425,10 @@ def test_the_stiff_part_carries_the_axial_modes_and_the_rest_is_slow():
     assert rest < 2e-3 * fastest, (rest, fastest)
 
 
+@pytest.mark.slow
 def test_kencarp_meets_the_tolerance_on_a_stiff_line():
-    # Half an orbit of S1-stiff on strain:6: KenCarp4 (axial implicit, lateral explicit) at rtol 1e-5 stays within
+    # Slow (20 s, mostly the Kvaerno5 reference's compile): the default run keeps the automatic KenCarp4 rule
+    # (test_solvers.py) and the strain model's own checks. Half an orbit of S1-stiff on strain:6: KenCarp4 (axial implicit, lateral explicit) at rtol 1e-5 stays within
     # rtol of Kvaerno5 at 1e-11, in tether lengths (measured 2.3e-7 in 97 steps), where Kvaerno5 itself at 1e-5 is
     # 2.0e-4 off, 20× the tolerance (docs/strain.md §7). The bead model has no such split and is refused.
     scene = s1_stiff()
