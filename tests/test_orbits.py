@@ -56,6 +56,19 @@ def test_orbit_matches_keplers_laws():
         assert abs(radial_rate * n * a - np.sqrt(MU / (a * (1 - e**2))) * e * np.sin(expected)) < 1e-9
 
 
+def test_keplers_equation_is_solved_to_round_off_for_every_eccentricity():
+    # Markley's fixed-cost solver: E − e sin E = M to a few ulps of π over a grid of M in [−π, π], from a circle to
+    # e = 0.999 (near-parabolic, where a Newton start at M converges slowest), and dE/dM = 1/(1 − e cos E).
+    from jtether._fields import eccentric_anomaly
+
+    means = jnp.linspace(-np.pi, np.pi, 2001)
+    for e in (0.0, 0.02, 0.3, 0.7, 0.95, 0.999):
+        anomaly = jax.vmap(eccentric_anomaly, in_axes=(0, None))(means, e)
+        assert float(jnp.max(jnp.abs(anomaly - e * jnp.sin(anomaly) - means))) < 2e-15, e
+        slope = jax.vmap(jax.grad(eccentric_anomaly), in_axes=(0, None))(means, e)
+        np.testing.assert_allclose(np.asarray(slope), 1.0 / (1.0 - e * np.cos(np.asarray(anomaly))), rtol=1e-14)
+
+
 def pitch_in_true_anomaly(nu_span, theta0, theta_rate0, e, n, nus):
     """θ(ν) of the rigid dumbbell by the pitch equation of a rigid body in an elliptic orbit (Brereton and Modi),
     (1 + e cos ν) ψ'' − 2e sin ν (ψ' + 1) + 3 sin ψ cos ψ = 0, ′ = d/dν, for ψ = −θ (jtether's θ turns from nadir
@@ -246,7 +259,7 @@ mass = 50.0
 
 @pytest.mark.slow  # 57 s, the reverse-mode compile; the default run checks the frame's values and a body-force gradient
 def test_gradient_through_the_orbit_and_the_current():
-    # simulate is differentiable through the eccentric frame (Kepler's equation by a fixed number of Newton steps)
+    # simulate is differentiable through the eccentric frame (Kepler's equation by Markley's fixed-cost solver)
     # and through the loads along the line: d θ(t1)/d(e, ν₀, I) for a rigid dumbbell carrying a current, over one
     # libration period, by reverse mode, equals central differences to 1e-6 at rtol 1e-10 (the differences'
     # truncation at h = 1e-4 relative: ~1e-8).
