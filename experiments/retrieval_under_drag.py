@@ -17,8 +17,8 @@ trapezoid rule over the saves.
 Uncertain (explicit PRNG key): end mass (log-normal, σ = 10 %), initial libration angle (σ = 2°) and rate
 (σ = 0.1ω), reel inertia (±20 %), initial reel rate (σ = 0.2 m/s), air density (log-normal, σ = 30 %).
 
-Cost of one run (4 orbits, 161 saves): J = mean(θ²)/θ_ref² + 20·relu(max|θ|/θ_max − 1)² + ((L(t1) − L_c)/L_c)²
-+ 10·relu(1 − T_min/T_floor)² + w_p·m_prop/(1 g), θ_ref = θ_max = 5°, T_floor = 10 % of 3m̂ω²L_c, w_p = 0.1 (0 for
+Cost of one run (4 orbits, 161 saves; `--orbits`): J = mean(θ²)/θ_ref² + w_θ·relu(max|θ|/θ_max − 1)² + ((L(t1) − L_c)/L_c)²
++ 10·relu(1 − T_min/T_floor)² + w_p·m_prop/(1 g), θ_ref = θ_max = 5°, w_θ = 20 (`--peak-weight`), T_floor = 10 % of 3m̂ω²L_c, w_p = 0.1 (0 for
 the law without thrust). Objective: mean(J) + CVaR₉₀(J) over the training batch; optax Adam.
 
 Run:  python experiments/retrieval_under_drag.py [--quick]
@@ -37,6 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+from jaxtyping import Array, Float
 
 import jtether as jt
 
@@ -50,13 +51,39 @@ THETA_REF = np.radians(5.0)
 T_FLOOR = 0.1 * 3 * MASS * OMEGA**2 * TARGET
 THRUST_LIMIT, THRUST_SCALE, ISP, G0 = 0.02, 1e-3, 220.0, 9.80665  # N, N per ℓ_s of line, s, m/s²
 PROPELLANT_WEIGHT = 0.1  # per gram
-START_GAINS = np.array([4.0, 4.0, 0.0, 3.0])
+PEAK_WEIGHT = 20.0  # of the peak-libration penalty (--peak-weight)
+START_GAINS = {"affine": np.array([4.0, 4.0, 0.0, 3.0]), "rate": np.array([5.0, 1.5, 3.0, 5.0])}
+LAW = "affine"  # or "rate": RateTrackingLaw (--law)
 RUN = dict(t1=4 * ORBIT, solver="tsit5", rtol=1e-7, atol=1e-7, n_saves=161, max_steps=32768)
 MODEL = jt.RigidDumbbell()
 RESULTS = Path(__file__).parent / "results"
 
 
+class RateTrackingLaw(eqx.Module):
+    """A tension law that tracks a retrieval at a constant L̇/L = −κω until L nears L_c, on FeedbackTensionLaw's
+    features (x = L/L_c − 1, v = L̇/(ωL_c), sθ, sθ̇/ω; s = L/L_c):
+
+        T_c/(m̂ω²L_c) = 3s + b[v + κ s tanh(ln s / δ)] + c sθ + d sθ̇/ω,   gains (b, 10κ, c, d), δ = 0.5
+
+(10κ, so that one Adam step moves every gain alike).
+
+    The libration a retrieval drives is set by L̇/L (the steady angle of sin 2θ = 4κ/3), so a constant L̇/L
+    reaches L_c soonest for a given angle; the affine law tracks L̇ = −((a − 3)/b)ω(L − L_c), whose L̇/L is
+    largest at the start and which needs ln(L₀/L_c − 1)/ln(L₀/L_c) ≈ 1.5× longer at the same peak rate."""
+
+    gains: Float[Array, "4"]
+    width: float = 0.5
+
+    def __call__(self, features):
+        x, v, theta, theta_rate = features
+        b, kappa, c, d = self.gains * jnp.array([1.0, 0.1, 1.0, 1.0])
+        s = 1.0 + x
+        return 3.0 * s + b * (v + kappa * s * jnp.tanh(jnp.log(s) / self.width)) + c * theta + d * theta_rate
+
+
 def tension_law(gains):
+    if LAW == "rate":
+        return jt.FeedbackTensionLaw(RateTrackingLaw(gains), TARGET, mass=MASS)
     layer = eqx.nn.Linear(4, "scalar", key=jax.random.key(0))
     layer = eqx.tree_at(lambda m: (m.weight, m.bias), layer, (gains.reshape(1, 4), jnp.full(1, 3.0)))
     return jt.FeedbackTensionLaw(layer, TARGET, mass=MASS)
@@ -130,16 +157,21 @@ def propellant_grams(params, traj):
 
 def run_costs(params, sample):
     traj = jt.simulate(scene_of(params, sample), MODEL, throw=False, **RUN)
-    theta, length = traj.theta, traj.length
-    ok = jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(length))
+    ok = jnp.all(jnp.isfinite(traj.theta)) & jnp.all(jnp.isfinite(traj.length))
+    # A failed run's saves are not finite: finite stand-ins before any arithmetic keep the gradient of the 1e3
+    # branch below zero rather than NaN.
+    theta, length = jnp.where(ok, traj.theta, 0.0), jnp.where(ok, traj.length, TARGET)
+    tension = jnp.where(ok, traj.tension_platform, T_FLOOR)
     peak = jnp.max(jnp.abs(theta))
-    grams = propellant_grams(params, traj)
-    cost = (jnp.mean(theta**2) / THETA_REF**2 + 20.0 * jax.nn.relu(peak / THETA_REF - 1.0) ** 2
-            + (length[-1] / TARGET - 1.0) ** 2 + 10.0 * jax.nn.relu(1.0 - jnp.min(traj.tension_platform) / T_FLOOR) ** 2
+    grams = jnp.where(ok, propellant_grams(params, traj), 0.0)
+    cost = (jnp.mean(theta**2) / THETA_REF**2 + PEAK_WEIGHT * jax.nn.relu(peak / THETA_REF - 1.0) ** 2
+            + (length[-1] / TARGET - 1.0) ** 2 + 10.0 * jax.nn.relu(1.0 - jnp.min(tension) / T_FLOOR) ** 2
             + (0.0 if params[1] is None else PROPELLANT_WEIGHT) * grams)
-    cost = jnp.where(ok, cost, 1e3)  # a run that stopped early (length limit, a failed solve) is the worst
+    # A run that stopped early (length limit, a failed solve) is the worst, and one thrown into a tumble counts
+    # no worse: its gradient says nothing about how to come back.
+    cost = jnp.where(ok, jnp.minimum(cost, 1e3), 1e3)
     return cost, dict(max_theta_deg=jnp.degrees(jnp.where(ok, peak, jnp.nan)), final_length=length[-1],
-                      min_tension=jnp.min(traj.tension_platform), propellant_g=grams, ok=ok,
+                      min_tension=jnp.min(tension), propellant_g=grams, ok=ok,
                       drag_work=traj.force_work[-1])
 
 
@@ -149,10 +181,10 @@ def objective(params, batch):
     return jnp.mean(costs) + jnp.mean(worst)
 
 
-def tune(params, train, iterations, name):
+def tune(params, train, iterations, name, learning_rate=0.05):
     """Adam on the differentiable leaves of params; returns the tuned params and the history."""
     arrays, static = eqx.partition(params, eqx.is_inexact_array)
-    optimiser = optax.adam(0.05)
+    optimiser = optax.adam(learning_rate)
     state = optimiser.init(arrays)
     value_and_grad = eqx.filter_jit(jax.value_and_grad(lambda a: objective(eqx.combine(a, static), train)))
     history, start = [], time.perf_counter()
@@ -187,23 +219,33 @@ def summarise(params, batch):
 
 
 def main():
-    global THRUST_LIMIT, PROPELLANT_WEIGHT  # the thrust law and the cost read them; one value a run
+    global THRUST_LIMIT, PROPELLANT_WEIGHT, RUN, LAW, PEAK_WEIGHT  # the laws, the cost and the runs read them; one value a run
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--iterations", type=int, default=300, help="Adam steps of each tuning (default 300)")
     parser.add_argument("--thrust-limit", type=float, default=THRUST_LIMIT, help="N (default 0.02)")
     parser.add_argument("--propellant-weight", type=float, default=PROPELLANT_WEIGHT,
                         help="cost per gram of propellant (default 0.1)")
+    parser.add_argument("--orbits", type=int, default=4,
+                        help="the retrieval's duration t1 in orbits, saved 40 times an orbit (default 4)")
+    parser.add_argument("--law", choices=("affine", "rate"), default="affine",
+                        help="the tension law: the affine TensionLaw, or RateTrackingLaw (default affine)")
+    parser.add_argument("--thrust-learning-rate", type=float, default=0.05,
+                        help="Adam's step for the tuning with thrust (default 0.05)")
+    parser.add_argument("--peak-weight", type=float, default=PEAK_WEIGHT,
+                        help="weight of the penalty on a peak libration above 5° (default 20)")
     args = parser.parse_args()
-    THRUST_LIMIT, PROPELLANT_WEIGHT = args.thrust_limit, args.propellant_weight
+    THRUST_LIMIT, PROPELLANT_WEIGHT, LAW = args.thrust_limit, args.propellant_weight, args.law
+    PEAK_WEIGHT = args.peak_weight
+    RUN = {**RUN, "t1": args.orbits * ORBIT, "n_saves": 40 * args.orbits + 1, "max_steps": 8192 * args.orbits}
     n_train, n_test, iterations = (4, 8, 2) if args.quick else (16, 64, args.iterations)
     key_train, key_test, key_mlp = jax.random.split(jax.random.PRNGKey(2026), 3)
     train, test = sample_batch(key_train, n_train), sample_batch(key_test, n_test)
 
-    start_law = (jnp.asarray(START_GAINS, float), None)
+    start_law = (jnp.asarray(START_GAINS[LAW], float), None)
     law_only, law_history, law_seconds = tune(start_law, train, iterations, "tension law")
     with_thrust, thrust_history, thrust_seconds = tune((law_only[0], initial_thrust(key_mlp)), train, iterations,
-                                                       "law + thrust")
+                                                       "law + thrust", args.thrust_learning_rate)
     rows = {}
     for name, params in (("start", start_law), ("tension law, tuned", law_only),
                          ("tension law + thrust, tuned", with_thrust)):
@@ -213,16 +255,19 @@ def main():
     result = dict(
         description=__doc__.split("\n\n")[0],
         settings=dict(run=RUN, n_train=n_train, n_test=n_test, iterations=iterations, optimiser="adam(0.05)",
+                      thrust_optimiser=f"adam({args.thrust_learning_rate:g})", law=LAW, orbits=args.orbits,
                       key=2026, target=TARGET, controller_mass=MASS, perigee=PERIGEE, eccentricity=ECCENTRICITY,
                       density=DENSITY, scale_height=SCALE_HEIGHT, tether_cd_d=TETHER_CD_D, body_cd_a=BODY_CD_A,
-                      thrust_limit=THRUST_LIMIT, isp=ISP, propellant_weight_per_g=PROPELLANT_WEIGHT,
+                      thrust_limit=THRUST_LIMIT, isp=ISP, propellant_weight_per_g=PROPELLANT_WEIGHT, peak_weight=PEAK_WEIGHT,
                       model="dumbbell"),
         tuning_seconds=dict(tension_law=law_seconds, law_and_thrust=thrust_seconds),
         history=dict(tension_law=law_history, law_and_thrust=thrust_history), rows=rows,
     )
     RESULTS.mkdir(exist_ok=True)
     suffix = ("" if THRUST_LIMIT == 0.02 else f"_{THRUST_LIMIT * 1e3:g}mN") + (
-        "" if PROPELLANT_WEIGHT == 0.1 else f"_wp{PROPELLANT_WEIGHT:g}")
+        "" if PROPELLANT_WEIGHT == 0.1 else f"_wp{PROPELLANT_WEIGHT:g}") + (
+        "" if args.orbits == 4 else f"_{args.orbits}orbits") + ("" if LAW == "affine" else f"_{LAW}") + (
+        "" if PEAK_WEIGHT == 20.0 else f"_peak{PEAK_WEIGHT:g}")
     path = RESULTS / (f"retrieval_under_drag{suffix}_quick.json" if args.quick else f"retrieval_under_drag{suffix}.json")
     with tempfile.NamedTemporaryFile("w", dir=RESULTS, delete=False, suffix=".tmp") as f:
         json.dump(result, f, indent=1, default=float)

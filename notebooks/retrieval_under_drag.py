@@ -49,7 +49,7 @@ import retrieval_under_drag as experiment  # noqa: E402
 
 # %%
 nominal = jnp.array([experiment.MASS, 0.0, 0.0, 1.0, 0.0, 1.0])  # mass, θ0, θ̇0, inertia factor, L̇0, air factor
-start_law = (jnp.asarray(experiment.START_GAINS, float), None)
+start_law = (jnp.asarray(experiment.START_GAINS["affine"], float), None)
 traj = jt.simulate(experiment.scene_of(start_law, nominal), experiment.MODEL, **experiment.RUN)
 print(f"peak |θ| {np.degrees(np.max(np.abs(np.asarray(traj.theta)))):.1f}°, final length "
       f"{float(traj.length[-1]):.0f} m, least platform tension {float(np.min(traj.tension_platform)) * 1e3:.1f} mN")
