@@ -111,8 +111,10 @@ def test_capacity_too_small_is_refused():
         jt.simulate(deployment_scene(), "bead:10", t1=100.0, capacity=3)
 
 
+@pytest.mark.slow
 def test_deployment_from_one_segment_at_speed():
-    # 10 m deployed, paid out at 5 m/s to 100 m with 10 m segments: a bead every 2 s from the first second.
+    # Slow (20 s): tests/test_hard_cases.py's deployment from one segment (10 m → 100 m, a bead every 3 s) runs by
+    # default. 10 m deployed, paid out at 5 m/s to 100 m with 10 m segments: a bead every 2 s from the first second.
     scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(10.0, 1e-3, 1e4, jt.KelvinVoigt(0.01)), jt.EndBody(10.0),
                      deployer=jt.UniformRate(5.0, 100.0))
     traj = jt.simulate(scene, "bead:10", t1=30.0, n_saves=61, rtol=1e-7, atol=1e-7)
