@@ -7,7 +7,7 @@ does not run it): the taut S2-taut and S3-taut at their own model, their largest
 the deployed length against the same reference; the slack S2 and tumbling S3 at bead:4, the end body at t1
 against work_precision.json's references.
 
-Run:  python experiments/auto_tolerance.py [--quick | --taut-variable-only]      Writes results/auto_tolerance.json.
+Run:  python experiments/auto_tolerance.py [--quick | --variable-only]      Writes results/auto_tolerance.json.
 """
 
 import argparse
@@ -93,15 +93,16 @@ def end_error(traj, reference, length):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="S4a only")
-    parser.add_argument("--taut-variable-only", action="store_true",
-                        help="rerun only the S2-taut and S3-taut rows, keeping the others of auto_tolerance.json")
+    parser.add_argument("--variable-only", action="store_true",
+                        help="rerun only the variable-length rows, keeping the others of auto_tolerance.json")
     args = parser.parse_args()
     rtols = (1e-6, 1e-8, 1e-10)
     rows = []
-    if args.taut_variable_only:
+    variable = ("s2_taut", "s3_taut", "s2_deploy", "s3_retrieve")
+    if args.variable_only:
         previous = json.loads((RESULTS / "auto_tolerance.json").read_text())
-        rows = [r for r in previous["rows"] if r["scene"] not in ("s2_taut", "s3_taut")]
-    for name, (scene, model, t1, n_saves) in ({} if args.taut_variable_only else cases(args.quick)).items():
+        rows = [r for r in previous["rows"] if r["scene"] not in variable]
+    for name, (scene, model, t1, n_saves) in ({} if args.variable_only else cases(args.quick)).items():
         length = float(scene.tether.length)
         start = time.perf_counter()
         if name == "hard: stiff light":
@@ -142,7 +143,7 @@ def main():
                                  rk4_run_seconds=None))
                 print(f"  rtol {rtol:g}: auto {rows[-1]['solver']} error {rows[-1]['error']:.2g} "
                       f"({rows[-1]['error'] / rtol:.2g} rtol), {rows[-1]['run_seconds']:.3g} s", flush=True)
-    if not args.quick and not args.taut_variable_only:
+    if not args.quick:
         for name, (scene, model, t1, end, length) in variable_length_cases().items():
             for rtol in rtols[:2]:  # 1e-10 is below the S3 reference's own error
                 traj = jt.simulate(scene, model, t1=t1, n_saves=2, rtol=rtol, atol=rtol, max_steps=10**7)
