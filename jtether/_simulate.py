@@ -10,6 +10,7 @@ from ._defaults import ACCURACY, ATOL, MAX_STEPS, N_SAVES, RTOL
 from ._models import AbstractTetherModel
 from ._prepare import prepare
 from ._results import SimulationError
+from ._run_report import slack
 from ._scene import Scene
 from ._scene_file import SceneFile, dump_scene
 from ._solve import compiled_call, failure_reason
@@ -63,7 +64,9 @@ def simulate(
     - `rtol`, `atol`: tolerances of the PID step-size controller, applied to the scaled state (positions in tether
       lengths, velocities in tether lengths per slow time unit). A model that inserts and removes nodes scales its
       state by the longest length of the run; its atol applies relative to the deployed length at the start of
-      each solve between saves and remeshes, so that a short line is resolved as asked.
+      each solve between saves and remeshes, so that a short line is resolved as asked. A run of changing length
+      solved by 'auto' has no error estimate: where its saves show the line slack, it warns (a slack line's whips
+      amplify the local errors 10–1000×) and lists the spells in `settings['slack_spells']`.
     - `dt0`: first step (None: diffrax's automatic choice; (t1 − t0)·1e-4 for variable length); `max_steps`: step
       cap (for variable length, of each solve between saves and remeshes).
     - `throw`: raise `SimulationError` if the solve does not reach `t1` (else return what was saved, with the
@@ -104,7 +107,7 @@ def simulate(
             warnings.warn(f"{why} (rtol not met; an adaptive solver, e.g. solver='auto', would)", stacklevel=2)
     model = plan.model
     nodes = out["nodes"]
-    return Trajectory(
+    traj = Trajectory(
         t=out["t"], positions=nodes.positions, velocities=nodes.velocities, active=nodes.active,
         tensions=nodes.tensions, tension_platform=out["tension_platform"], tension_end_body=out["tension_end_body"],
         length=out["length"], energy=out["energy"], dissipated=out["dissipated"],
@@ -113,6 +116,24 @@ def simulate(
         stats=stats, settings=settings,
         scene_toml=(scene_file.text if scene_file else dump_scene(scene)) if plan.concrete else "",
     )
+    if plan.concrete and (solver is None or solver == "auto") and (scene.variable_length or model.remeshes(scene)):
+        _warn_if_slack(traj)
+    return traj
+
+
+def _warn_if_slack(traj: Trajectory) -> None:
+    """Warn where an automatically solved run of changing length went slack at its saves: there is no error
+    estimate over such a run, and every miss of the tolerance measured on deployments and retrievals came with a
+    slack spell (docs/benchmark.md, "Does auto meet its tolerance?")."""
+    spells = slack(traj)["no_tension_spells"]
+    traj.settings["slack_spells"] = spells
+    if spells:
+        first, last = spells[0]
+        warnings.warn(
+            f"the line was slack at the saves in {len(spells)} spell(s), the first from t = {first:.6g} s to "
+            f"{last:.6g} s: a slack line's whips amplify the solver's local errors 10–1000× (measured on "
+            "deployments and retrievals), so the run may be further than rtol from the converged motion; compare "
+            "with a run at a tighter rtol", stacklevel=3)
 
 
 def _run(plan, scene, throw):

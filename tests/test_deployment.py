@@ -1,5 +1,10 @@
 """Variable length: deployment and retrieval with beads inserted and removed (docs/references.md §3 for the dumbbell)."""
 
+import warnings
+from pathlib import Path
+
+import equinox as eqx
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -154,3 +159,20 @@ def test_tolerance_is_relative_to_the_deployed_length():
     error = np.linalg.norm(np.asarray(traj.positions[:, 0] - reference.positions[:, 0]), axis=-1)
     assert np.max(error / np.asarray(reference.length)) < 10 * 1e-5
     assert np.min(np.asarray(traj.tension_platform)[1:]) > 0.0
+
+
+def test_a_slack_run_of_changing_length_warns():
+    # S2-taut's deployment at L̇/L = 2ω instead of 0.3ω: the pay-out's acceleration κ²L exceeds what the gravity
+    # gradient (3ω²L at most) can give the end body, so the line is slack from the start. With no error estimate
+    # over a run of changing length, the automatic solver says so where the saves show a slack spell (every
+    # tolerance miss measured on deployments and retrievals had one) and records the spells; S2-taut itself, taut,
+    # gives no warning.
+    taut_file = jt.load_scene(Path(__file__).parent.parent / "examples" / "scenes" / "s2_taut.toml")
+    fast = eqx.tree_at(lambda s: s.deployer.kappa, taut_file.scene, jnp.asarray(2.0 * OMEGA))
+    with pytest.warns(UserWarning, match=r"the line was slack at the saves .* first from t = 0 s"):
+        slack = jt.simulate(fast, "dumbbell", t1=0.99 * np.log(200.0) / (2.0 * OMEGA), n_saves=41)
+    assert slack.settings["slack_spells"][0][1] > 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        taut = jt.simulate(taut_file.scene, "dumbbell", t1=taut_file.run.t1, n_saves=41)
+    assert taut.settings["slack_spells"] == []
