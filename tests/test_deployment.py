@@ -122,7 +122,9 @@ def test_deployment_from_one_segment_at_speed():
     # default. 10 m deployed, paid out at 5 m/s to 100 m with 10 m segments: a bead every 2 s from the first second.
     scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(10.0, 1e-3, 1e4, jt.KelvinVoigt(0.01)), jt.EndBody(10.0),
                      deployer=jt.UniformRate(5.0, 100.0))
-    traj = jt.simulate(scene, "bead:10", t1=30.0, n_saves=61, rtol=1e-7, atol=1e-7)
+    # The line outruns the gravity gradient's pull (3mω²L ≤ 4 mN) and goes slack after 19 s: auto says so.
+    with pytest.warns(UserWarning, match="the line was slack at the saves"):
+        traj = jt.simulate(scene, "bead:10", t1=30.0, n_saves=61, rtol=1e-7, atol=1e-7)
     assert np.all(np.isfinite(np.asarray(traj.positions)))
     assert traj.stats["inserted"] == 9 and float(traj.length[-1]) == 100.0
     # The end body keeps (almost) the pay-out speed: nothing brakes it but the tiny gravity gradient.
