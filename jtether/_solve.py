@@ -151,10 +151,10 @@ def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps
         done = (i_save >= n_saves) | (failure != RESULTS.successful)
         target = jnp.where(done, t, ts[jnp.minimum(i_save, n_saves - 1)])
         args = (scene, n, next_kink(t))
+        controller_here = _at_length(controller, model.deployed_length(t, y, (scene, n)) / length_scale)
         sol = dfx.diffeqsolve(term, solver, t, target, dt, y, args=args, saveat=dfx.SaveAt(t1=True),
-                              stepsize_controller=_at_length(controller, model.deployed_length(t, y, (scene, n))
-                                                             / length_scale), event=event, max_steps=max_steps, adjoint=adjoint,
-                              throw=False)
+                              stepsize_controller=controller_here, event=event, max_steps=max_steps,
+                              adjoint=adjoint, throw=False)
         t_new = sol.ts[0]
         y_new = jax.tree_util.tree_map(lambda a: a[0], sol.ys)
         event_hit = sol.result == dfx.RESULTS.event_occurred
