@@ -17,9 +17,10 @@ trapezoid rule over the saves.
 Uncertain (explicit PRNG key): end mass (log-normal, σ = 10 %), initial libration angle (σ = 2°) and rate
 (σ = 0.1ω), reel inertia (±20 %), initial reel rate (σ = 0.2 m/s), air density (log-normal, σ = 30 %).
 
-Cost of one run (4 orbits, 161 saves; `--orbits`): J = mean(θ²)/θ_ref² + w_θ·relu(max|θ|/θ_max − 1)² + ((L(t1) − L_c)/L_c)²
-+ 10·relu(1 − T_min/T_floor)² + w_p·m_prop/(1 g), θ_ref = θ_max = 5°, w_θ = 20 (`--peak-weight`), T_floor = 10 % of 3m̂ω²L_c, w_p = 0.1 (0 for
-the law without thrust). Objective: mean(J) + CVaR₉₀(J) over the training batch; optax Adam.
+Cost of one run (4 orbits, 161 saves; `--orbits`): J = mean(θ²)/θ_ref² + w_θ·relu(max|θ|/θ_max − 1)²
++ ((L(t1) − L_c)/L_c)² + 10·relu(1 − T_min/T_floor)² + w_p·m_prop/(1 g), θ_ref = θ_max = 5°, w_θ = 20
+(`--peak-weight`), T_floor = 10 % of 3m̂ω²L_c, w_p = 0.1 (`--propellant-weight`; 0 for the law without thrust).
+The tension law: the affine one above, or `RateTrackingLaw` (`--law rate`). Objective: mean(J) + CVaR₉₀(J) over the training batch; optax Adam.
 
 Run:  python experiments/retrieval_under_drag.py [--quick]
 Writes results/retrieval_under_drag.json (or *_quick.json).
@@ -65,11 +66,10 @@ class RateTrackingLaw(eqx.Module):
 
         T_c/(m̂ω²L_c) = 3s + b[v + κ s tanh(ln s / δ)] + c sθ + d sθ̇/ω,   gains (b, 10κ, c, d), δ = 0.5
 
-(10κ, so that one Adam step moves every gain alike).
-
-    The libration a retrieval drives is set by L̇/L (the steady angle of sin 2θ = 4κ/3), so a constant L̇/L
-    reaches L_c soonest for a given angle; the affine law tracks L̇ = −((a − 3)/b)ω(L − L_c), whose L̇/L is
-    largest at the start and which needs ln(L₀/L_c − 1)/ln(L₀/L_c) ≈ 1.5× longer at the same peak rate."""
+    (10κ, so that one Adam step moves every gain alike). The libration a retrieval drives is set by L̇/L (the
+    steady angle of sin 2θ = 4κ/3), so a constant L̇/L reaches L_c soonest for a given angle; the affine law
+    tracks L̇ = −((a − 3)/b)ω(L − L_c), whose L̇/L is largest at the start, and at the same peak rate takes
+    ln((L₀ − L_c)/10 m)/ln(L₀/L_c) ≈ 1.5× longer to come within 10 m of L_c from 10 km."""
 
     gains: Float[Array, "4"]
     width: float = 0.5
@@ -158,8 +158,8 @@ def propellant_grams(params, traj):
 def run_costs(params, sample):
     traj = jt.simulate(scene_of(params, sample), MODEL, throw=False, **RUN)
     ok = jnp.all(jnp.isfinite(traj.theta)) & jnp.all(jnp.isfinite(traj.length))
-    # A failed run's saves are not finite: finite stand-ins before any arithmetic keep the gradient of the 1e3
-    # branch below zero rather than NaN.
+    # A failed run's saves are not finite: finite stand-ins before any arithmetic keep the gradient through the
+    # 1e3 branch below zero, not NaN.
     theta, length = jnp.where(ok, traj.theta, 0.0), jnp.where(ok, traj.length, TARGET)
     tension = jnp.where(ok, traj.tension_platform, T_FLOOR)
     peak = jnp.max(jnp.abs(theta))
@@ -219,7 +219,7 @@ def summarise(params, batch):
 
 
 def main():
-    global THRUST_LIMIT, PROPELLANT_WEIGHT, RUN, LAW, PEAK_WEIGHT  # the laws, the cost and the runs read them; one value a run
+    global THRUST_LIMIT, PROPELLANT_WEIGHT, RUN, LAW, PEAK_WEIGHT  # read by the laws, the cost and the runs
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--iterations", type=int, default=300, help="Adam steps of each tuning (default 300)")
