@@ -38,7 +38,7 @@ import jtether  # noqa: E402, F401
 
 # Measured seconds of each group on the 2-core CI machine (pytest --durations, with the other worker busy).
 HEAVY_GROUPS = {
-    "test_controllers": 130, "test_hybrid": 50, "test_deployment": 100, "test_simulate": 85,
+    "test_controllers": 45, "test_hybrid": 50, "test_deployment": 100, "test_simulate": 85,
     "test_hard_cases": 85, "test_solvers": 50,
     "hybrid_retrieval": 55, "test_montecarlo": 60, "test_ritz": 43, "test_forces": 40, "test_readme": 15,
     "test_default_model": 28, "test_static": 28, "test_orbits": 50, "test_tether_loads": 35,

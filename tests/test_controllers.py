@@ -135,6 +135,7 @@ def tension_law_retrieval():
     return scene, runs
 
 
+@pytest.mark.slow  # the fixture's four Kvaerno5 runs: 87 s of the default run's 14 min on a slowed machine
 def test_tension_law_retrieval_models_agree(tension_law_retrieval):
     # ρL/m = 4e-4 and the static stretch 3mω²L/EA ≈ 2e-5: the three models differ by the tether's inertia and
     # stretch, ~1e-3 of L at most; the closed loop (a = 4, b = 2) brings L to L_c = 1000 m within 2 %.
@@ -148,6 +149,7 @@ def test_tension_law_retrieval_models_agree(tension_law_retrieval):
     assert runs["bead:5"].stats["removed"] >= 1
 
 
+@pytest.mark.slow  # shares the fixture above
 def test_tension_law_retrieval_bookkeeping(tension_law_retrieval):
     # Energy budget (docs/references.md §2) across the removals, to the solver tolerance; deployed mass = ρL. (The Ritz
     # model's too: its exit force is the weak form's reaction, docs/ritz.md §4.)
@@ -190,7 +192,7 @@ def test_hybrid_stops_at_its_shortest_length():
 
 
 @pytest.mark.parametrize("model", ["dumbbell", "dumbbell:elastic"])
-def test_reel_length_limit_stops_with_error(model, tension_law_retrieval):
+def test_reel_length_limit_stops_with_error(model):
     # The retrieval above passes 1500 m on its way to 1000 m; a reel that may not go below 1500 m stops there.
     reel = eqx.tree_at(lambda r: r.min_length, tension_reel(), jnp.asarray(1500.0))
     with pytest.raises(jt.SimulationError, match=r"deployer's range \[1500, 7000\] m"):

@@ -131,6 +131,7 @@ def test_deployment_from_one_segment_at_speed():
     assert abs(float(np.linalg.norm(traj.end_velocity[-1])) - 5.0) < 0.5
 
 
+@pytest.mark.slow  # 19 s of compiles; a guard on the compile cache, not on the physics
 def test_variable_length_runs_reuse_their_compile():
     from jtether import _solve
 

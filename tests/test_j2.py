@@ -60,6 +60,7 @@ def frame_of(position, velocity):
     return axes, np.array([0.0, -omega_h, -omega_r])  # ĥ = −y, R̂ = −z
 
 
+@pytest.mark.slow  # 30 s; the default run checks the J2 frame against an inertial integration (below)
 def test_frame_without_j2_is_the_keplerian_frame():
     # The J2 machinery with the coefficient set to 0 (the reference orbit tabulated by RK4 and interpolated by
     # quintic Hermite) moves points as the eccentric frame's closed forms do, between knots and at them: to
@@ -212,6 +213,7 @@ mass = 50.0
         jt.parse_scene(text.replace("51.6", "181.0"))
 
 
+@pytest.mark.slow  # 24 s (the table's compile for three values)
 def test_the_environment_sees_the_j2_orbit():
     # At t = 0 the J2 frame's reference point is on the osculating Keplerian orbit: the dipole it sees (through
     # the reference orbit's geocentric positions) is the one the Keplerian frame sees at the same inclination and

@@ -143,6 +143,8 @@ def test_tether_drag_tilts_the_dumbbell_by_its_closed_form():
 
 MODELS = ["dumbbell", "dumbbell:elastic", "bead:3", "ritz:2", "hybrid:2,4"]
 REELED = ["dumbbell+reel", "bead:3+reel"]
+# The local balance of the hybrid (13–20 s of compile) under -m slow; its parts are the bead and Ritz models'.
+LOCAL = [pytest.param(spec, marks=pytest.mark.slow) if spec.startswith("hybrid") else spec for spec in MODELS + REELED]
 
 
 def loaded(spec):
@@ -158,7 +160,7 @@ def loaded(spec):
     return _scene(tether, initial=jt.Equilibrium(0.05, theta_rate=2e-3), deployer=deployer)
 
 
-@pytest.mark.parametrize("spec", MODELS + REELED)
+@pytest.mark.parametrize("spec", LOCAL)
 def test_every_model_books_the_loads_work(spec):
     # No solve, one compile per model: along the vector field, E + dissipated − deployer work − external work is
     # constant (its rate below 1e-12 of the loads' power), so the accumulator holds exactly the power the loads
