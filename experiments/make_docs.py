@@ -38,7 +38,7 @@ CLASSES = [("ground tests, fixed length (S4a, S4b)", ["s4a_swing", "s4b_hang"]),
            ("orbit, fixed length (S1-soft, S1-stiff)", ["s1_soft", "s1_stiff"]),
            ("orbit, deployment and retrieval (S2, S3)", ["s2_deploy", "s3_retrieve"])]
 SCENE_LABEL = dict(s4a_swing="S4a", s4b_hang="S4b", s1_stiff="S1-stiff", s1_soft="S1-soft", s2_deploy="S2",
-                   s3_retrieve="S3")
+                   s3_retrieve="S3", s2_taut="S2-taut", s3_taut="S3-taut")
 
 
 @lru_cache(maxsize=None)
@@ -687,6 +687,7 @@ def model_resolution_tables(data):
 
 # ------------------------------------------------------------------------------------------------ registry
 SCENES = ("s4a_swing", "s4b_hang", "s1_stiff", "s1_soft", "s2_deploy", "s3_retrieve")
+TAUT_SCENES = ("s2_taut",)  # no peers: the cheapest model + solver per total error only
 TABLES = {
     "machines": t_machines,
     "work_precision_runs": t_work_precision_runs,
@@ -699,7 +700,7 @@ TABLES = {
     "leapfrog_stability": t_leapfrog_stability,
     "leapfrog_convergence": t_leapfrog_convergence,
     **{f"scene_{n}": (lambda n: lambda data=None: t_scene(n, data))(n) for n in SCENES},
-    **{f"models_{n}": (lambda n: lambda data=None: t_scene_models(n, data))(n) for n in SCENES},
+    **{f"models_{n}": (lambda n: lambda data=None: t_scene_models(n, data))(n) for n in SCENES + TAUT_SCENES},
     "deploy_reference": t_deploy_reference,
     "deploy_cheapest": t_deploy_cheapest,
     "ratios": t_ratios,

@@ -352,21 +352,40 @@ def configs(quick):
               moordyn=dict(schemes=["euler", "heun", "rk2", "rk4"], dts=[5e-3, 2.5e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4]))
     dep = dict(models=["bead:4", "dumbbell"], solvers=["tsit5", "kvaerno5"], tols=[1e-5, 1e-7], finest="bead:4",
                scipy=["Radau", "BDF", "LSODA", "DOP853"], scipy_tols=[1e-5, 1e-7], peer_n=4, scipy_cap=40)
-    return {"s4a_swing": s4, "s4b_hang": s4, "s1_stiff": s1, "s1_soft": s1, "s2_deploy": dep, "s3_retrieve": dep}
+    # The taut deployment (issue 14): the Hermite elements under Kvaerno5 (their damped axial modes make every
+    # explicit solver stability-bound), bead:10 under Tsit5 (what `solver="auto"` runs it with), no peers.
+    # References per family in `TAUT_REFERENCES`. S3-taut is not here: its exit strain falls to ~5e-6, the
+    # elements' quadrature points there cross into slack, and Kvaerno5 rejects 35–57 % of its steps (hermite:2
+    # and :4 took 32 s at rtol 1e-6; hermite:2's references at 1e-9 and 1e-10 differ by 3e-6 of L: docs/hermite.md).
+    taut = dict(models=["hermite:2", "hermite:4", "bead:10"], solvers=["kvaerno5", "tsit5"],
+                tols=[1e-4, 1e-5, 1e-6, 1e-7, 1e-8], finest="hermite:4", references=TAUT_REFERENCES,
+                skip=lambda m, s, t: (s == "tsit5") != m.startswith("bead") or (m == "hermite:4" and t < 1e-7))
+    return {"s4a_swing": s4, "s4b_hang": s4, "s1_stiff": s1, "s1_soft": s1, "s2_deploy": dep, "s3_retrieve": dep,
+            "s2_taut": taut}
 
 
-def reference(scene, model, t1, fixed_length):
+# (primary, cross-check) per model family on the taut deployment: the Hermite elements at 1e-9 and 1e-10 under
+# Kvaerno5 (hermite:8 at 1e-10 took 415 s on S2-taut on a slowed machine; the rows are at 1e-4 to 1e-8), the bead
+# chain by Dopri8 at 1e-12 against Tsit5 at 1e-11.
+TAUT_REFERENCES = {"hermite": (("kvaerno5", 1e-9), ("kvaerno5", 1e-10)), "bead": (("dopri8", 1e-12), ("tsit5", 1e-11))}
+
+
+def reference(scene, model, t1, fixed_length, solvers=None):
     """The converged run of `model`: primary jtether Dopri8 at rtol = atol = 1e-12 (Kvaerno5 at 1e-10 for stiff
     fixed-length scenes, stiffness ratio > 3e4); cross-check by scipy Radau at 1e-10 (fixed-length bead models),
     jtether Kvaerno5 at 1e-13 (deploying beads: there Kvaerno5's error falls only in proportion to rtol, so a
     looser one is not converged; `REFERENCE_LADDER` measures this in every run) or Kvaerno5 at 1e-10 (the rest).
-    Returns the primary plus the cross-check difference as its error estimate."""
+    `solvers`: ((solver, rtol) of the primary, of the cross-check) in place of these. Returns the primary plus the
+    cross-check difference as its error estimate."""
     spec = jt.model_from_spec(model)
     stiff = fixed_length and jt.stiffness_ratio(scene, spec) > 3e4
-    primary = ("kvaerno5", 1e-10) if stiff else ("dopri8", 1e-12)
+    primary = solvers[0] if solvers else ("kvaerno5", 1e-10) if stiff else ("dopri8", 1e-12)
     a = run_jtether(scene, model, primary[0], primary[1], t1, repeats=1, max_steps=4_000_000)
     ref = dict(end=np.asarray(a["end"]), tension=a["tension"], length=a["length"], nodes=a["nodes"], primary=a)
-    if fixed_length and model.startswith("bead:"):
+    if solvers:
+        b = run_jtether(scene, model, solvers[1][0], solvers[1][1], t1, repeats=1, max_steps=4_000_000)
+        check = f"jtether {solvers[1][0]} at {solvers[1][1]:g}"
+    elif fixed_length and model.startswith("bead:"):
         b = run_scipy(scene, int(model.split(":")[1]), "Radau", 1e-10, t1, 1, max_seconds=150)
         check = "scipy Radau rtol 1e-10 (analytic Jacobian)"
     else:
@@ -434,10 +453,11 @@ def bench_scene(name, cfg, repeats):
                started=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))
     log(name, "references")
     for model in cfg["models"]:
-        ref = reference(scene, model, t1, fixed)
+        solvers = cfg["references"][model.partition(":")[0]] if "references" in cfg else None
+        ref = reference(scene, model, t1, fixed, solvers)
         out["references"][model] = reference_record(ref)
         log(f"  ref {model}: est. error {ref['error_estimate']}, {ref['check']}")
-        if not fixed and model.startswith("bead"):
+        if not fixed and model.startswith("bead") and solvers is None:
             out.setdefault("reference_ladder", []).extend(reference_ladder(scene, model, t1, ref))
     refs = reference_scores(out["references"])
     finest = refs[cfg["finest"]]
