@@ -85,12 +85,13 @@ def cmd_peers(args):
         results["scenes"] = previous.get("scenes", {})
         results["previous_invocations"] = previous.get("previous_invocations", []) + [dict(
             started=previous.get("started"), wall_seconds=previous.get("wall_seconds"),
-            mode=previous.get("mode"), scenes=sorted(previous.get("scenes", {})))]
+            mode=previous.get("mode"), machine=previous.get("machine"), scenes=sorted(previous.get("scenes", {})))]
     start = time.time()
     for name in names:
         t = time.time()
         scene_out = bench_scene(name, cfgs[name], args.repeats)
         scene_out["started"] = scene_out.get("started") or now()
+        scene_out["invocation"] = results["started"]  # which invocation's machine and command measured it
         scene_out["wall_seconds"] = time.time() - t
         for r in scene_out["runs"]:
             r.pop("nodes", None)

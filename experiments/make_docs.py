@@ -136,23 +136,38 @@ def t_machines(_=None):
             if isinstance(d.get(p), dict) and "finished" in d[p]) or "not recorded"
         if not versions and d.get("note"):
             versions = f"not recorded (its note: {d['note']})"
+        if name == "work_precision.json" and d.get("previous_invocations"):
+            owners = {sc.get("invocation") for sc in d["scenes"].values()}
+            cpus = {(inv.get("machine") or {}).get("cpu", "not recorded").split(" (")[0]
+                    for inv in [*d["previous_invocations"], d] if inv["started"] in owners}
+            cpu = "; ".join(sorted(cpus)) + " (per scene: the table below)"
+            versions = "; ".join(sorted({", ".join(f"{k} {(inv.get('machine') or {})[k]}" for k in
+                                                   ("jax", "diffrax", "scipy", "numpy", "moordyn")
+                                                   if k in (inv.get("machine") or {}))
+                                         for inv in [*d["previous_invocations"], d] if inv["started"] in owners}))
         rows.append([f"`{name}`", f"`{command}`", started, cpu, cores, versions or "not recorded"])
     return table(["results", "made by", "run (UTC)", "CPU", "cores", "versions"], rows)
 
 
 def t_work_precision_runs(data=None):
-    """Which invocation of the benchmark measured which scenes (a partial rerun keeps the other scenes)."""
+    """Which invocation of the benchmark measured which scenes, on which machine (a partial rerun keeps the other
+    scenes and records the invocations before it)."""
     d = wp(data)
-    fresh = [n for n, s in d["scenes"].items() if s.get("started")] or list(d["scenes"])
-    kept = [n for n in d["scenes"] if n not in fresh]
-    groups = []
-    if kept and d.get("previous_invocations"):
-        prev = d["previous_invocations"][-1]
-        groups.append((prev["started"], prev.get("wall_seconds"), kept))
-    groups.append((d["started"], d.get("wall_seconds"), fresh))
-    rows = [[started, f"{wall:.0f}" if wall else "—", ", ".join(SCENE_LABEL.get(n, n) for n in names),
-             f"{sum(d['scenes'][n]['wall_seconds'] for n in names):.0f}"] for started, wall, names in groups]
-    return table(["invocation started (UTC)", "invocation wall [s]", "scenes measured", "their wall [s]"], rows)
+    invocations = [*d.get("previous_invocations", []), d]
+    by_start = {inv["started"]: inv for inv in invocations}
+    groups = {}
+    for name, s in d["scenes"].items():
+        groups.setdefault(s.get("invocation", d["started"]), []).append(name)
+    rows = []
+    for started in sorted(groups):
+        inv = by_start.get(started, {})
+        machine = inv.get("machine") or {}
+        wall = inv.get("wall_seconds")
+        names = groups[started]
+        rows.append([started, f"{wall:.0f}" if wall else "—", machine.get("cpu", "not recorded"),
+                     ", ".join(SCENE_LABEL.get(n, n) for n in names),
+                     f"{sum(d['scenes'][n]['wall_seconds'] for n in names):.0f}"])
+    return table(["invocation started (UTC)", "invocation wall [s]", "CPU", "scenes measured", "their wall [s]"], rows)
 
 
 def t_references(data=None):
