@@ -16,9 +16,11 @@ slack. For small angles after the deployment, (θ/θ_tol)² + (θ̇/θ̇_tol)² 
 over θ_tol², so it stays constant during the coast: the coast checks that the stop is clean, not a lucky phase.
 
 The starting guess is `SmoothProfile.linear_like` (close to a uniform rate), and the baseline an exponential
-deployment L = L0·e^{κt} with κ = ln(L1/L0)/T, which stops abruptly at T. All three are then re-simulated with the
-rigid dumbbell and with a deploying bead model (tether mass, elasticity, slack; kvaerno5) to check that the
-optimum is not an artefact of the massless model.
+deployment L = L0·e^{κt} with κ = ln(L1/L0)/T, which stops abruptly at T. The dumbbell's optimum is then refined by
+a few Adam steps on the elastic continuum (`--refine-model`, default hermite:2: Hermite elements on the moving
+domain, no remeshing, so the objective stays smooth in the coefficients; Kvaerno5 reverse mode). Every profile is
+re-simulated with the rigid dumbbell, a deploying bead model (tether mass, elasticity, slack; kvaerno5) and the
+continuum model, to check that the optimum is not an artefact of the massless model.
 
 Run:  python experiments/optimise_deployment.py            (full run, a few minutes on 2 CPU cores)
       python experiments/optimise_deployment.py --quick    (smoke test: few iterations, coarse bead model)
@@ -69,6 +71,14 @@ MAX_ITERATIONS = 300
 TARGET_OBJECTIVE = 1e-4  # stop once the objective is below this (libration amplitude ≤ 1% of θ_tol)
 OPT_TOL = dict(solver="tsit5", rtol=1e-8, atol=1e-8, max_steps=16384)
 N_SAVES_DEPLOY, N_SAVES_COAST = 161, 81  # save times inside the objective (the tension penalty reads them)
+# The refinement on the elastic continuum (issue 14 item 7): Hermite elements on the moving domain, no remeshing,
+# so the objective is smooth in the coefficients; Kvaerno5 (the damped axial modes are stiff). From the dumbbell's
+# optimum, a few Adam steps at a smaller rate.
+REFINE_MODEL = "hermite:2"
+REFINE_ITERATIONS = 20
+REFINE_LEARNING_RATE = 0.002
+REFINE_TOL = dict(solver="kvaerno5", rtol=1e-7, atol=1e-7, max_steps=16384)
+VERIFY_CONTINUUM_TOL = dict(solver="kvaerno5", rtol=1e-9, atol=1e-9, max_steps=65536)
 
 
 def parse_args():
@@ -78,6 +88,10 @@ def parse_args():
     p.add_argument("--lr", type=float, default=LEARNING_RATE, help="Adam learning rate")
     p.add_argument("--n-coefficients", type=int, default=N_COEFFICIENTS, help="interior Bernstein coefficients")
     p.add_argument("--bead", type=int, default=None, help="segments of the bead model used to verify (default 10)")
+    p.add_argument("--refine-model", default=REFINE_MODEL,
+                   help=f"continuum model the dumbbell's optimum is refined on and verified with (default {REFINE_MODEL})")
+    p.add_argument("--refine-iterations", type=int, default=None,
+                   help=f"Adam steps of the refinement (default {REFINE_ITERATIONS}; 0: none)")
     return p.parse_args()
 
 
@@ -184,13 +198,15 @@ def save_figure_atomic(fig, path):
 # -- the experiment ------------------------------------------------------------------------------------------------
 
 
-def optimise(c0, iterations, lr):
-    dumbbell = jt.RigidDumbbell()
+def optimise(c0, iterations, lr, model="dumbbell", tolerances=OPT_TOL):
+    """Adam on the profile's interior coefficients from `c0`, through reverse-mode gradients of `model` run with
+    `tolerances`. Returns the best iterate, its index, the history and the timings."""
+    model = jt.model_from_spec(model)
     ts = save_times(N_SAVES_DEPLOY, N_SAVES_COAST)
 
     def objective(c):
-        traj = jt.simulate(make_scene(jt.SmoothProfile(DURATION, FINAL_LENGTH, c)), dumbbell, t1=T_END, ts=ts,
-                           **OPT_TOL)
+        traj = jt.simulate(make_scene(jt.SmoothProfile(DURATION, FINAL_LENGTH, c)), model, t1=T_END, ts=ts,
+                           **tolerances)
         theta, rate = angle_and_rate(traj)
         libration = (theta[-1] / THETA_TOL) ** 2 + (rate[-1] / THETA_RATE_TOL) ** 2
         ratio = traj.tension_platform / static_tension(traj.length)
@@ -206,7 +222,8 @@ def optimise(c0, iterations, lr):
     state = optimiser.init(c0)
     c = c0
     history, best = [], (np.inf, c0, -1)
-    print(f"optimising {c0.shape[0]} coefficients with Adam (lr {lr}), at most {iterations} iterations; "
+    print(f"optimising {c0.shape[0]} coefficients on {model.spec} with Adam (lr {lr}), at most {iterations} "
+          f"iterations (compile {compile_seconds:.1f} s); "
           f"objective = (θ/{np.degrees(THETA_TOL):g}°)² + (θ̇/θ̇_tol)² + tension penalty, at t = T + coast")
     print(f"{'iter':>4}  {'objective':>10}  {'libration':>10}  {'tension':>9}  {'θ_final':>10}  {'θ̇/θ̇_tol':>9}  "
           f"{'min T/T_st':>10}  {'ms':>5}")
@@ -242,16 +259,23 @@ def optimise(c0, iterations, lr):
     return best[1], best[2], history, timings
 
 
-def verify(name, deployer, bead, bead_tol):
-    """Re-simulate one profile with the rigid dumbbell and with the deploying bead model."""
+def verify(name, deployer, bead, bead_tol, continuum):
+    """Re-simulate one profile with the rigid dumbbell, the deploying bead model and the continuum model."""
     scene = make_scene(deployer)
     out = {}
     for label, model, kwargs in [
         ("dumbbell", "dumbbell", dict(solver="tsit5", rtol=1e-9, atol=1e-9)),
         (f"bead:{bead}", f"bead:{bead}", dict(solver="kvaerno5", **bead_tol)),
+        (continuum, continuum, VERIFY_CONTINUUM_TOL),
     ]:
         start = time.perf_counter()
-        traj = jt.simulate(scene, model, t1=T_END, ts=save_times(401, 201), **kwargs)
+        try:
+            traj = jt.simulate(scene, model, t1=T_END, ts=save_times(401, 201), **kwargs)
+        except jt.SimulationError as err:  # e.g. the Hermite elements on a line that goes slack
+            wall = time.perf_counter() - start
+            out[label] = (None, dict(failed=str(err), wall_seconds=wall))
+            print(f"  {name:<12} {label:<9} failed after {wall:.1f} s: {str(err)[:160]}", flush=True)
+            continue
         wall = time.perf_counter() - start
         m = metrics(traj, deployer)
         m.update(wall_seconds=wall, settings=traj.settings, stats=traj.stats)
@@ -263,10 +287,11 @@ def verify(name, deployer, bead, bead_tol):
     return out
 
 
-def make_figure(runs, history, bead_label, path):
-    colours = {"initial": "0.55", "exponential": "tab:red", "optimised": "tab:blue"}
+def make_figure(runs, history, continuum_label, path):
+    colours = {"initial": "0.55", "exponential": "tab:red", "optimised": "tab:blue", "refined": "tab:purple"}
     labels = {"initial": "start: SmoothProfile.linear_like", "exponential": "exponential, κ = ln(100)/T",
-              "optimised": "optimised SmoothProfile"}
+              "optimised": "optimised SmoothProfile (rigid dumbbell)",
+              "refined": f"refined on {continuum_label}"}
     fig, axes = plt.subplots(3, 2, figsize=(12.5, 11.5), constrained_layout=True)
     hours = lambda t: np.asarray(t) / 3600.0  # noqa: E731
     dense = np.linspace(0.0, T_END, 3001)
@@ -275,8 +300,10 @@ def make_figure(runs, history, bead_label, path):
         length, ldot, _ = (np.asarray(a) for a in profile_rates(deployer, dense))
         axes[0, 0].plot(hours(dense), length / 1e3, color=col, lw=2, label=lab)
         axes[0, 1].plot(hours(dense), ldot, color=col, lw=2, label=lab)
-        for model, style, lw in [("dumbbell", "-", 2.0), (bead_label, "--", 1.2)]:
+        for model, style, lw in [("dumbbell", "-", 2.0), (continuum_label, "--", 1.2)]:
             traj, _ = res[model]
+            if traj is None:
+                continue
             theta, rate = (np.asarray(a) for a in angle_and_rate(traj))
             amp = np.sqrt(theta**2 + (rate / LIBRATION_FREQUENCY) ** 2)
             tag = f"{key}, {'rigid dumbbell' if model == 'dumbbell' else model}"
@@ -297,7 +324,7 @@ def make_figure(runs, history, bead_label, path):
     axes[0, 1].set_ylabel("deployment rate L̇ [m/s]")
     axes[0, 1].set_title("(b) deployment rate L̇(t)")
     axes[1, 0].set_ylabel("in-plane libration θ [deg]")
-    axes[1, 0].set_title("(c) libration angle θ (solid: rigid dumbbell, dashed: " + bead_label + ")")
+    axes[1, 0].set_title("(c) libration angle θ (solid: rigid dumbbell, dashed: " + continuum_label + ")")
     axes[1, 0].axhspan(-np.degrees(THETA_TOL), np.degrees(THETA_TOL), color="tab:green", alpha=0.15, lw=0)
     axes[1, 0].legend(fontsize=7, ncol=2, loc="upper right")
     axes[1, 1].axhline(np.degrees(THETA_TOL), color="tab:green", lw=1.5, ls="--")
@@ -343,6 +370,21 @@ def main():
     initial = jt.SmoothProfile.linear_like(DURATION, FINAL_LENGTH, args.n_coefficients)
     c_opt, best_iteration, history, opt_timings = optimise(jnp.asarray(initial.coefficients), iterations, args.lr)
     optimised = jt.SmoothProfile(DURATION, FINAL_LENGTH, c_opt)
+    refine_iterations = (args.refine_iterations if args.refine_iterations is not None
+                         else 2 if args.quick else REFINE_ITERATIONS)
+    profiles = [("optimised", optimised)]
+    refinement = None
+    if refine_iterations > 0:
+        c_refined, refined_best, refined_history, refined_timings = optimise(
+            c_opt, refine_iterations, REFINE_LEARNING_RATE, args.refine_model, REFINE_TOL)
+        print(f"refinement on {args.refine_model}: compile {refined_timings['compile_seconds']:.1f} s, "
+              f"{refined_timings['iterations']} iterations in {refined_timings['loop_seconds']:.1f} s; objective "
+              f"{refined_history[0]['objective']:.3e} -> {refined_history[refined_best]['objective']:.3e} "
+              f"(best iterate {refined_best})")
+        profiles.append(("refined", jt.SmoothProfile(DURATION, FINAL_LENGTH, c_refined)))
+        refinement = dict(model=args.refine_model, tolerances=REFINE_TOL, learning_rate=REFINE_LEARNING_RATE,
+                          coefficients=np.asarray(c_refined).tolist(), best_iteration=refined_best,
+                          loss_history=refined_history, timings=refined_timings)
     kappa = np.log(FINAL_LENGTH / INITIAL_LENGTH) / DURATION
     exponential = jt.Exponential(kappa, FINAL_LENGTH)
     print(f"optimisation: compile {opt_timings['compile_seconds']:.1f} s, {opt_timings['iterations']} iterations in "
@@ -350,11 +392,12 @@ def main():
           f"each), total {opt_timings['total_seconds']:.1f} s; best iterate {best_iteration}")
     print("coefficients:", np.array2string(np.asarray(c_opt), precision=4))
 
-    print(f"verification (dumbbell: tsit5 rtol 1e-9; bead:{bead}: kvaerno5 rtol {bead_tol['rtol']:g}):")
+    print(f"verification (dumbbell: tsit5 rtol 1e-9; bead:{bead}: kvaerno5 rtol {bead_tol['rtol']:g}; "
+          f"{args.refine_model}: kvaerno5 rtol {VERIFY_CONTINUUM_TOL['rtol']:g}):")
     verify_start = time.perf_counter()
     runs = {}
-    for key, deployer in [("optimised", optimised), ("initial", initial), ("exponential", exponential)]:
-        runs[key] = (deployer, verify(key, deployer, bead, bead_tol))
+    for key, deployer in [*profiles, ("initial", initial), ("exponential", exponential)]:
+        runs[key] = (deployer, verify(key, deployer, bead, bead_tol, args.refine_model))
     verify_seconds = time.perf_counter() - verify_start
     bead_label = f"bead:{bead}"
 
@@ -367,6 +410,9 @@ def main():
     print("-" * len(header))
     for key, (_, res) in runs.items():
         for model, (_, m) in res.items():
+            if "failed" in m:
+                print(f"{key:<12} {model:<9} failed: {m['failed'][:100]}")
+                continue
             print(f"{key:<12} {model:<9} {m['theta_final_deg']:+12.4f} {m['theta_rate_final_over_tol']:+10.4f} "
                   f"{m['max_abs_theta_coast_deg']:12.4f}° {m['theta_at_stop_deg']:+11.4f} "
                   f"{m['min_tension_ratio_deploy']:+11.3f} {m['peak_deploy_rate_m_s']:8.3f} "
@@ -378,7 +424,7 @@ def main():
           " N; slack coast: share of coast saves with a slack tether; met: |θ| and |θ̇| below both thresholds)")
 
     figure_path = RESULTS / f"optimise_deployment{suffix}.png"
-    make_figure(runs, history, bead_label, figure_path)
+    make_figure(runs, history, args.refine_model, figure_path)
     total_seconds = time.perf_counter() - wall_start
 
     result = dict(
@@ -398,18 +444,20 @@ def main():
                       max_iterations=iterations, target_objective=TARGET_OBJECTIVE,
                       optimisation_model="dumbbell", optimisation_solver=OPT_TOL,
                       objective_saves=dict(deploy=N_SAVES_DEPLOY, coast=N_SAVES_COAST),
-                      verification_models=["dumbbell", bead_label],
+                      verification_models=["dumbbell", bead_label, args.refine_model],
                       verification_tolerances=dict(dumbbell=dict(solver="tsit5", rtol=1e-9, atol=1e-9),
-                                                   bead=dict(solver="kvaerno5", **bead_tol)),
+                                                   bead=dict(solver="kvaerno5", **bead_tol),
+                                                   continuum=VERIFY_CONTINUUM_TOL),
                       exponential_kappa=kappa),
         coefficients=dict(initial=np.asarray(initial.coefficients).tolist(), final=np.asarray(c_opt).tolist(),
                           best_iteration=best_iteration),
         loss_history=history,
+        refinement=refinement,
         metrics={key: {model: m for model, (_, m) in res.items()} for key, (_, res) in runs.items()},
         timings=dict(optimisation=opt_timings, verification_seconds=verify_seconds,
                      verification_runs={f"{key}/{model}": dict(wall_seconds=m["wall_seconds"],
-                                                               compile_seconds=m["stats"].get("compile_seconds"),
-                                                               run_seconds=m["stats"].get("run_seconds"))
+                                                               compile_seconds=m.get("stats", {}).get("compile_seconds"),
+                                                               run_seconds=m.get("stats", {}).get("run_seconds"))
                                         for key, (_, res) in runs.items() for model, (_, m) in res.items()},
                      total_seconds=total_seconds),
         figure=figure_path.name,

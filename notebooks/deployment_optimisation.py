@@ -21,7 +21,8 @@
 # one libration period after the stop θ and θ̇ are small, while the tension stays positive.
 #
 # This is a small version of `experiments/optimise_deployment.py` (which also verifies the optimum with a bead
-# model). `JTETHER_NOTEBOOK_SIZE=small` runs a few iterations only.
+# model); like it, the notebook ends by refining the optimum on the elastic continuum `hermite:2`.
+# `JTETHER_NOTEBOOK_SIZE=small` takes one Adam step on the continuum only.
 
 # %%
 import time
@@ -64,7 +65,10 @@ def angle_and_rate(traj):
 def objective(coefficients):
     """(θ/θ_tol)² + (θ̇/θ̇_tol)² at the end of the coast, plus a penalty keeping the tension above 30 % of the
     static gravity-gradient tension 3ω²L(M + ρL/2)."""
-    traj = run(coefficients, adjoint=dfx.ForwardMode())
+    return objective_of(run(coefficients, adjoint=dfx.ForwardMode()))
+
+
+def objective_of(traj):
     theta, rate = angle_and_rate(traj)
     ratio = traj.tension_platform / (3 * omega**2 * traj.length * (MASS + 0.5 * DENSITY * traj.length))
     return ((theta[-1] / THETA_TOL) ** 2 + (rate[-1] / (THETA_TOL * libration)) ** 2
@@ -92,7 +96,7 @@ step = jax.jit(jax.jacfwd(value_twice, has_aux=True)).lower(c0).compile()
 print(f"compiled in {time.perf_counter() - start:.0f} s")
 optimiser = optax.adam(0.02)
 state, c, history = optimiser.init(c0), c0, []
-for i in range(4 if SMALL else 150):
+for i in range(150):  # whole at the small size too: the continuum below needs a profile that keeps the line taut
     grad, value = step(c)
     history.append(float(value))
     updates, state = optimiser.update(grad, state, c)
@@ -101,13 +105,46 @@ print(f"objective {history[0]:.3g} -> {history[-1]:.3g} after {len(history)} Ada
 assert history[-1] < history[0]
 
 # %% [markdown]
+# ## The same objective on the elastic continuum
+# The rigid dumbbell has no tether mass and no stretch. `hermite:2` (two Hermite-cubic elements on the moving
+# domain: their count stays fixed while the line pays out, so a run is a smooth function of the coefficients, with
+# no insertion to jump over) scores the dumbbell's optimum and refines it by reverse-mode gradients through Kvaerno5
+# (the damped axial modes of a 100 m line are stiff).
+
+# %%
+CONTINUUM = jt.Hermite(2)
+
+
+def run_continuum(coefficients, n_saves=41):
+    return jt.simulate(scene(coefficients), CONTINUUM, t1=T_END, n_saves=n_saves, solver="kvaerno5", rtol=1e-7,
+                       atol=1e-7, max_steps=16384)
+
+
+start = time.perf_counter()
+continuum_step = jax.jit(jax.value_and_grad(lambda c: objective_of(run_continuum(c)))).lower(c).compile()
+print(f"compiled in {time.perf_counter() - start:.0f} s")
+optimiser = optax.adam(0.002)
+state, refined, continuum_history = optimiser.init(c), c, []
+for i in range(1 if SMALL else 10):
+    value, grad = continuum_step(refined)
+    continuum_history.append(float(value))
+    updates, state = optimiser.update(grad, state, refined)
+    refined = optax.apply_updates(refined, updates)
+continuum_history.append(float(continuum_step(refined)[0]))
+print(f"on {CONTINUUM.spec}: objective {continuum_history[0]:.3g} at the dumbbell's optimum -> "
+      f"{min(continuum_history):.3g} after {len(continuum_history) - 1} Adam steps")
+
+# %% [markdown]
 # ## Before and after
-# The deployed length and the libration angle for the starting profile and the optimised one.
+# The deployed length and the libration angle for the starting profile, the dumbbell's optimum and its refinement
+# on the continuum (the last run with `hermite:2`).
 
 # %%
 fig, axes = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
-for label, coefficients, colour in (("start (linear-like)", c0, "0.5"), ("optimised", c, "tab:blue")):
-    traj = run(coefficients, n_saves=401)
+for label, coefficients, colour, simulate in (("start (linear-like)", c0, "0.5", run),
+                                              ("optimised (rigid dumbbell)", c, "tab:blue", run),
+                                              (f"refined on {CONTINUUM.spec}", refined, "tab:purple", run_continuum)):
+    traj = simulate(coefficients, n_saves=401)
     theta, _ = angle_and_rate(traj)
     hours = np.asarray(traj.t) / 3600
     axes[0].plot(hours, np.asarray(traj.length) / 1e3, color=colour, lw=2, label=label)
@@ -117,6 +154,9 @@ axes[1].axvline(DURATION / 3600, color="k", ls=":", lw=1)
 axes[1].axhspan(-0.5, 0.5, color="tab:green", alpha=0.15, label="±0.5°")
 axes[1].set(xlabel="t [h]", ylabel="θ [deg]", title="in-plane libration (dotted: deployment ends)")
 axes[1].legend()
-axes[2].semilogy(history, "o-")
+axes[2].semilogy(history, "o-", label="rigid dumbbell")
+axes[2].semilogy(np.arange(len(continuum_history)) + len(history), continuum_history, "s-", color="tab:purple",
+                 label=f"{CONTINUUM.spec}")
 axes[2].set(xlabel="Adam step", ylabel="objective", title="optimisation")
+axes[2].legend()
 show(fig, "deployment_optimisation")
