@@ -292,14 +292,17 @@ def test_leapfrog_runs_the_elements_at_fixed_length(undamped_libration):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("solver", ["kvaerno5", "newmark"])
-def test_gradient_through_a_deployment(solver):
-    # d(θ(1500 s))/d(κ, θ0) for hermite:2 paying out 500 m at L̇/L = κ: no remeshing, the state smooth in the length.
-    # Reverse mode through Kvaerno5 (40 s) or Newmark (31 s: its Newton root differentiated by the implicit function
-    # theorem) against central differences at rtol 1e-9. Measured: 3e-9 and 7e-9 relative.
+@pytest.mark.parametrize("solver, retrieval", [("kvaerno5", False), ("newmark", False), ("kvaerno5", True)])
+def test_gradient_through_a_deployment(solver, retrieval):
+    # d(θ(1500 s))/d(κ, θ0) for hermite:2 paying out 500 m at L̇/L = κ (or reeling 2 km in at −κ): no remeshing,
+    # the state smooth in the length. Reverse mode through Kvaerno5 (40 s) or Newmark (31 s: its Newton root
+    # differentiated by the implicit function theorem) against central differences at rtol 1e-9. Measured: 3e-9
+    # and 7e-9 relative (deployment); 3.0e-8 and 2.9e-10 (retrieval, Kvaerno5, 52 s).
     def final_theta(p):
-        scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(500.0, 1e-4, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(100.0),
-                         initial=jt.Equilibrium(p[1]), deployer=jt.Exponential(p[0], 2000.0))
+        start, deployer = ((2000.0, jt.Exponential(-p[0], 500.0)) if retrieval
+                           else (500.0, jt.Exponential(p[0], 2000.0)))
+        scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(start, 1e-4, 1e4, jt.KelvinVoigt(1.0)), jt.EndBody(100.0),
+                         initial=jt.Equilibrium(p[1]), deployer=deployer)
         return jt.simulate(scene, HERMITE, solver=solver, t1=1500.0, n_saves=3, rtol=1e-9, atol=1e-9,
                            max_steps=16384).theta[-1]
 
