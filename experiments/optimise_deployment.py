@@ -91,7 +91,7 @@ def parse_args():
     p.add_argument("--refine-model", default=REFINE_MODEL,
                    help=f"continuum model the dumbbell's optimum is refined on and verified with (default {REFINE_MODEL})")
     p.add_argument("--refine-iterations", type=int, default=None,
-                   help=f"Adam steps of the refinement (default {REFINE_ITERATIONS}; 0: none)")
+                   help=f"Adam steps of the refinement (default {REFINE_ITERATIONS}, with --quick 0: none)")
     return p.parse_args()
 
 
@@ -370,8 +370,10 @@ def main():
     initial = jt.SmoothProfile.linear_like(DURATION, FINAL_LENGTH, args.n_coefficients)
     c_opt, best_iteration, history, opt_timings = optimise(jnp.asarray(initial.coefficients), iterations, args.lr)
     optimised = jt.SmoothProfile(DURATION, FINAL_LENGTH, c_opt)
+    # --quick stops the dumbbell's Adam early, where the profile may still slacken the line, which the elements
+    # cannot run: no refinement there unless asked.
     refine_iterations = (args.refine_iterations if args.refine_iterations is not None
-                         else 2 if args.quick else REFINE_ITERATIONS)
+                         else 0 if args.quick else REFINE_ITERATIONS)
     profiles = [("optimised", optimised)]
     refinement = None
     if refine_iterations > 0:
