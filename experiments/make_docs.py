@@ -128,7 +128,7 @@ def t_machines(_=None):
         m = d.get("machine", {})
         cpu = m.get("cpu") or m.get("processor") or "not recorded"
         cores = m.get("cores") or m.get("cpus") or "not recorded"
-        versions = ", ".join(f"{k} {m[k]}" for k in ("jax", "diffrax", "scipy", "numpy", "moordyn") if k in m)
+        versions = _versions(m)
         if name == "model_resolution.json" and "cpu" not in m:  # its 'jax' field held jtether's version
             versions = f"not recorded (the file's machine.jax, {m.get('jax')}, is jtether's version)"
         started = d.get("started") or "; ".join(
@@ -137,30 +137,34 @@ def t_machines(_=None):
         if not versions and d.get("note"):
             versions = f"not recorded (its note: {d['note']})"
         if name == "work_precision.json" and d.get("previous_invocations"):
-            owners = {sc.get("invocation") for sc in d["scenes"].values()}
-            cpus = {(inv.get("machine") or {}).get("cpu", "not recorded").split(" (")[0]
-                    for inv in [*d["previous_invocations"], d] if inv["started"] in owners}
-            cpu = "; ".join(sorted(cpus)) + " (per scene: the table below)"
-            versions = "; ".join(sorted({", ".join(f"{k} {(inv.get('machine') or {})[k]}" for k in
-                                                   ("jax", "diffrax", "scipy", "numpy", "moordyn")
-                                                   if k in (inv.get("machine") or {}))
-                                         for inv in [*d["previous_invocations"], d] if inv["started"] in owners}))
+            machines = [inv.get("machine") or {} for inv in _owning_invocations(d).values()]
+            cpu = "; ".join(sorted({mm.get("cpu", "not recorded").split(" (")[0] for mm in machines}))
+            cpu += " (per scene: the table below)"
+            versions = "; ".join(sorted({_versions(mm) for mm in machines}))
         rows.append([f"`{name}`", f"`{command}`", started, cpu, cores, versions or "not recorded"])
     return table(["results", "made by", "run (UTC)", "CPU", "cores", "versions"], rows)
 
 
+def _versions(machine):
+    return ", ".join(f"{k} {machine[k]}" for k in ("jax", "diffrax", "scipy", "numpy", "moordyn") if k in machine)
+
+
+def _owning_invocations(d):
+    """The invocations of the benchmark whose scenes the file still holds, by start time (a partial rerun keeps the
+    other scenes and records the invocations before it; each scene names the one that measured it)."""
+    by_start = {inv["started"]: inv for inv in [*d.get("previous_invocations", []), d]}
+    owners = {s.get("invocation", d["started"]) for s in d["scenes"].values()}
+    return {started: by_start.get(started, {}) for started in sorted(owners)}
+
+
 def t_work_precision_runs(data=None):
-    """Which invocation of the benchmark measured which scenes, on which machine (a partial rerun keeps the other
-    scenes and records the invocations before it)."""
+    """Which invocation of the benchmark measured which scenes, on which machine."""
     d = wp(data)
-    invocations = [*d.get("previous_invocations", []), d]
-    by_start = {inv["started"]: inv for inv in invocations}
     groups = {}
     for name, s in d["scenes"].items():
         groups.setdefault(s.get("invocation", d["started"]), []).append(name)
     rows = []
-    for started in sorted(groups):
-        inv = by_start.get(started, {})
+    for started, inv in _owning_invocations(d).items():
         machine = inv.get("machine") or {}
         wall = inv.get("wall_seconds")
         names = groups[started]

@@ -308,8 +308,8 @@ def test_deployment_holds_the_steady_angle_and_closes_the_budget(deployment):
     # The angle holds θ* to the tether-mass effect (ρL/M ≤ 2e-3: measured 7.6e-5 rad, as bead:10 and hermite:2);
     # E − E(0) + dissipated − deployer work − remesh jumps closes to the solver tolerance (measured 1.8e-11 of max
     # |E| under KenCarp4 at 1e-10, 1.8e-13 under Kvaerno5 at 1e-9: the deployer power is the model's exact energy
-    # balance, docs/strain.md §4); the beads carry ρL(t); cells
-    # are split at L = (n − 1 + 1.5)h, so 500 m → 2 km splits 3 cells into 10.
+    # balance, docs/strain.md §4); the beads carry ρL(t); cells are split at L = (n − 1 + 1.5)h, so 500 m → 2 km
+    # splits 3 cells into 10.
     scene, traj = deployment
     assert np.max(np.abs(np.asarray(traj.theta) - THETA_STAR)) < 4e-4
     energy, budget = np.asarray(traj.energy), np.asarray(traj.budget)
