@@ -242,8 +242,10 @@ def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY, t0: float
     """The model `simulate(scene, model="auto", accuracy=...)` uses: the cheapest of the rigid dumbbell, the
     elastic dumbbell and bead:N (N = 2 … 64; 16 under a changing length, beads of L_max/N) whose
     `model_error_estimate` times `SAFETY` is at most `accuracy` (a relative end-body error at t1). Where the
-    line can go slack (`slack_reason`) or the length changes, only beads. Where no bead count within the cap
-    reaches the accuracy, or the scene is one no fit covers, the cap is used and a warning says why.
+    line can go slack (`slack_reason`) or the length changes, only beads; a deployment from a free platform,
+    which only the continuum models represent, gets hermite:4 and a warning that no estimate covers it. Where no
+    bead count within the cap reaches the accuracy, or the scene is one no fit covers, the cap is used and a
+    warning says why.
 
     `rtol`: the run's tolerance where its solver is chosen automatically too (`simulate` passes it then; None: the
     solver is the caller's). With it, a taut fixed-length line in orbit whose chosen bead:N has its top axial
@@ -258,6 +260,11 @@ def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY, t0: float
     check_real("t1", t1, low=float(t0), low_open=True)
     if rtol is not None:
         check_real("rtol", rtol, low=0.0, low_open=True)
+    if scene.variable_length and not scene.platform.fixed:
+        warnings.warn("model='auto': a deployment from a free platform runs on the continuum models alone, and no "
+                      "error estimate is calibrated for them; using hermite:4. Check convergence against hermite:n "
+                      "at other n (docs/hermite.md §8)", stacklevel=3)
+        return model_from_spec("hermite:4")
     kind, reason = _slack(scene)
     cap, order = (MAX_BEADS_VARIABLE, 1) if kind == "variable" else (MAX_BEADS_FIXED, 2)
     if kind == "uncalibrated":

@@ -214,8 +214,6 @@ class Scene(eqx.Module):
         if self.variable_length and isinstance(self.initial, ExplicitNodes):
             raise ValueError("initial.kind = 'nodes' is not supported with a deployment (the node count follows the "
                              "length): use 'equilibrium' or 'straight'")
-        if self.variable_length and not self.platform.fixed:
-            raise ValueError("variable-length scenes need platform.kind = 'fixed' (the deployer is at the origin)")
         if isinstance(self.initial, Equilibrium) and not self.field.has_vertical_gradient:
             raise ValueError(
                 "initial.kind = 'equilibrium' needs a field that holds the line taut along the vertical "

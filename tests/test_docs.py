@@ -296,7 +296,6 @@ CASES = {
     "`coefficients = [inf]`": _with(deployment={**PROFILE, "coefficients": [math.inf]}),
     "`coefficients = [3.0, 3.0]`, length 100, final_length 50":
         _with(tether={"length": 100.0}, deployment={**PROFILE, "final_length": 50.0, "coefficients": [3.0, 3.0]}),
-    'a deployment with `platform.kind = "free"`': _with(platform={"kind": "free", "mass": 500.0}, deployment=UNIFORM),
     "`deployment = 3` at the top": _with(deployment=3),
     "broken TOML (`[run` without `]`, on line 1)": lambda: "[run\n",
     "`force = [1.0, 2.0]` in `[end_body.force]`": _with_force("end_body", 'kind = "constant"\nforce = [1.0, 2.0]'),

@@ -51,9 +51,14 @@ def test_spec_round_trip_and_bad_specs():
 
 def test_scenes_it_cannot_represent_raise_before_compiling():
     base = libration_scene()
-    free = jt.Scene(base.field, base.tether, base.end_body, platform=jt.Platform(False, 1e4))
-    with pytest.raises(ValueError, match="platform.kind = 'fixed'"):
-        jt.simulate(free, "hermite:2", t1=1.0)
+    # A free platform stores the tether it pays out: here 15 kg, more than the platform's 10.
+    with pytest.raises(ValueError, match="platform.mass = 10 kg .* must exceed the 15 kg"):
+        jt.simulate(free_platform_deployment(platform_mass=10.0), "hermite:2", t1=1.0)
+    for spec in ("bead:4", "strain:4"):  # the chains pay out from the origin
+        with pytest.raises(ValueError, match="deployment from a free platform .* needs 'hermite:n' or 'ritz:m'"):
+            jt.simulate(free_platform_deployment(), spec, t1=1.0)
+    with pytest.warns(UserWarning, match="free platform .* using hermite:4"):
+        assert jt.default_model(free_platform_deployment(), t1=1.0) == jt.Hermite(4)
     massless = jt.Scene(base.field, jt.Tether(1000.0, 0.0, 1e4, jt.Hooke()), base.end_body)
     with pytest.raises(ValueError, match="density must be > 0"):
         jt.simulate(massless, "hermite:2", t1=1.0)
@@ -307,6 +312,80 @@ def test_gradient_through_a_deployment(solver, retrieval):
                            max_steps=16384).theta[-1]
 
     assert_gradient_matches(final_theta, np.array([KAPPA, 0.1]), rtol=1e-6, elementwise=True)
+
+
+# -- a deployment from a free platform (seed Eq. 2.81's δr̄(0) row; docs/hermite.md §8) -----------------------------------
+
+
+PLATFORM_MASS = 300.0
+FREE_DENSITY = 0.01  # 15 kg paid out: the platform and the end body feel the line
+
+
+def free_platform_deployment(platform_mass=PLATFORM_MASS, fixed=False):
+    """tests/helpers.py's exponential deployment (500 m → 2 km at L̇/L = κ) on a heavier line, ρ = 0.01 kg/m, from
+    a free platform of `platform_mass` (with the tether it stores) or a fixed one."""
+    scene = exponential_deployment(500.0)
+    tether = jt.Tether(500.0, FREE_DENSITY, scene.tether.EA, scene.tether.law)
+    platform = jt.Platform() if fixed else jt.Platform(False, platform_mass)
+    return jt.Scene(scene.field, tether, scene.end_body, platform, scene.initial, scene.deployer)
+
+
+def centre_of_mass(traj, platform_mass=PLATFORM_MASS):
+    """The system's centre of mass [m] at every save: the deployed line's ρℓ∫r dσ by Simpson's rule on the sampled
+    curve (exact: cubic on every element, with an even number of samples per element), the end body and the
+    platform with what it stores, m_P − ρ(ℓ − ℓ0)."""
+    r = np.asarray(traj.positions)[:, ::-1]  # σ = 0 (the platform) … 1 (the end body)
+    n = r.shape[1] - 1
+    weights = np.ones(n + 1)
+    weights[1:-1:2], weights[2:-1:2] = 4.0, 2.0
+    length = np.asarray(traj.length)
+    line = FREE_DENSITY * length[:, None] * np.tensordot(r, weights / (3.0 * n), axes=([1], [0]))
+    platform = platform_mass - FREE_DENSITY * (length - length[0])
+    end = 100.0
+    return (line + end * r[:, -1] + platform[:, None] * r[:, 0]) / (FREE_DENSITY * length + end + platform)[:, None]
+
+
+def test_free_platform_deployment_keeps_the_centre_of_mass_on_the_orbit():
+    # Linear momentum is exact in the semi-discrete system (the constant function is in the span with the
+    # platform's, and the platform row carries the thrust −ρL̇u of the line it pays out), and the Hill field is
+    # linear, so the centre of mass, started at the origin and at rest, stays there to the solver's error. Without
+    # the thrust term it drifts 7e-3 of L_max (14 m) on this run. Measured: 8e-12 of L_max (rtol 1e-9) while the
+    # platform climbs 540 m. The energy budget closes to the elements' own error, not to round-off (§8: the
+    # transport velocity is not in the Hermite space): measured 5.4e-8 of max |E| at n = 2 (2.2e-9 at n = 4,
+    # about h^4.6; the slow test below).
+    traj = jt.simulate(free_platform_deployment(), jt.Hermite(2, n_samples=20), t1=exponential_deployment_t1(500.0),
+                       n_saves=41, solver="kvaerno5", rtol=1e-9, atol=1e-9)
+    platform = np.asarray(traj.positions)[:, -1]
+    assert np.linalg.norm(platform[-1] - platform[0]) > 300.0
+    assert np.max(np.linalg.norm(centre_of_mass(traj), axis=-1)) < 1e-9 * 2000.0
+    energy, work, lost = (np.asarray(a) for a in (traj.energy, traj.deployer_work, traj.dissipated))
+    scale = np.max(np.abs(energy))
+    assert np.max(np.abs(work)) > 0.5 * scale
+    assert np.max(np.abs(energy - energy[0] + lost - work)) < 2e-7 * scale
+
+
+@pytest.mark.slow
+def test_free_platform_budget_converges_and_a_heavy_platform_is_a_fixed_one():
+    # (a) The energy budget's error is the elements' (R(v − Πv), docs/hermite.md §8): it falls faster than h⁴ from
+    # n = 2 to 4 (measured 5.4e-8 → 2.2e-9 of max |E|), while ritz:3, whose space holds the transport velocity,
+    # closes it to the solver's error. (b) A platform of 1e7 kg runs as the fixed one: the end body relative to the
+    # platform agrees to the platform's share of the motion, (ρL + M)/m_P ≈ 1.2e-5 of L_max. Slow: 5 runs, 15 s each.
+    t1 = exponential_deployment_t1(500.0)
+
+    def budget(model, platform_mass=PLATFORM_MASS):
+        traj = jt.simulate(free_platform_deployment(platform_mass), model, t1=t1, n_saves=41, solver="kvaerno5",
+                           rtol=1e-10, atol=1e-10)
+        energy, work, lost = (np.asarray(a) for a in (traj.energy, traj.deployer_work, traj.dissipated))
+        return np.max(np.abs(energy - energy[0] + lost - work)) / np.max(np.abs(energy)), traj
+
+    coarse, fine = budget(jt.Hermite(2))[0], budget(jt.Hermite(4))[0]
+    assert fine < coarse / 16.0 and fine < 1e-8, (coarse, fine)
+    assert budget(jt.Ritz(3))[0] < 1e-9
+    heavy = budget(HERMITE, 1e7)[1]
+    fixed = jt.simulate(free_platform_deployment(fixed=True), HERMITE, t1=t1, n_saves=41, solver="kvaerno5",
+                        rtol=1e-10, atol=1e-10)
+    gap = np.max(np.linalg.norm(np.asarray(heavy.relative_end) - np.asarray(fixed.relative_end), axis=-1))
+    assert gap < (FREE_DENSITY * 2000.0 + 100.0) / 1e7 * 2000.0, gap
 
 
 # -- the taut deployment and retrieval scenes (examples/scenes/s2_taut.toml, s3_taut.toml) ------------------------------

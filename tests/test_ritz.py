@@ -47,9 +47,6 @@ def test_spec_round_trip_and_bad_specs():
 
 def test_scenes_it_cannot_represent_raise_before_compiling():
     base = libration_scene()
-    free = jt.Scene(base.field, base.tether, base.end_body, platform=jt.Platform(False, 1e4))
-    with pytest.raises(ValueError, match="platform.kind = 'fixed'"):
-        jt.simulate(free, "ritz:3", t1=1.0)
     nodes = jt.ExplicitNodes(np.array([[0.0, 0.0, 1000.0], [0.0, 0.0, 0.0]]), np.zeros((2, 3)))
     explicit = jt.Scene(base.field, base.tether, base.end_body, initial=nodes)
     with pytest.raises(ValueError, match="no nodes"):

@@ -129,6 +129,9 @@ class DeployingBead(AbstractTetherModel):
         if not scene.variable_length:
             raise ValueError("DeployingBead needs a scene with a deployer that changes the length; use Bead for "
                              "fixed length")
+        if not scene.platform.fixed:
+            raise ValueError(f"model {self.spec} pays out from a deployer at the origin: a deployment from a free "
+                             "platform (platform.kind = 'free') needs 'hermite:n' or 'ritz:m'")
         if not self.massless and float(scene.tether.density) <= 0:
             raise ValueError("tether.density must be > 0 for the bead model; use the dumbbell for a massless "
                              "tether")

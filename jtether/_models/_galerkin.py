@@ -75,9 +75,10 @@ class AbstractGalerkin(AbstractTetherModel):
         """The coefficients c_i, shape (size,), of the straight line Σ φ_i(σ) c_i = σ."""
 
     @abc.abstractmethod
-    def exit_function(self, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """ψ(σ) and ψ'(σ) of a test function with ψ(0) = 1 and ψ(1) = 0 outside the basis (the one r(0) = 0 takes
-        away), for the exit force as the weak form's reaction there (`exit_force`)."""
+    def exit_function(self, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """ψ(σ), ψ'(σ) and ψ''(σ) of a function with ψ(0) = 1 and ψ(1) = 0 outside the basis (the one r(0) = 0
+        takes away): the test function of the exit force, the weak form's reaction there (`exit_force`), and under
+        a free platform the platform's own shape function, r = ψ R_P + Σ φ_i q_i."""
 
     @property
     def capacity(self):
@@ -93,35 +94,61 @@ class AbstractGalerkin(AbstractTetherModel):
 
     # -- constant tables on σ ∈ [0, 1] ---------------------------------------------------------------------------
 
-    def _quadrature(self):
-        """Quadrature points σ_q, weights w_q, and the basis tables there."""
-        sigma, w = self.quadrature_rule()
-        return sigma, w, *self.basis(sigma)
+    def rows(self, scene: Scene) -> int:
+        """Coefficient rows of the state: the basis' `size`, and the platform's position last when it is free."""
+        return self.size if scene.platform.fixed else self.size + 1
 
-    def gram(self) -> Float[Array, "m m"]:
+    def tables(self, sigma: np.ndarray, rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`basis` at `sigma`, with the platform's function ψ (`exit_function`) as a last column when `rows` is
+        `size` + 1 (a free platform)."""
+        tables = self.basis(sigma)
+        if rows == self.size:
+            return tables
+        return tuple(np.concatenate([table, psi[:, None]], 1) for table, psi in zip(tables, self.exit_function(sigma)))
+
+    def _quadrature(self, rows: int | None = None):
+        """Quadrature points σ_q, weights w_q, and the basis tables there (`rows`: see `tables`; None: `size`)."""
+        sigma, w = self.quadrature_rule()
+        return sigma, w, *self.tables(sigma, self.size if rows is None else rows)
+
+    def gram(self, rows: int | None = None) -> Float[Array, "m m"]:
         """G_ij = ∫₀¹ φ_i φ_j dσ (exact for a quadrature rule exact on the basis' squares)."""
-        _, w, phi, _, _ = self._quadrature()
+        _, w, phi, _, _ = self._quadrature(rows)
         return jnp.asarray(phi.T @ (w[:, None] * phi))
 
-    def stiffness_gram(self) -> np.ndarray:
+    def stiffness_gram(self, rows: int | None = None) -> np.ndarray:
         """K_ij = ∫₀¹ φ_i' φ_j' dσ."""
-        _, w, _, dphi, _ = self._quadrature()
+        _, w, _, dphi, _ = self._quadrature(rows)
         return dphi.T @ (w[:, None] * dphi)
 
-    def mass_matrix(self, length: Scalar, scene: Scene) -> Float[Array, "m m"]:
-        """M_ij = ρℓ G_ij + M φ_i(1)φ_j(1) [kg] at deployed length `length` [m] (φ_i(1) = δ_i1)."""
-        end = jnp.zeros((self.size, self.size)).at[0, 0].set(1.0)
-        return scene.tether.density * length * self.gram() + scene.end_body.mass * end
+    def platform_mass(self, length: Scalar, scene: Scene) -> Scalar:
+        """A free platform's mass [kg] at deployed length `length` [m]: `platform.mass` (the platform with the
+        tether it stores, at t = 0) less the tether paid out since, ρ(ℓ − ℓ(0))."""
+        return scene.platform.mass - scene.tether.density * (length - length_state.initial_rates(scene)[0])
+
+    def mass_matrix(self, length: Scalar, scene: Scene, rows: int | None = None) -> Float[Array, "m m"]:
+        """M_ij = ρℓ G_ij + M φ_i(1)φ_j(1) [kg] at deployed length `length` [m] (φ_i(1) = δ_i1), plus the free
+        platform's mass on its own row when `rows` is `size` + 1 (ψ(0) = 1, every φ_i(0) = 0)."""
+        rows = self.size if rows is None else rows
+        mass = scene.tether.density * length * self.gram(rows)
+        mass = mass.at[0, 0].add(scene.end_body.mass)
+        if rows > self.size:
+            mass = mass.at[-1, -1].add(self.platform_mass(length, scene))
+        return mass
 
     # -- scene checks and lengths ---------------------------------------------------------------------------------
 
     def check_scene(self, scene):
-        if not scene.platform.fixed:
-            raise ValueError(f"model {self.spec} fixes r = 0 at the deployer (seed Eq. 2.8): it needs "
-                             "platform.kind = 'fixed'")
         if scene.variable_length and not isinstance(scene.deployer, (AbstractProfile, AbstractLengthDynamics)):
             raise ValueError(f"model {self.spec} runs fixed length, a prescribed length profile or a deployer with "
                              f"length dynamics; got {type(scene.deployer).__name__}")
+        if scene.variable_length and not scene.platform.fixed:
+            _, longest = scene.deployer.length_range(float(scene.tether.length))
+            paid_out = float(scene.tether.density) * (longest - float(length_state.initial_rates(scene)[0]))
+            if float(scene.platform.mass) <= paid_out:
+                raise ValueError(f"platform.mass = {float(scene.platform.mass):g} kg (the platform with the tether it "
+                                 f"stores at t = 0) must exceed the {paid_out:g} kg of tether the deployment may pay "
+                                 f"out, ρ·(longest length {longest:g} m − initial length)")
         if isinstance(scene.initial, ExplicitNodes):
             raise ValueError(f"model {self.spec} has no nodes to set: use initial.kind = 'equilibrium' or "
                              "'straight'")
@@ -157,12 +184,12 @@ class AbstractGalerkin(AbstractTetherModel):
                     transport=transport)
 
     def at_quadrature(self, q, qd, lengths, scene):
-        sigma, w, phi, dphi, ddphi = self._quadrature()
+        sigma, w, phi, dphi, ddphi = self._quadrature(q.shape[0])
         return w, phi, dphi, self.curve(q, qd, lengths, scene, sigma, phi, dphi, ddphi)
 
     def at(self, q, qd, lengths, scene, sigma):
         sigma = np.asarray(sigma, float)
-        return self.curve(q, qd, lengths, scene, sigma, *self.basis(sigma))
+        return self.curve(q, qd, lengths, scene, sigma, *self.tables(sigma, q.shape[0]))
 
     def segment_force(self, t, q, qd, lengths, scene, end_mass, *, static: bool = False) -> Float[Array, "m 3"]:
         """Right-hand side F [N] of M q̈ = F for a segment whose end σ = 1 carries the lumped mass `end_mass`
@@ -222,7 +249,7 @@ class AbstractGalerkin(AbstractTetherModel):
         the variationally consistent boundary flux of finite elements, more accurate than N and τ read from the
         curve's slope at σ = 0 (an end derivative)."""
         w, phi, _, k = self.at_quadrature(q, qd, lengths, scene)
-        psi, dpsi = self.exit_function(self.quadrature_rule()[0])
+        psi, dpsi, _ = self.exit_function(self.quadrature_rule()[0])
         inertia = phi @ qdd + k["transport"] - scene.field.acceleration(t, k["r"], k["v"])
         force = (scene.tether.density * lengths[0] * (w * psi) @ inertia
                  + (w * dpsi * k["tension"]) @ k["tangent"])
@@ -230,15 +257,31 @@ class AbstractGalerkin(AbstractTetherModel):
             force = force - psi @ line_load_points
         return force
 
-    def exit_power(self, t, q, qd, qdd, lengths, scene, line_load_points=None) -> Scalar:
-        """Power [W] the deployer puts into the deployed tether: the energy the material crossing the exit brings
-        in at ℓ̇, ℓ̇ [½ρ|v₀|² + W(ε₀)] (the field potential is zero at the origin), plus the work of the exit force
-        −N₀τ₀ (`exit_force`) on the material velocity there, v₀ = ℓ̇ r_σ(0)/ℓ."""
+    def exit_power(self, t, q, qd, qdd, lengths, scene, line_load_points=None, platform_velocity=None) -> Scalar:
+        """Power [W] the deployer puts into the system: the energy the material crossing the exit brings in at ℓ̇,
+        ℓ̇ [½ρ|u|² + W(ε₀)], plus the work of the exit force −N₀τ₀ (`exit_force`) at the speed u = ℓ̇ r_σ(0)/ℓ at
+        which the line leaves the deployer (the material velocity there less the platform's `platform_velocity`;
+        None: a fixed platform). With a free platform the material's potential and its kinetic energy at the
+        platform's velocity move from the platform's account to the tether's and cancel (docs/hermite.md §8)."""
         k = self.at(q, qd, lengths, scene, np.zeros(1))
-        v0 = k["v"][0]
-        carried = 0.5 * scene.tether.density * jnp.sum(v0**2) + scene.tether.law.elastic_energy(k["strain"][0],
-                                                                                               scene.tether.EA)
-        return lengths[1] * carried + jnp.dot(self.exit_force(t, q, qd, qdd, lengths, scene, line_load_points), v0)
+        u = k["v"][0] if platform_velocity is None else k["v"][0] - platform_velocity
+        carried = 0.5 * scene.tether.density * jnp.sum(u**2) + scene.tether.law.elastic_energy(k["strain"][0],
+                                                                                              scene.tether.EA)
+        return lengths[1] * carried + jnp.dot(self.exit_force(t, q, qd, qdd, lengths, scene, line_load_points), u)
+
+    def platform_force(self, t, q, qd, lengths, scene, *, static: bool = False) -> Float[Array, " 3"]:
+        """The free platform's own terms [N] on its row of M q̈ = F (seed Eq. 2.81's δr̄(0) row, the tether's
+        terms being the weak form's): its field force m_P(ℓ) f(R_P, V) and the thrust of the line it pays out,
+        −ρℓ̇u with u = ℓ̇ r_σ(0)/ℓ the speed of the line leaving the deployer (the seed's −μξ̇²η̄(0)τ(0); it
+        accelerates the material from the platform's velocity to the line's, so it acts on retrieval too)."""
+        platform, velocity = q[-1], jnp.zeros(3) if static else qd[-1]
+        force = self.platform_mass(lengths[0], scene) * scene.field.acceleration(t, platform[None],
+                                                                                   velocity[None])[0]
+        if static:
+            return force
+        _, dphi, _ = self.tables(np.zeros(1), q.shape[0])
+        u = lengths[1] * (dphi @ q)[0] / lengths[0]
+        return force - scene.tether.density * lengths[1] * u
 
     # -- the model interface --------------------------------------------------------------------------------------
 
@@ -248,9 +291,17 @@ class AbstractGalerkin(AbstractTetherModel):
 
     def _accelerations(self, t, q, qd, lengths, scene, external=None):
         force = self.segment_force(t, q, qd, lengths, scene, scene.end_body.mass)
+        if not scene.platform.fixed:
+            force = force.at[-1].add(self.platform_force(t, q, qd, lengths, scene))
         if external is not None:
             force = force + external
-        return jnp.linalg.solve(self.mass_matrix(lengths[0], scene), force)
+        return jnp.linalg.solve(self.mass_matrix(lengths[0], scene, q.shape[0]), force)
+
+    def _platform(self, q, qd, scene):
+        """The platform's position and velocity [m, m/s]: the last row when free, else the origin at rest."""
+        if scene.platform.fixed:
+            return jnp.zeros(3), jnp.zeros(3)
+        return q[-1], qd[-1]
 
     def vector_field(self, t, y, scene):
         length_scale, time = self.scales(scene)
@@ -258,31 +309,38 @@ class AbstractGalerkin(AbstractTetherModel):
         lengths = self._lengths(t, y, scene)
         dynamic = length_state.has_length_dynamics(scene)
         # The end body is the curve's end σ = 1, q_1 (φ_i(1) = δ_i1), moving at q̇_1 (the transport speed is zero
-        # there); the platform is fixed.
+        # there); the platform is the curve's start σ = 0, the origin or (free) the last row.
+        platform, platform_velocity = self._platform(q, qd, scene)
         external, powers, load_points = None, [], None
         if has_external_work(scene):
-            zero = jnp.zeros(3)
-            end_force, _, force_power = body_forces(scene, t, q[0], qd[0], zero, zero)
+            end_force, platform_force, force_power = body_forces(scene, t, q[0], qd[0], platform, platform_velocity)
             external = jnp.zeros_like(q).at[0].set(end_force)
+            if not scene.platform.fixed:
+                external = external.at[-1].add(platform_force)
             if has_tether_loads(scene):
-                current = tether_current(scene, t, q[0], qd[0], zero, zero)
+                current = tether_current(scene, t, q[0], qd[0], platform, platform_velocity)
                 along, along_power, load_points = self.line_loads(t, q, qd, lengths, scene, current)
                 external, force_power = external + along, force_power + along_power
             if scene.field.time_dependent:
                 force_power = force_power + self.segment_field_power(t, q, qd, lengths, scene, scene.end_body.mass)
+                if not scene.platform.fixed:
+                    force_power = force_power + self.platform_mass(lengths[0], scene) * scene.field.power(
+                        t, platform[None], platform_velocity[None])[0]
             powers = [force_power]
         if dynamic:
-            # ℓ̈ = α + β N(σ = 0): the exit tension and the end body's acceleration at ℓ̈ = 0 (q̈ is affine in ℓ̈
-            # through the transport term alone) are what the deployer reads.
+            # ℓ̈ = α + β N(σ = 0): the exit tension and the end body's acceleration relative to the platform at
+            # ℓ̈ = 0 (q̈ is affine in ℓ̈ through the transport term alone) are what the deployer reads.
             exit = self.at(q, qd, lengths, scene, np.zeros(1))
-            reading = DeployerReading(t, lengths[0], lengths[1], q[0], qd[0],
-                                      self._accelerations(t, q, qd, lengths, scene, external)[0], exit["tension"][0],
-                                      exit["strain"][0])
+            accelerations = self._accelerations(t, q, qd, lengths, scene, external)
+            relative = accelerations[0] if scene.platform.fixed else accelerations[0] - accelerations[-1]
+            reading = DeployerReading(t, lengths[0], lengths[1], q[0] - platform, qd[0] - platform_velocity,
+                                      relative, exit["tension"][0], exit["strain"][0])
             lengths = (lengths[0], lengths[1], length_state.acceleration(reading, scene))
         qdd = self._accelerations(t, q, qd, lengths, scene, external)
         dissipation = self.segment_dissipation(q, qd, lengths, scene)
-        deployer = (self.exit_power(t, q, qd, qdd, lengths, scene, load_points) if scene.variable_length
-                    else jnp.asarray(0.0))
+        deployer = (self.exit_power(t, q, qd, qdd, lengths, scene, load_points,
+                                    None if scene.platform.fixed else platform_velocity)
+                    if scene.variable_length else jnp.asarray(0.0))
         dy = (y[1] / time, qdd * (time / length_scale),
               jnp.stack([dissipation, deployer, *powers]) / self.energy_scale(scene))
         if dynamic:
@@ -296,9 +354,13 @@ class AbstractGalerkin(AbstractTetherModel):
         q, qd = self._unscale(y, scene)
         lengths = self._lengths(t, y, scene)
         nodes = self.at(q, qd, lengths, scene, self._sample_sigma())
-        r = nodes["r"].at[-1].set(0.0)  # σ = 0 is the origin exactly (φ_i(0) = 0)
+        r, v = nodes["r"], nodes["v"]
+        if scene.platform.fixed:
+            r = r.at[-1].set(0.0)  # σ = 0 is the origin exactly (φ_i(0) = 0)
+        else:
+            r, v = r.at[-1].set(q[-1]), v.at[-1].set(qd[-1])  # the platform's row: its position and velocity
         mid = self.at(q, qd, lengths, scene, 1.0 - (np.arange(self.n_samples) + 0.5) / self.n_samples)
-        return Nodes(r, nodes["v"], jnp.ones(self.n_samples + 1, bool), mid["tension"])
+        return Nodes(r, v, jnp.ones(self.n_samples + 1, bool), mid["tension"])
 
     def end_tensions(self, t, y, scene):
         """N(σ = 0) at the deployer and N(σ = 1) at the end body, from the curve itself."""
@@ -310,7 +372,13 @@ class AbstractGalerkin(AbstractTetherModel):
 
     def energy(self, t, y, scene):
         q, qd = self._unscale(y, scene)
-        return self.segment_energy(t, q, qd, self._lengths(t, y, scene), scene, scene.end_body.mass)
+        lengths = self._lengths(t, y, scene)
+        energy = self.segment_energy(t, q, qd, lengths, scene, scene.end_body.mass)
+        if scene.platform.fixed:
+            return energy
+        platform, velocity = q[-1], qd[-1]
+        return energy + self.platform_mass(lengths[0], scene) * (
+            0.5 * jnp.sum(velocity**2) + scene.field.potential(t, platform[None])[0])
 
     def dissipated(self, t, y, scene):
         return y[2][0] * self.energy_scale(scene)
@@ -330,8 +398,9 @@ class AbstractGalerkin(AbstractTetherModel):
         length = float(scene.tether.length)
         if scene.variable_length:
             length = scene.deployer.length_range(length)[0]
-        mass = np.asarray(self.mass_matrix(jnp.asarray(length), scene))
-        stiffness = float(scene.tether.EA) / length * self.stiffness_gram()
+        rows = self.rows(scene)
+        mass = np.asarray(self.mass_matrix(jnp.asarray(length), scene, rows))
+        stiffness = float(scene.tether.EA) / length * self.stiffness_gram(rows)
         return float(np.sqrt(np.max(np.real(np.linalg.eigvals(np.linalg.solve(mass, stiffness))))))
 
     # -- the initial state ----------------------------------------------------------------------------------------
@@ -339,38 +408,75 @@ class AbstractGalerkin(AbstractTetherModel):
     def vertical_equilibrium(self, scene: Scene) -> Float[Array, " m"]:
         """Coefficients [m] of the static equilibrium along the local vertical, z(σ) = Σ φ_i(σ) ζ_i, of this
         discretisation itself (the Galerkin equations with no motion), by Newton's method from the straight line
-        stretched by 1e-6."""
+        stretched by 1e-6. A free platform's height is the last coefficient: its row balances the field force on
+        the whole line, which puts the centre of mass at the origin (Hill frame)."""
         length, _ = self.scales(scene)
-        zero = jnp.zeros((self.size, 3))
+        zero = jnp.zeros((self.rows(scene), 3))
         lengths = (length, jnp.asarray(0.0), jnp.asarray(0.0))
 
         def residual(zeta, _):
             q = zero.at[:, 2].set(zeta * length)
             force = self.segment_force(0.0, q, zero, lengths, scene, scene.end_body.mass, static=True)
+            if not scene.platform.fixed:
+                force = force.at[-1].add(self.platform_force(0.0, q, zero, lengths, scene, static=True))
             return force[:, 2] / scene.tether.EA
 
         # Slightly stretched: at exactly zero strain round-off leaves some quadrature points slack (tension-only
         # laws), their stiffness drops out of the Jacobian, and Newton's first step folds the line.
-        start = (1.0 + 1e-6) * jnp.asarray(self.line_coefficients())
+        start = (1.0 + 1e-6) * jnp.asarray(self._line(zero.shape[0]))
         sol = optx.root_find(residual, optx.Newton(rtol=1e-13, atol=1e-13), start, max_steps=64, throw=True)
         return sol.value * length
+
+    def _momentum(self, q, qd, lengths, scene) -> tuple[Scalar, Float[Array, " 3"]]:
+        """The free system's mass [kg] and linear momentum [kg m/s]: the deployed line's, ρℓ∫v dσ, the end body's
+        and the platform's (with the tether it stores)."""
+        w, _, _, k = self.at_quadrature(q, qd, lengths, scene)
+        platform_mass = self.platform_mass(lengths[0], scene)
+        mass = scene.tether.density * lengths[0] + scene.end_body.mass + platform_mass
+        momentum = (scene.tether.density * lengths[0] * (w @ k["v"]) + scene.end_body.mass * qd[0]
+                    + platform_mass * qd[-1])
+        return mass, momentum
+
+    def _line(self, rows: int) -> np.ndarray:
+        """`line_coefficients`, with a free platform's row (at the origin) when `rows` is `size` + 1."""
+        return np.append(self.line_coefficients(), np.zeros(rows - self.size))
+
+    def _constant(self, rows: int) -> np.ndarray:
+        """The coefficients of the function 1 in the basis with the platform's function ψ (`rows` = `size` + 1;
+        1 is in that span as it is in every basis with ψ): a free platform's translation."""
+        _, w, phi, _, _ = self._quadrature(rows)
+        return np.linalg.solve(phi.T @ (w[:, None] * phi), phi.T @ w)
 
     def initial_state(self, scene):
         length, time = self.scales(scene)
         ic = scene.initial
         ell, rate = length_state.initial_rates(scene)
+        rows = self.rows(scene)
         if isinstance(ic, Equilibrium):
             zeta = self.vertical_equilibrium(scene)
             e, de_dtheta, de_dphi = direction(ic.theta, ic.phi)
             q = zeta[:, None] * e
             qd = zeta[:, None] * (ic.theta_rate * de_dtheta + ic.phi_rate * de_dphi)
         else:  # StraightLine: r = ℓ(1 + ε)σ e; the velocity field is the mass-weighted projection of the uniform one
-            q = jnp.asarray(self.line_coefficients())[:, None] * (ell * (1.0 + ic.strain) * ic.direction)
-            _, w, phi, _, _ = self._quadrature()
-            moment = scene.tether.density * ell * jnp.sum(w[:, None] * phi, 0)
-            moment = moment.at[0].add(scene.end_body.mass)
-            qd = jnp.linalg.solve(self.mass_matrix(ell, scene), moment)[:, None] * ic.velocity
-        # A tether paying out at ℓ̇(0) slides out of the deployer: v = ℓ̇ r_s along the line, i.e. q̇ = (ℓ̇/ℓ) q.
-        qd = qd + (rate / ell) * q
+            q = jnp.asarray(self._line(rows))[:, None] * (ell * (1.0 + ic.strain) * ic.direction)
+            if rows > self.size:  # with the platform's function the uniform field is in the span
+                qd = jnp.asarray(self._constant(rows))[:, None] * ic.velocity
+            else:
+                _, w, phi, _, _ = self._quadrature()
+                moment = scene.tether.density * ell * jnp.sum(w[:, None] * phi, 0)
+                moment = moment.at[0].add(scene.end_body.mass)
+                qd = jnp.linalg.solve(self.mass_matrix(ell, scene), moment)[:, None] * ic.velocity
+        # A tether paying out at ℓ̇(0) slides out of the deployer: v = ℓ̇ r_s along the line relative to the
+        # platform, i.e. q̇ = (ℓ̇/ℓ)(q − 1 R_P) (1 the constant function's coefficients; R_P = 0 when fixed).
+        if scene.platform.fixed:
+            qd = qd + (rate / ell) * q
+        else:
+            constant = jnp.asarray(self._constant(rows))[:, None]
+            qd = qd + (rate / ell) * (q - constant * q[-1])
+            if isinstance(ic, Equilibrium):
+                # The centre of mass at rest as well as at the origin: the whole system moves by −P/m, P the
+                # momentum the paying-out line carries.
+                mass, momentum = self._momentum(q, qd, (ell, rate, jnp.asarray(0.0)), scene)
+                qd = qd - constant * (momentum / mass)
         accumulators = jnp.zeros(3 if has_external_work(scene) else 2)  # dissipated, deployer and force work
         return (q / length, qd * (time / length), accumulators) + length_state.initial_entry(scene, length, time)

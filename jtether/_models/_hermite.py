@@ -101,8 +101,9 @@ class Hermite(AbstractGalerkin):
         # r_0's own function: the first element's H₁, zero beyond it.
         x = np.asarray(sigma, float) * self.elements
         inside = x < 1.0
-        h, dh, _ = hermite_cubics(np.where(inside, x, 1.0))
-        return np.where(inside, h[:, 0], 0.0), np.where(inside, dh[:, 0] * self.elements, 0.0)
+        h, dh, ddh = hermite_cubics(np.where(inside, x, 1.0))
+        n = self.elements
+        return tuple(np.where(inside, table[:, 0] * n**order, 0.0) for order, table in enumerate((h, dh, ddh)))
 
     def line_coefficients(self):
         n = self.elements
@@ -112,4 +113,4 @@ class Hermite(AbstractGalerkin):
 
 
 register("hermite", "hermite:n", "n Hermite-cubic finite elements on the deployed length (seed §2.5), fixed "
-         "platform", lambda argument, scene: Hermite(integer_argument("hermite:n", argument, "element count n")))
+         "or free platform", lambda argument, scene: Hermite(integer_argument("hermite:n", argument, "element count n")))

@@ -140,6 +140,9 @@ class Hybrid(AbstractTetherModel):
         return scene.variable_length
 
     def check_scene(self, scene):
+        if not scene.platform.fixed:
+            raise ValueError(f"model {self.spec} needs platform.kind = 'fixed' (its beads hang from a deployer at the "
+                             "origin); for a free platform use 'bead:N' at fixed length, 'hermite:n' or 'ritz:m'")
         self.ritz.check_scene(scene)
         if float(scene.tether.density) <= 0:
             raise ValueError("tether.density must be > 0 for the hybrid model")

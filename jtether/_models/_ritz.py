@@ -89,8 +89,8 @@ class Ritz(AbstractGalerkin):
 
     def exit_function(self, sigma):
         sigma = np.asarray(sigma, float)
-        return 1.0 - sigma, -np.ones_like(sigma)
+        return 1.0 - sigma, -np.ones_like(sigma), np.zeros_like(sigma)
 
 
 register("ritz", "ritz:m", "m global shape functions (integrated Legendre) on the deployed length, fixed "
-         "platform", lambda argument, scene: Ritz(integer_argument("ritz:m", argument, "order m")))
+         "or free platform", lambda argument, scene: Ritz(integer_argument("ritz:m", argument, "order m")))

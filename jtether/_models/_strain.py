@@ -421,7 +421,10 @@ class DeployingStrain(AbstractStrain):
         if not scene.variable_length:
             raise ValueError("DeployingStrain needs a scene with a deployer that changes the length; use Strain "
                              "for fixed length")
-        # The scene itself refuses a free platform and explicit nodes under a deployer.
+        if not scene.platform.fixed:
+            raise ValueError(f"model {self.spec} pays out from a deployer at the origin: a deployment from a free "
+                             "platform (platform.kind = 'free') needs 'hermite:n' or 'ritz:m'")
+        # The scene itself refuses explicit nodes under a deployer.
         if float(scene.tether.density) <= 0:
             raise ValueError(f"tether.density must be > 0 for model {self.spec} (its beads carry the line's mass); "
                              "use the dumbbell for a massless tether")
