@@ -369,7 +369,8 @@ def test_free_platform_budget_converges_and_a_heavy_platform_is_a_fixed_one():
     # (a) The energy budget's error is the elements' (R(v − Πv), docs/hermite.md §8): it falls faster than h⁴ from
     # n = 2 to 4 (measured 5.4e-8 → 2.2e-9 of max |E|), while ritz:3, whose space holds the transport velocity,
     # closes it to the solver's error. (b) A platform of 1e7 kg runs as the fixed one: the end body relative to the
-    # platform agrees to the platform's share of the motion, (ρL + M)/m_P ≈ 1.2e-5 of L_max. Slow: 5 runs, 15 s each.
+    # platform agrees to the platform's share of the motion, (ρL + M)/m_P ≈ 1.2e-5 of L_max. Measured at rtol 1e-10:
+    # 5.5e-8, 2.3e-9 (hermite:2, 4), 2.0e-11 (ritz:3); 2.6e-4 m against the bound's 0.024 m. Slow: 6 runs, 110 s.
     t1 = exponential_deployment_t1(500.0)
 
     def budget(model, platform_mass=PLATFORM_MASS):
@@ -386,6 +387,24 @@ def test_free_platform_budget_converges_and_a_heavy_platform_is_a_fixed_one():
                         rtol=1e-10, atol=1e-10)
     gap = np.max(np.linalg.norm(np.asarray(heavy.relative_end) - np.asarray(fixed.relative_end), axis=-1))
     assert gap < (FREE_DENSITY * 2000.0 + 100.0) / 1e7 * 2000.0, gap
+
+
+@pytest.mark.slow
+def test_free_platform_libration_agrees_with_the_bead_chains():
+    # At fixed length the free platform is the chains' too: a 20° libration over one orbit of a 20 kg line between
+    # a 200 kg platform and a 100 kg end body (Kelvin–Voigt α = 4 s), hermite:4 against bead:16 and bead:32, whose
+    # lumping error falls as N⁻² toward it. The free platform moves the end body 4.2e-5 of L from the fixed
+    # platform's path, far above the agreement. Measured: 1.4e-8 and 3.4e-9 of L (ratio 4.1); slow: 3 runs, 14 s each.
+    base = libration_scene(theta_deg=20.0, density=0.02)
+    free = jt.Scene(base.field, base.tether, base.end_body, jt.Platform(False, 200.0), base.initial)
+
+    def relative_end(model):
+        traj = jt.simulate(free, model, t1=ORBIT, n_saves=21, solver="kvaerno5", rtol=1e-9, atol=1e-9)
+        return np.asarray(traj.relative_end)
+
+    elements = relative_end(jt.Hermite(4))
+    coarse, fine = (np.max(np.linalg.norm(relative_end(jt.Bead(n)) - elements, axis=-1)) / 1000.0 for n in (16, 32))
+    assert 3.0 < coarse / fine < 5.0 and fine < 1e-8, (coarse, fine)
 
 
 # -- the taut deployment and retrieval scenes (examples/scenes/s2_taut.toml, s3_taut.toml) ------------------------------

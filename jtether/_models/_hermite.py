@@ -113,4 +113,5 @@ class Hermite(AbstractGalerkin):
 
 
 register("hermite", "hermite:n", "n Hermite-cubic finite elements on the deployed length (seed §2.5), fixed "
-         "or free platform", lambda argument, scene: Hermite(integer_argument("hermite:n", argument, "element count n")))
+         "or free platform",
+         lambda argument, scene: Hermite(integer_argument("hermite:n", argument, "element count n")))
