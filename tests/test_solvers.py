@@ -77,7 +77,9 @@ def line_of(p):
                     end_body=jt.EndBody(p[1]), initial=LINE.initial)
 
 
-@pytest.mark.parametrize("name", ["rk4", "leapfrog"])
+# rk4's reverse mode is `-m slow` (38 s on the slowed 2-core machine, its checkpointed loop's compile); the default run
+# keeps the leapfrog's forward mode.
+@pytest.mark.parametrize("name", [pytest.param("rk4", marks=pytest.mark.slow), "leapfrog"])
 def test_fixed_step_gradients_equal_central_differences(name):
     # At a fixed substep count a run is a smooth map of the scene's values, and AD gives that map's derivative:
     # reverse mode (the default adjoint) through rk4's checkpointed substep loop, forward mode (diffrax.ForwardMode)
