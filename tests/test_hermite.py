@@ -370,7 +370,7 @@ def test_free_platform_budget_converges_and_a_heavy_platform_is_a_fixed_one():
     # n = 2 to 4 (measured 5.4e-8 → 2.2e-9 of max |E|), while ritz:3, whose space holds the transport velocity,
     # closes it to the solver's error. (b) A platform of 1e7 kg runs as the fixed one: the end body relative to the
     # platform agrees to the platform's share of the motion, (ρL + M)/m_P ≈ 1.2e-5 of L_max. Measured at rtol 1e-10:
-    # 5.5e-8, 2.3e-9 (hermite:2, 4), 2.0e-11 (ritz:3); 2.6e-4 m against the bound's 0.024 m. Slow: 6 runs, 110 s.
+    # 5.5e-8, 2.3e-9 (hermite:2, 4), 2.0e-11 (ritz:3); 2.6e-4 m against the bound's 0.024 m. Slow: 7 runs, 2 min.
     t1 = exponential_deployment_t1(500.0)
 
     def budget(model, platform_mass=PLATFORM_MASS):
@@ -382,11 +382,38 @@ def test_free_platform_budget_converges_and_a_heavy_platform_is_a_fixed_one():
     coarse, fine = budget(jt.Hermite(2))[0], budget(jt.Hermite(4))[0]
     assert fine < coarse / 16.0 and fine < 1e-8, (coarse, fine)
     assert budget(jt.Ritz(3))[0] < 1e-9
+    # (c) With thrust on the platform and on the end body, in an eccentric orbit (e = 0.02), the forces' work and
+    # the changing field's power enter the budget too: ritz:3 closes it to the integrator's error (measured
+    # 1.3e-11 of max |E|; the forces' work 1.4e-2 of it).
+    scene = free_platform_deployment()
+    forced = jt.Scene(jt.HillFrame(OMEGA, eccentricity=0.02), scene.tether,
+                      jt.EndBody(100.0, force=jt.ConstantForce(np.array([0.0, 0.0, 2e-3]))),
+                      jt.Platform(False, PLATFORM_MASS, force=jt.ConstantForce(np.array([1e-3, 0.0, -3e-3]))),
+                      scene.initial, scene.deployer)
+    traj = jt.simulate(forced, jt.Ritz(3), t1=t1, n_saves=41, solver="kvaerno5", rtol=1e-10, atol=1e-10)
+    energy, balance = np.asarray(traj.energy), np.asarray(traj.budget)
+    assert abs(float(traj.force_work[-1])) > 1e-3 * np.max(np.abs(energy))
+    assert np.max(np.abs(balance - balance[0])) < 1e-9 * np.max(np.abs(energy))
     heavy = budget(HERMITE, 1e7)[1]
     fixed = jt.simulate(free_platform_deployment(fixed=True), HERMITE, t1=t1, n_saves=41, solver="kvaerno5",
                         rtol=1e-10, atol=1e-10)
     gap = np.max(np.linalg.norm(np.asarray(heavy.relative_end) - np.asarray(fixed.relative_end), axis=-1))
     assert gap < (FREE_DENSITY * 2000.0 + 100.0) / 1e7 * 2000.0, gap
+
+
+@pytest.mark.slow
+def test_gradient_through_a_free_platform_deployment():
+    # d(θ(1500 s))/d(κ, platform mass) for hermite:2 deploying 500 m at L̇/L = κ from the free 300 kg platform:
+    # the platform's mass enters the mass matrix, the stored tether's share and the static start. Reverse mode
+    # through Kvaerno5 against central differences at rtol 1e-9.
+    def final_theta(p):
+        scene = free_platform_deployment(p[1])
+        scene = jt.Scene(scene.field, scene.tether, scene.end_body, scene.platform, scene.initial,
+                         jt.Exponential(p[0], 2000.0))
+        return jt.simulate(scene, HERMITE, solver="kvaerno5", t1=1500.0, n_saves=3, rtol=1e-9, atol=1e-9,
+                           max_steps=16384).theta[-1]
+
+    assert_gradient_matches(final_theta, np.array([KAPPA, PLATFORM_MASS]), rtol=1e-6, elementwise=True)
 
 
 @pytest.mark.slow
