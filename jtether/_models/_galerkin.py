@@ -104,7 +104,8 @@ class AbstractGalerkin(AbstractTetherModel):
         tables = self.basis(sigma)
         if rows == self.size:
             return tables
-        return tuple(np.concatenate([table, psi[:, None]], 1) for table, psi in zip(tables, self.exit_function(sigma)))
+        platform = self.exit_function(sigma)
+        return tuple(np.concatenate([table, psi[:, None]], 1) for table, psi in zip(tables, platform))
 
     def _quadrature(self, rows: int | None = None):
         """Quadrature points σ_q, weights w_q, and the basis tables there (`rows`: see `tables`; None: `size`)."""
@@ -443,7 +444,7 @@ class AbstractGalerkin(AbstractTetherModel):
 
     def _constant(self, rows: int) -> np.ndarray:
         """The coefficients of the function 1 in the basis with the platform's function ψ (`rows` = `size` + 1;
-        1 is in that span as it is in every basis with ψ): a free platform's translation."""
+        1 − ψ vanishes at the deployer and is in the span of both bases): a translation of the whole system."""
         _, w, phi, _, _ = self._quadrature(rows)
         return np.linalg.solve(phi.T @ (w[:, None] * phi), phi.T @ w)
 
