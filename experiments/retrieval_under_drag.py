@@ -18,8 +18,8 @@ Uncertain (explicit PRNG key): end mass (log-normal, σ = 10 %), initial librati
 (σ = 0.1ω), reel inertia (±20 %), initial reel rate (σ = 0.2 m/s), air density (log-normal, σ = 30 %).
 
 Cost of one run (4 orbits, 161 saves; `--orbits`): J = mean(θ²)/θ_ref² + w_θ·relu(max|θ|/θ_max − 1)²
-+ ((L(t1) − L_c)/L_c)² + 10·relu(1 − T_min/T_floor)² + w_p·m_prop/(1 g), θ_ref = 5°, θ_max = 5° (`--peak-limit`,
-a margin below the 5° target), w_θ = 20
++ w_L((L(t1) − L_c)/L_c)² + 10·relu(1 − T_min/T_floor)² + w_p·m_prop/(1 g), θ_ref = 5°, θ_max = 5°
+(`--peak-limit`, a margin below the 5° target), w_θ = 20, w_L = 1 (`--length-weight`)
 (`--peak-weight`), T_floor = 10 % of 3m̂ω²L_c, w_p = 0.1 (`--propellant-weight`; 0 for the law without thrust).
 The tension law: the affine one above, or `RateTrackingLaw` (`--law rate`). Objective: mean(J) + CVaR₉₀(J) over the training batch; optax Adam.
 
@@ -51,6 +51,7 @@ TARGET, MASS, INERTIA, RADIUS, STORED = 100.0, 25.0, 0.05, 0.15, 2000.0
 DENSITY, SCALE_HEIGHT, TETHER_CD_D, BODY_CD_A = 2e-11, 5e4, 2.2e-3, 0.55
 THETA_REF = np.radians(5.0)
 PEAK_LIMIT = THETA_REF  # θ_max of the peak penalty (--peak-limit)
+LENGTH_WEIGHT = 1.0  # of the final length's miss (--length-weight)
 T_FLOOR = 0.1 * 3 * MASS * OMEGA**2 * TARGET
 THRUST_LIMIT, THRUST_SCALE, ISP, G0 = 0.02, 1e-3, 220.0, 9.80665  # N, N per ℓ_s of line, s, m/s²
 PROPELLANT_WEIGHT = 0.1  # per gram
@@ -167,7 +168,7 @@ def run_costs(params, sample):
     peak = jnp.max(jnp.abs(theta))
     grams = jnp.where(ok, propellant_grams(params, traj), 0.0)
     cost = (jnp.mean(theta**2) / THETA_REF**2 + PEAK_WEIGHT * jax.nn.relu(peak / PEAK_LIMIT - 1.0) ** 2
-            + (length[-1] / TARGET - 1.0) ** 2 + 10.0 * jax.nn.relu(1.0 - jnp.min(tension) / T_FLOOR) ** 2
+            + LENGTH_WEIGHT * (length[-1] / TARGET - 1.0) ** 2 + 10.0 * jax.nn.relu(1.0 - jnp.min(tension) / T_FLOOR) ** 2
             + (0.0 if params[1] is None else PROPELLANT_WEIGHT) * grams)
     # A run that stopped early (length limit, a failed solve) is the worst, and one thrown into a tumble counts
     # no worse: its gradient says nothing about how to come back.
@@ -221,7 +222,7 @@ def summarise(params, batch):
 
 
 def main():
-    global THRUST_LIMIT, PROPELLANT_WEIGHT, RUN, LAW, PEAK_WEIGHT, PEAK_LIMIT  # read by the laws, the cost, the runs
+    global THRUST_LIMIT, PROPELLANT_WEIGHT, RUN, LAW, PEAK_WEIGHT, PEAK_LIMIT, LENGTH_WEIGHT  # read by the runs
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--iterations", type=int, default=300, help="Adam steps of each tuning (default 300)")
@@ -238,9 +239,11 @@ def main():
                         help="weight of the penalty on a peak libration above 5° (default 20)")
     parser.add_argument("--peak-limit", type=float, default=5.0,
                         help="θ_max [deg] of the peak penalty, a margin below the 5° target (default 5)")
+    parser.add_argument("--length-weight", type=float, default=LENGTH_WEIGHT,
+                        help="weight of the final length's squared relative miss (default 1)")
     args = parser.parse_args()
     THRUST_LIMIT, PROPELLANT_WEIGHT, LAW = args.thrust_limit, args.propellant_weight, args.law
-    PEAK_WEIGHT, PEAK_LIMIT = args.peak_weight, np.radians(args.peak_limit)
+    PEAK_WEIGHT, PEAK_LIMIT, LENGTH_WEIGHT = args.peak_weight, np.radians(args.peak_limit), args.length_weight
     RUN = {**RUN, "t1": args.orbits * ORBIT, "n_saves": 40 * args.orbits + 1, "max_steps": 8192 * args.orbits}
     n_train, n_test, iterations = (4, 8, 2) if args.quick else (16, 64, args.iterations)
     key_train, key_test, key_mlp = jax.random.split(jax.random.PRNGKey(2026), 3)
@@ -263,7 +266,7 @@ def main():
                       key=2026, target=TARGET, controller_mass=MASS, perigee=PERIGEE, eccentricity=ECCENTRICITY,
                       density=DENSITY, scale_height=SCALE_HEIGHT, tether_cd_d=TETHER_CD_D, body_cd_a=BODY_CD_A,
                       thrust_limit=THRUST_LIMIT, isp=ISP, propellant_weight_per_g=PROPELLANT_WEIGHT, peak_weight=PEAK_WEIGHT,
-                      peak_limit_deg=float(np.degrees(PEAK_LIMIT)),
+                      peak_limit_deg=float(np.degrees(PEAK_LIMIT)), length_weight=LENGTH_WEIGHT,
                       model="dumbbell"),
         tuning_seconds=dict(tension_law=law_seconds, law_and_thrust=thrust_seconds),
         history=dict(tension_law=law_history, law_and_thrust=thrust_history), rows=rows,
@@ -273,7 +276,8 @@ def main():
         "" if PROPELLANT_WEIGHT == 0.1 else f"_wp{PROPELLANT_WEIGHT:g}") + (
         "" if args.orbits == 4 else f"_{args.orbits}orbits") + ("" if LAW == "affine" else f"_{LAW}") + (
         "" if PEAK_WEIGHT == 20.0 else f"_peak{PEAK_WEIGHT:g}") + (
-        "" if args.peak_limit == 5.0 else f"_limit{args.peak_limit:g}")
+        "" if args.peak_limit == 5.0 else f"_limit{args.peak_limit:g}") + (
+        "" if LENGTH_WEIGHT == 1.0 else f"_length{LENGTH_WEIGHT:g}")
     path = RESULTS / (f"retrieval_under_drag{suffix}_quick.json" if args.quick else f"retrieval_under_drag{suffix}.json")
     with tempfile.NamedTemporaryFile("w", dir=RESULTS, delete=False, suffix=".tmp") as f:
         json.dump(result, f, indent=1, default=float)
