@@ -242,6 +242,10 @@ def main():
     parser.add_argument("--length-weight", type=float, default=LENGTH_WEIGHT,
                         help="weight of the final length's squared relative miss (default 1)")
     args = parser.parse_args()
+    if not 0.0 < args.peak_limit <= 5.0:
+        parser.error(f"--peak-limit must be in (0, 5] degrees; got {args.peak_limit}")
+    if not args.length_weight >= 0.0:
+        parser.error(f"--length-weight must be >= 0; got {args.length_weight}")
     THRUST_LIMIT, PROPELLANT_WEIGHT, LAW = args.thrust_limit, args.propellant_weight, args.law
     PEAK_WEIGHT, PEAK_LIMIT, LENGTH_WEIGHT = args.peak_weight, np.radians(args.peak_limit), args.length_weight
     RUN = {**RUN, "t1": args.orbits * ORBIT, "n_saves": 40 * args.orbits + 1, "max_steps": 8192 * args.orbits}
