@@ -9,6 +9,8 @@ Compiles are shared: the fixed-length runs use `Hermite(2)` with `N_SAVES` save 
 law (α = 0 for the undamped check).
 """
 
+from types import SimpleNamespace
+
 import diffrax as dfx
 import equinox as eqx
 import jax
@@ -19,6 +21,7 @@ import pytest
 
 import jtether as jt
 from jtether._newton import StageNewton
+from jtether.cli import summary_lines
 from helpers import (IN_PLANE_PERIOD, KAPPA, OMEGA, ORBIT, THETA_STAR, assert_gradient_matches, axial_beta,
                      check_case, convergence_order, eigenvalues_with_roundoff, exact_hooke, exponential_deployment, exponential_deployment_t1,
                      hanging_line, jacobian, libration_scene, zero_crossing_period)
@@ -353,10 +356,14 @@ def test_free_platform_deployment_keeps_the_centre_of_mass_on_the_orbit():
     # platform climbs 540 m. The energy budget closes to the elements' own error, not to round-off (§8: the
     # transport velocity is not in the Hermite space): measured 5.4e-8 of max |E| at n = 2 (2.2e-9 at n = 4,
     # about h^4.6; the slow test below).
-    traj = jt.simulate(free_platform_deployment(), jt.Hermite(2, n_samples=20), t1=exponential_deployment_t1(500.0),
-                       n_saves=41, solver="kvaerno5", rtol=1e-9, atol=1e-9)
+    scene = free_platform_deployment()
+    traj = jt.simulate(scene, jt.Hermite(2, n_samples=20), t1=exponential_deployment_t1(500.0), n_saves=41,
+                       solver="kvaerno5", rtol=1e-9, atol=1e-9)
     platform = np.asarray(traj.positions)[:, -1]
     assert np.linalg.norm(platform[-1] - platform[0]) > 300.0
+    # The command line's summary says how far the platform went.
+    line = next(line for line in summary_lines(traj, SimpleNamespace(scene=scene)) if line.startswith("platform"))
+    assert f"{np.linalg.norm(platform[-1]):.6g} m at the end" in line, line
     assert np.max(np.linalg.norm(centre_of_mass(traj), axis=-1)) < 1e-9 * 2000.0
     energy, work, lost = (np.asarray(a) for a in (traj.energy, traj.deployer_work, traj.dissipated))
     scale = np.max(np.abs(energy))
