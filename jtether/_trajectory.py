@@ -65,10 +65,14 @@ class Trajectory(eqx.Module):
         return self.velocities[:, 0]
 
     @property
+    def platform_position(self) -> Float[Array, "times 3"]:
+        """The platform's position [m] (the last active row: the origin when fixed)."""
+        return jnp.take_along_axis(self.positions, self.platform_index[:, None, None], axis=1)[:, 0]
+
+    @property
     def relative_end(self) -> Float[Array, "times 3"]:
         """End body position relative to the platform [m]."""
-        platform = jnp.take_along_axis(self.positions, self.platform_index[:, None, None], axis=1)[:, 0]
-        return self.end_position - platform
+        return self.end_position - self.platform_position
 
     @property
     def theta(self) -> Float[Array, " times"]:

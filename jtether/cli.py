@@ -313,9 +313,7 @@ def summary_lines(traj, scene_file, requested_solver=None) -> list[str]:
     lines.append(f"tension   peak at platform {float(np.max(np.asarray(traj.tension_platform))):.6g} N, peak in "
                  f"tether {float(np.max(np.asarray(traj.tensions))):.6g} N")
     if not scene.platform.fixed:
-        platform = np.take_along_axis(np.asarray(traj.positions), np.asarray(traj.platform_index)[:, None, None],
-                                      axis=1)[:, 0]
-        distance = np.linalg.norm(platform, axis=-1)
+        distance = np.linalg.norm(np.asarray(traj.platform_position), axis=-1)
         lines.append(f"platform  free: at most {np.max(distance):.6g} m from the frame's origin, "
                      f"{distance[-1]:.6g} m at the end")
     forces_line = _forces_line(traj, scene)

@@ -193,6 +193,13 @@ class AbstractTetherModel(eqx.Module):
         return scene.end_body.mass * (length / time) ** 2
 
 
+def refuse_free_platform_deployment(model: AbstractTetherModel, scene: Scene) -> None:
+    """Raise `ValueError` for a deployment from a free platform: `model` pays out from a deployer at the origin."""
+    if scene.variable_length and not scene.platform.fixed:
+        raise ValueError(f"model {model.spec} pays out from a deployer at the origin: a deployment from a free "
+                         "platform (platform.kind = 'free') needs 'hermite:n' or 'ritz:m'")
+
+
 def _scene(args) -> Scene:
     return args[0] if isinstance(args, tuple) else args
 

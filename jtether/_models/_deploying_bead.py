@@ -14,7 +14,7 @@ from .._tether_loads import (has_external_work, has_tether_loads, points_per_seg
                              tether_current)
 from .._scene import Scene
 from . import _length_state as length_state
-from ._base import AbstractTetherModel, Lumping, Nodes, scales_at
+from ._base import AbstractTetherModel, Lumping, Nodes, refuse_free_platform_deployment, scales_at
 from ._chain import end_rows, initial_nodes, segment_state
 
 
@@ -129,9 +129,7 @@ class DeployingBead(AbstractTetherModel):
         if not scene.variable_length:
             raise ValueError("DeployingBead needs a scene with a deployer that changes the length; use Bead for "
                              "fixed length")
-        if not scene.platform.fixed:
-            raise ValueError(f"model {self.spec} pays out from a deployer at the origin: a deployment from a free "
-                             "platform (platform.kind = 'free') needs 'hermite:n' or 'ritz:m'")
+        refuse_free_platform_deployment(self, scene)
         if not self.massless and float(scene.tether.density) <= 0:
             raise ValueError("tether.density must be > 0 for the bead model; use the dumbbell for a massless "
                              "tether")

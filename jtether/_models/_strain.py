@@ -25,7 +25,7 @@ from .._validation import is_concrete
 from .._tether_loads import (has_external_work, has_tether_loads, points_per_segment, segment_loads,
                              tether_current)
 from . import _length_state as length_state
-from ._base import AbstractTetherModel, Lumping, Nodes, scales_at
+from ._base import AbstractTetherModel, Lumping, Nodes, refuse_free_platform_deployment, scales_at
 from ._chain import initial_nodes
 from ._registry import integer_argument, register
 
@@ -421,9 +421,7 @@ class DeployingStrain(AbstractStrain):
         if not scene.variable_length:
             raise ValueError("DeployingStrain needs a scene with a deployer that changes the length; use Strain "
                              "for fixed length")
-        if not scene.platform.fixed:
-            raise ValueError(f"model {self.spec} pays out from a deployer at the origin: a deployment from a free "
-                             "platform (platform.kind = 'free') needs 'hermite:n' or 'ritz:m'")
+        refuse_free_platform_deployment(self, scene)
         # The scene itself refuses explicit nodes under a deployer.
         if float(scene.tether.density) <= 0:
             raise ValueError(f"tether.density must be > 0 for model {self.spec} (its beads carry the line's mass); "
