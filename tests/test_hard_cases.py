@@ -24,17 +24,23 @@ def assert_finite(traj):
 
 
 # ---------------------------------------------------------------------------------------------- stiff, light
-def test_stiff_light_tether_completes_or_stops_clearly():
-    # EA 1e7 N on 1e-3 kg/m, 10 m segments (bead:10 on 100 m), 10 kg end mass in orbit at 400 km, 10° off the
-    # vertical: highest frequency 2√(EA/(ℓ·ρℓ)) = 2e4 rad/s, a stiffness ratio ≈ 1.8e7 against the orbit, and
-    # α = 1e-4 s damps that mode exactly critically (αΩ = 2): rk4 at its stability step (1.3e-4 s: 7 857
-    # substeps a save interval), the automatic rule's choice here (tests/test_solvers.py::
-    # test_auto_picks_rk4_for_the_stiff_light_hard_case).
-    scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(100.0, 1e-3, 1e7, jt.KelvinVoigt(1e-4)), jt.EndBody(10.0),
-                     initial=jt.Equilibrium(math.radians(10.0)))
-    model = jt.Bead(10)
-    assert jt.stiffness_ratio(scene, model) > 1e7
-    traj = jt.simulate(scene, model, t1=20.0, n_saves=21, solver="rk4", rtol=1e-6, atol=1e-6)
+# EA 1e7 N on 1e-3 kg/m, 10 m segments (bead:10 on 100 m), 10 kg end mass in orbit at 400 km, 10° off the vertical:
+# highest frequency 2√(EA/(ℓ·ρℓ)) = 2e4 rad/s, a stiffness ratio ≈ 1.8e7 against the orbit, and α = 1e-4 s damps
+# that mode exactly critically (αΩ = 2).
+STIFF_LIGHT = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(100.0, 1e-3, 1e7, jt.KelvinVoigt(1e-4)), jt.EndBody(10.0),
+                       initial=jt.Equilibrium(math.radians(10.0)))
+
+
+@pytest.fixture(scope="module")
+def stiff_light():
+    # rk4 at its stability step (1.3e-4 s: 7 857 substeps a save interval), the automatic rule's choice here
+    # (tests/test_solvers.py::test_auto_picks_rk4_for_the_stiff_light_hard_case).
+    return jt.simulate(STIFF_LIGHT, jt.Bead(10), t1=20.0, n_saves=21, solver="rk4", rtol=1e-6, atol=1e-6)
+
+
+def test_stiff_light_tether_completes(stiff_light):
+    assert jt.stiffness_ratio(STIFF_LIGHT, jt.Bead(10)) > 1e7
+    traj = stiff_light
     assert traj.stats["result"] == "successful"
     assert_finite(traj)
     # Budget (Jacobi energy + dissipated) to 1e-10 of M(Lω)² (0.13 J). What could move it: round-off, ~1e-16 of
@@ -47,14 +53,20 @@ def test_stiff_light_tether_completes_or_stops_clearly():
     # The libration moves on as it should: θ ≈ 10° cos(√3ωt), 0.008° below 10° at 20 s.
     assert abs(np.degrees(float(traj.theta[-1])) - 10.0) < 0.1
 
+
+# `-m slow` (Kvaerno5's compile, ~15 s of the default run's budget on the slowed 2-core machine); the default run
+# keeps the structured stage solve's own checks (tests/test_block_solve.py) and rk4's run above.
+@pytest.mark.slow
+def test_stiff_light_tether_under_kvaerno5_agrees_with_rk4(stiff_light):
     # Kvaerno5 runs it too, now that its stage Newton stops on its update (jtether/_newton.py): with optimistix's
     # residual test, which round-off keeps above atol on this stiffness, it rejected more steps than it accepted
     # and reached only ~0.02 s of 60 s in 1 500 steps. The same 20 s must agree with rk4 to the tolerance asked:
     # θ to 1e-6 rad at rtol = atol = 1e-6 on positions in units of L (measured 2.4e-11 rad), well within 300 steps
     # (measured 11 over 60 s).
-    implicit = jt.simulate(scene, model, t1=20.0, n_saves=21, solver="kvaerno5", rtol=1e-6, atol=1e-6, max_steps=300)
+    implicit = jt.simulate(STIFF_LIGHT, jt.Bead(10), t1=20.0, n_saves=21, solver="kvaerno5", rtol=1e-6, atol=1e-6,
+                           max_steps=300)
     assert implicit.stats["result"] == "successful" and implicit.stats["num_steps"] < 300
-    np.testing.assert_allclose(np.asarray(implicit.theta), np.asarray(traj.theta), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(implicit.theta), np.asarray(stiff_light.theta), rtol=0, atol=1e-6)
 
 
 # ---------------------------------------------------------------------------------------------- snap

@@ -40,7 +40,16 @@ def test_fourth_order(reference):
     runs = [jt.simulate(LINE, "bead:4", t1=T1, solver=jt.SubsteppedRK4(n), n_saves=2) for n in (400, 800)]
     errors = [end_error(run, reference) for run in runs]
     assert 12.0 < errors[0] / errors[1] < 20.0, errors
-    # The substep count is traced: both refinements in one vmapped run, the same numbers as run one by one.
+    # The substep count is traced: the second refinement is served by the first one's executable.
+    assert runs[1].stats["compile_seconds"] == 0.0
+
+
+# `-m slow` (the vmapped run's own compile, ~10 s of the default run on the slowed 2-core machine); the default run
+# keeps the compile reuse across substep counts (test_fourth_order).
+@pytest.mark.slow
+def test_substep_count_is_traced():
+    # Both refinements in one vmapped run, the same numbers as run one by one.
+    runs = [jt.simulate(LINE, "bead:4", t1=T1, solver=jt.SubsteppedRK4(n), n_saves=2) for n in (400, 800)]
     ends = jax.vmap(lambda n: jt.simulate(LINE, "bead:4", t1=T1, solver=jt.SubsteppedRK4(n),
                                           n_saves=2).positions[-1, 0])(jnp.array([400, 800]))
     np.testing.assert_allclose(np.asarray(ends), [np.asarray(run.positions[-1, 0]) for run in runs], rtol=1e-12)
