@@ -13,6 +13,7 @@ from ._fields import FreeSpace, HillFrame, UniformGravity
 from ._models import AbstractTetherModel, model_from_spec
 from ._models._base import scales
 from ._scene import Equilibrium, Scene, StraightLine
+from ._tautness import rigid_deployment
 from ._validation import check_real, is_concrete
 
 # Each estimate is a relative end-body error at t1 (a fraction of the longest deployed length), a sum of terms
@@ -39,6 +40,15 @@ DUMBBELL_SWING = 0.047
 # Variable length (S2, S3; bead:2–32): insertions and removals make the chain first order in ℓ: c·μ/N with
 # μ = ρL_max/M.
 BEAD_VARIABLE = 1.3
+# Hermite elements under a changing length (experiments/hermite_auto.py: taut deployments and retrievals in orbit,
+# hermite:1–6 against hermite:8, μ = ρL_max/M 0.05–1): the end-body error over the saves, an upper envelope
+# c·μ/n^p of the calibration scenes (the elements' h⁴; nodes superconverge to h⁵ on a quiet line, e.g. S2-taut,
+# where the envelope is 20× cautious).
+HERMITE_VARIABLE = (1.4e-4, 4)
+MAX_ELEMENTS_VARIABLE = 8
+# The Hermite fit covers a prescribed profile in orbit whose rigid dumbbell (jtether/_tautness.py) keeps its
+# tension above `TAUT_MARGIN` of the static one and stays within this angle of the local vertical.
+HERMITE_MAX_ANGLE = math.radians(30.0)
 # The strain model's chain (`Lumping('midpoint')`: beads at the segments' midpoints, the end body alone) at a fixed
 # length: its end-body error was 0.42–0.50 of bead:N's, and at most 0.51 of bead:N's estimate, on the 8
 # fixed-length orbit scenes of the calibration (S1-soft, S1-stiff and the S1-soft variants, N = 4–32:
@@ -102,6 +112,25 @@ def _amplitude(scene: Scene) -> float:
         angle = math.acos(min(1.0, max(-1.0, cosine)))
         return angle + slow * float(np.linalg.norm(np.asarray(ic.velocity, float))) / float(scene.tether.length)
     raise TypeError(f"no amplitude for an initial condition of type {type(ic).__name__}")
+
+
+def continuum_reason(scene: Scene, t0: float, t1: float) -> str | None:
+    """Why the Hermite elements' fit does not cover this variable-length scene from `t0` to `t1`, or None where it
+    does: a prescribed profile in orbit under which the rigid dumbbell (`rigid_deployment`) keeps its tension
+    above `TAUT_MARGIN` of the static one and its angle within `HERMITE_MAX_ANGLE` of the local vertical."""
+    if not isinstance(scene.field, HillFrame):
+        return "the Hermite fit covers deployments in orbit"
+    rigid = rigid_deployment(scene, float(t0), float(t1))
+    if rigid is None:
+        return ("the length follows the motion (a deployer with length dynamics) or the start is explicit: no "
+                "a-priori test that the line stays taut")
+    if rigid.least_tension_ratio <= TAUT_MARGIN:
+        return (f"under this profile the rigid dumbbell's tension falls to {max(rigid.least_tension_ratio, -99):.2g} "
+                f"of the static one at t = {rigid.least_at:.6g} s: the line can go slack")
+    if rigid.largest_angle > HERMITE_MAX_ANGLE:
+        return (f"under this profile the rigid dumbbell swings {math.degrees(rigid.largest_angle):.0f} deg from the "
+                f"local vertical (the Hermite fit covers up to {math.degrees(HERMITE_MAX_ANGLE):.0f} deg)")
+    return None
 
 
 def _slack(scene: Scene) -> tuple[str, str | None]:
@@ -170,10 +199,19 @@ def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: flo
     lumping = model.lumping
     beads = lumping.segments if lumping is not None and lumping.kind in ("beads", "midpoint") else None
     kind, reason = _slack(scene)
+    if lumping is not None and lumping.kind == "elements":
+        if kind != "variable":
+            raise ValueError(f"no error estimate for {model.spec} at a fixed length (its fit covers changing "
+                             "lengths; at a fixed length the rule uses the dumbbells and bead:N)")
+        if (why := continuum_reason(scene, t0, t1)) is not None:
+            raise ValueError(f"no error estimate for {model.spec} on this scene: {why}")
+        _, longest = scene.deployer.length_range(L)
+        c, order = HERMITE_VARIABLE
+        return c * rho * longest / M / lumping.segments**order
     if kind == "variable":
         if beads is None:
-            raise ValueError(f"no error estimate for {model.spec} under a changing length; the rule covers bead:N "
-                             "and strain:N")
+            raise ValueError(f"no error estimate for {model.spec} under a changing length; the rule covers bead:N, "
+                             "strain:N and hermite:n")
         _, longest = scene.deployer.length_range(L)
         return BEAD_VARIABLE * rho * longest / M / beads
     if lumping is not None and lumping.kind == "midpoint":
@@ -260,12 +298,24 @@ def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY, t0: float
     check_real("t1", t1, low=float(t0), low_open=True)
     if rtol is not None:
         check_real("rtol", rtol, low=0.0, low_open=True)
-    if scene.variable_length and not scene.platform.fixed:
-        warnings.warn("model='auto': a deployment from a free platform runs on the continuum models alone, and no "
-                      "error estimate is calibrated for them; using hermite:4. Check convergence against hermite:n "
-                      "at other n (docs/hermite.md §8)", stacklevel=3)
-        return model_from_spec("hermite:4")
     kind, reason = _slack(scene)
+    if kind == "variable":
+        why = continuum_reason(scene, t0, t1)
+        if why is None:
+            c = model_error_estimate(scene, model_from_spec("hermite:1"), t1, t0)
+            n = max(1, math.ceil((SAFETY * c / accuracy) ** (1.0 / HERMITE_VARIABLE[1]) - 1e-9))
+            if n > MAX_ELEMENTS_VARIABLE:
+                warnings.warn(f"model='auto': no element count up to {MAX_ELEMENTS_VARIABLE} reaches the accuracy "
+                              f"{accuracy:g} asked on this scene; using hermite:{MAX_ELEMENTS_VARIABLE}, estimated "
+                              f"error {c / MAX_ELEMENTS_VARIABLE ** HERMITE_VARIABLE[1]:.2g} (docs/hermite.md §7)",
+                              stacklevel=3)
+                n = MAX_ELEMENTS_VARIABLE
+            return model_from_spec(f"hermite:{n}")
+        if not scene.platform.fixed:
+            warnings.warn(f"model='auto': a deployment from a free platform runs on the continuum models alone, and "
+                          f"their error estimate does not cover this scene ({why}); using hermite:4. Check "
+                          "convergence against hermite:n at other n (docs/hermite.md §8)", stacklevel=3)
+            return model_from_spec("hermite:4")
     cap, order = (MAX_BEADS_VARIABLE, 1) if kind == "variable" else (MAX_BEADS_FIXED, 2)
     if kind == "uncalibrated":
         warnings.warn(f"model='auto': no calibrated error estimate for this scene ({reason}); using bead:{cap}. "

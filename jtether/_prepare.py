@@ -109,8 +109,11 @@ def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0
                     t1=float(t1) if concrete else None, n_saves=int(ts.shape[0]), max_steps=max_steps,
                     dt0=dt0 if dt0 is None or concrete else None)
     if automatic:
-        settings.update(model_rule="auto", accuracy=float(accuracy),
-                        model_error_estimate=model_error_estimate(scene, model, float(t1), float(t0)))
+        try:
+            estimate = model_error_estimate(scene, model, float(t1), float(t0))
+        except ValueError:  # a scene no fit covers: the choice has warned why
+            estimate = None
+        settings.update(model_rule="auto", accuracy=float(accuracy), model_error_estimate=estimate)
     if fixed_step:
         settings.update(substeps=int(solver.substeps) if is_concrete(solver.substeps) else None)
     if not model.remeshes(scene):

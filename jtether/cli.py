@@ -41,7 +41,7 @@ def _model_help(overrides: str) -> str:
 
     families = "; ".join(f"{' or '.join(repr(u) for u in entry.usages)}: {entry.summary}"
                          for entry in registered_models())
-    return (f"'auto' (the cheapest model whose estimated lumping error meets --accuracy: docs/benchmark.md, 'The "
+    return (f"'auto' (the cheapest model whose estimated model error meets --accuracy: docs/benchmark.md, 'The "
             f"default model'); {families} (overrides {overrides})")
 
 
@@ -206,7 +206,9 @@ def _solver_note(requested, settings) -> str:
 def _model_note(settings) -> str:
     if settings.get("model_rule") != "auto":
         return ""
-    return (f" (auto: estimated lumping error {settings['model_error_estimate']:.1g} for accuracy "
+    if settings.get("model_error_estimate") is None:
+        return f" (auto, for accuracy {settings['accuracy']:g}: no error estimate covers this scene)"
+    return (f" (auto: estimated model error {settings['model_error_estimate']:.1g} for accuracy "
             f"{settings['accuracy']:g})")
 
 

@@ -198,3 +198,95 @@ def test_auto_strain_pick_meets_the_accuracy():
     reference = jt.simulate(scene, "hermite:4", t1=t1, n_saves=2, solver="kvaerno5", rtol=1e-11, atol=1e-11)
     error = float(np.linalg.norm(np.asarray(auto.end_position[-1] - reference.end_position[-1]))) / 20000.0
     assert error <= 1e-8, error
+
+
+# ------------------------------------------------------------------------------- variable length: hermite:n
+def exponential_deployment(ratio, length=200.0, final=5000.0, density=5e-4, mass=50.0, theta=None, deployer=None):
+    """An exponential profile at L̇/L = ratio·ω from the massless dumbbell's steady angle (sin 2θ = 4κ/(3ω))."""
+    omega = float(jt.HillFrame.from_altitude(400e3).mean_motion)
+    kappa = ratio * omega
+    theta = 0.5 * math.asin(4.0 * kappa / (3.0 * omega)) if theta is None else theta
+    return jt.Scene(field=jt.HillFrame(omega), tether=jt.Tether(length, density, 2e4, jt.KelvinVoigt(0.1)),
+                    end_body=jt.EndBody(mass), initial=jt.Equilibrium(theta=theta),
+                    deployer=deployer or jt.Exponential(kappa, final))
+
+
+def test_rigid_deployment_holds_the_steady_angle_and_its_tension():
+    """At L̇/L = κ from the steady angle the rigid dumbbell keeps θ* (sin 2θ* = 4κ/(3ω)) and its tension is
+    M L(3ω²cos²θ* − κ²), i.e. cos²θ* − κ²/(3ω²) of the static 3ω²LM: deployment or retrieval. RK4 at hω ≤ 0.05
+    errs ~1e-9 over these runs; the checks allow 1e-7."""
+    from jtether._tautness import rigid_deployment
+
+    for ratio in (0.3, -0.2):
+        scene = exponential_deployment(ratio, length=1000.0, final=8000.0 if ratio > 0 else 300.0)
+        t1 = math.log((8000.0 if ratio > 0 else 300.0) / 1000.0) / (ratio * float(scene.field.mean_motion)) - 30.0
+        rigid = rigid_deployment(scene, 0.0, t1)
+        steady = 0.5 * math.asin(4.0 * ratio / 3.0)
+        assert abs(rigid.largest_angle - abs(steady)) < 1e-7
+        assert abs(rigid.least_tension_ratio - (math.cos(steady) ** 2 - ratio**2 / 3.0)) < 1e-7
+
+
+def test_rigid_deployment_sees_slack_and_tumbling():
+    """S2 (a profile accelerating faster than the gravity gradient can pull, from the vertical) goes slack at the
+    start; S3 (an open-loop retrieval) tumbles; a retrieval whose reel stops inside the run jerks the line slack
+    (L̇ jumps up); a closed-loop deployer has no profile to look at."""
+    from jtether._tautness import rigid_deployment
+
+    s2, s3 = scene_file("s2_deploy"), scene_file("s3_retrieve")
+    assert rigid_deployment(s2.scene, 0.0, float(s2.run.t1)).least_tension_ratio < 0.0
+    assert rigid_deployment(s3.scene, 0.0, float(s3.run.t1)).largest_angle > math.radians(80.0)
+    stop = exponential_deployment(0.0, length=1000.0, theta=0.0, deployer=jt.UniformRate(-0.1, 700.0))
+    jerk = rigid_deployment(stop, 0.0, 4000.0)
+    assert jerk.least_tension_ratio == -math.inf and jerk.least_at == pytest.approx(3000.0)
+    before = rigid_deployment(stop, 0.0, 2900.0)
+    assert before.least_tension_ratio > 0.8 and before.largest_angle < math.radians(10.0), before
+    reel = exponential_deployment(0.0, theta=0.0, deployer=jt.Reel(inertia=0.05, radius=0.15, stored_length=2000.0,
+                                                                     min_length=50.0, initial_rate=-0.5,
+                                                                     torque=jt.BrakeTorque(0.0)))
+    assert rigid_deployment(reel, 0.0, 100.0) is None
+
+
+def test_auto_takes_hermite_for_a_taut_deployment():
+    """A taut prescribed deployment in orbit gets hermite:n, the fewest elements whose estimate c·μ/n^p (times the
+    margin) meets the accuracy; a slack or tumbling one, or a closed-loop deployer, keeps the bead rule (with its
+    warning); a free platform's taut deployment takes the same n, an uncovered one hermite:4 with a warning."""
+    s2t = scene_file("s2_taut")
+    t1 = float(s2t.run.t1)
+    for accuracy in (1e-4, 1e-6, 1e-7):
+        model = jt.default_model(s2t.scene, t1, accuracy)
+        n = model.lumping.segments
+        assert model.spec.startswith("hermite:")
+        assert rule.SAFETY * jt.model_error_estimate(s2t.scene, model, t1) <= accuracy
+        if n > 1:
+            assert rule.SAFETY * jt.model_error_estimate(s2t.scene, f"hermite:{n - 1}", t1) > accuracy
+    free = scene_file("s2_free")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert jt.default_model(free.scene, t1, 1e-6).spec == jt.default_model(s2t.scene, t1, 1e-6).spec
+    s2 = scene_file("s2_deploy")
+    with pytest.warns(UserWarning, match="no bead count up to 16"):
+        assert jt.default_model(s2.scene, 6000.0, 1e-6).spec == "bead:16"
+    with pytest.raises(ValueError, match="tension falls to .* slack"):
+        jt.model_error_estimate(s2.scene, "hermite:4", 6000.0)
+    s3 = scene_file("s3_retrieve")
+    with pytest.raises(ValueError, match="swings .* deg from the local vertical"):
+        jt.model_error_estimate(s3.scene, "hermite:4", float(s3.run.t1))
+    with pytest.raises(ValueError, match="at a fixed length"):
+        jt.model_error_estimate(scene_file("s1_soft").scene, "hermite:4", 100.0)
+    slack_free = eqx.tree_at(lambda s: s.platform, s2.scene, jt.Platform(False, 1000.0))
+    with pytest.warns(UserWarning, match="free platform .* does not cover this scene .* slack"):
+        assert jt.default_model(slack_free, 6000.0, 1e-6).spec == "hermite:4"
+
+
+def test_auto_without_an_estimate_runs_and_says_so():
+    """Where the rule warns that no fit covers the scene, the run goes on with the model it named (the plan is
+    built; nothing is compiled here), its settings carry no estimate, and `jtether run`'s model line says so."""
+    from jtether._prepare import prepare
+    from jtether.cli import _model_note
+
+    scene = jt.Scene(jt.FreeSpace(), jt.Tether(100.0, 1e-3, 1e4), jt.EndBody(10.0),
+                     initial=jt.StraightLine(direction=(1.0, 0.0, 0.0)))
+    with pytest.warns(UserWarning, match="no calibrated error estimate"):
+        plan = prepare(scene, "auto", t1=1.0, n_saves=2)
+    assert plan.settings["model"] == "bead:64" and plan.settings["model_error_estimate"] is None
+    assert "no error estimate covers this scene" in _model_note(plan.settings)

@@ -60,8 +60,10 @@ def test_scenes_it_cannot_represent_raise_before_compiling():
     for spec in ("bead:4", "strain:4"):  # the chains pay out from the origin
         with pytest.raises(ValueError, match="deployment from a free platform .* needs 'hermite:n' or 'ritz:m'"):
             jt.simulate(free_platform_deployment(), spec, t1=1.0)
-    with pytest.warns(UserWarning, match="free platform .* using hermite:4"):
-        assert jt.default_model(free_platform_deployment(), t1=1.0) == jt.Hermite(4)
+    # auto: the chains cannot, so a taut deployment from a free platform gets the fixed platform's hermite:n
+    # (tests/test_default_model.py: an uncovered one hermite:4 with a warning).
+    choice = jt.default_model(free_platform_deployment(), t1=1.0)
+    assert choice == jt.default_model(free_platform_deployment(fixed=True), t1=1.0) and choice.spec.startswith("hermite")
     massless = jt.Scene(base.field, jt.Tether(1000.0, 0.0, 1e4, jt.Hooke()), base.end_body)
     with pytest.raises(ValueError, match="density must be > 0"):
         jt.simulate(massless, "hermite:2", t1=1.0)

@@ -31,7 +31,8 @@ class Nodes(eqx.Module):
 class Lumping(NamedTuple):
     """How a model lumps the tether, for the default model's error estimates: a massless rigid link ('rigid'), a
     massless elastic link ('elastic'), `segments` equal segments with their mass at the nodes ('beads'), or at
-    their midpoints ('midpoint': the strain model's trapezoid weights)."""
+    their midpoints ('midpoint': the strain model's trapezoid weights), or `segments` cubic finite elements on the
+    deployed length ('elements': no lumping, the continuum's Galerkin approximation)."""
 
     kind: str
     segments: int = 1

@@ -12,6 +12,7 @@ import equinox as eqx
 import numpy as np
 from numpy.polynomial import legendre
 
+from ._base import Lumping
 from ._galerkin import AbstractGalerkin
 from ._registry import integer_argument, register
 
@@ -68,6 +69,10 @@ class Hermite(AbstractGalerkin):
     @property
     def size(self):
         return 2 * self.elements + 1
+
+    @property
+    def lumping(self):
+        return Lumping("elements", self.elements)
 
     def _unknowns(self, element: np.ndarray) -> np.ndarray:
         """Indices of (r_k, h r'_k, r_{k+1}, h r'_{k+1}) for the elements [σ_k, σ_{k+1}], shape (len, 4); r_0's

@@ -1,0 +1,177 @@
+"""The Hermite elements' discretisation error under a changing length: the data behind hermite:n's place in
+`model="auto"` (jtether/_default_model.py).
+
+On taut deployments and retrievals in a 400 km orbit (exponential and smooth profiles; line-to-end-mass ratios
+μ = ρL_max/M from 0.05 to 1; seven calibration scenes and three held out, below), hermite:n (n = 1, 2, 3, 4, 6)
+and the reference hermite:8 run to t1 under Kvaerno5 at rtol = atol = `--rtol` (default 1e-9: on S2-taut the
+element runs at 1e-9 and 1e-10 end 2–3e-13 of L_max apart, docs/benchmark.md "The taut deployment"). Each model's error is its end-body distance from
+hermite:8's at t1 and its largest over the saves, over the longest deployed length; hermite:6's distance from
+hermite:8 bounds the reference's own error (at the observed order it is ≤ 1/4 of it). Beside them: what the
+rigid dumbbell does under the profile (jtether/_tautness.py: least tension over the static one, largest angle),
+the continuum's least platform tension over the saves, and, for the cost of the choice, the run time of each
+hermite:n and of bead:16 (the bead rule's cap) under the automatic solver at the default rtol.
+
+Run:  python experiments/hermite_auto.py [--scenes a,b,...] [--rtol 1e-10]     Writes results/hermite_auto.json
+(each scene's entry replaced, the others kept).
+"""
+
+import argparse
+import json
+import math
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import jtether as jt
+from jtether._defaults import RTOL
+from jtether._tautness import rigid_deployment
+from results_io import write_json_atomic
+from work_precision import machine_info
+
+RESULTS = Path(__file__).parent / "results"
+OMEGA = float(jt.HillFrame.from_altitude(400e3).mean_motion)
+HERMITE_N = (1, 2, 3, 4, 6)
+REFERENCE = "hermite:8"
+
+TEMPLATE = """name = "{name}"
+[field]
+kind = "hill"
+altitude = 400e3
+[tether]
+length = {length}
+density = {density}
+EA = {EA}
+law = "kelvin_voigt"
+alpha = 0.1
+[platform]
+kind = "fixed"
+[end_body]
+mass = {mass}
+[initial]
+kind = "equilibrium"
+theta_deg = {theta_deg}
+[deployment]
+{deployment}
+[run]
+t1 = {t1}
+n_saves = 61
+"""
+
+
+def exponential(name, length, final, ratio, density, mass, EA=2e4, held_out=False):
+    """L̇/L = ratio·ω from `length` to `final`, from the massless dumbbell's steady angle, to 20 s before the
+    profile stops (the stop is a kink)."""
+    kappa = ratio * OMEGA
+    theta = 0.5 * math.degrees(math.asin(4.0 * kappa / (3.0 * OMEGA)))
+    t1 = math.log(final / length) / kappa - 20.0
+    deployment = f'kind = "exponential"\nkappa = {kappa!r}\nfinal_length = {final}'
+    return name, dict(toml=TEMPLATE.format(name=name, length=length, density=density, EA=EA, mass=mass,
+                                           theta_deg=theta, deployment=deployment, t1=round(t1, 1)),
+                      held_out=held_out)
+
+
+def smooth(name, length, final, duration, density, mass, EA=2e4, held_out=False):
+    """A Bézier profile from rest to rest (`kind = "profile"`), from the vertical."""
+    deployment = f'kind = "profile"\nduration = {duration}\nfinal_length = {final}'
+    return name, dict(toml=TEMPLATE.format(name=name, length=length, density=density, EA=EA, mass=mass,
+                                           theta_deg=0.0, deployment=deployment, t1=duration),
+                      held_out=held_out)
+
+
+SCENES = dict([
+    exponential("S2-taut: 100 m -> 20 km at 0.3 omega, mu 0.26", 100.0, 20000.0, 0.3, 3.3e-4, 25.0),
+    exponential("500 m -> 2 km at 0.3 omega, mu 0.2 (tests/test_ritz.py)", 500.0, 2000.0, 0.3, 0.01, 100.0,
+                EA=1e5),
+    exponential("1 km -> 10 km at 0.5 omega, mu 0.5", 1000.0, 10000.0, 0.5, 1e-3, 20.0, EA=5e4),
+    exponential("200 m -> 5 km at 0.15 omega, mu 0.05", 200.0, 5000.0, 0.15, 5e-4, 50.0),
+    exponential("10 km -> 2 km at -0.3 omega, mu 0.13", 10000.0, 2000.0, -0.3, 3.3e-4, 25.0),
+    exponential("5 km -> 1 km at -0.2 omega, mu 0.05", 5000.0, 1000.0, -0.2, 1e-3, 100.0),
+    smooth("smooth 1 km -> 6 km in 12000 s, mu 1", 1000.0, 6000.0, 12000.0, 2e-3, 12.0, EA=4e4),
+    exponential("held out: 300 m -> 8 km at 0.4 omega, mu 0.4", 300.0, 8000.0, 0.4, 2e-3, 40.0, EA=3e4,
+                held_out=True),
+    exponential("held out: 8 km -> 1.5 km at -0.25 omega, mu 0.07", 8000.0, 1500.0, -0.25, 5e-4, 60.0,
+                held_out=True),
+    smooth("held out: smooth 500 m -> 3 km in 8000 s, mu 0.2", 500.0, 3000.0, 8000.0, 1e-3, 15.0,
+           held_out=True),
+    ("held out: examples/scenes/s2_free.toml (S2-taut from a free 1000 kg platform)",
+     dict(toml=(Path(__file__).parent.parent / "examples" / "scenes" / "s2_free.toml").read_text(), held_out=True)),
+])
+
+
+def run(scene, spec, t1, rtol, solver):
+    start = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        traj = jt.simulate(scene, spec, solver=solver, t1=t1, n_saves=61, rtol=rtol, atol=rtol,
+                           max_steps=4_000_000)
+    return traj, dict(model=spec, solver=traj.settings["solver"], rtol=rtol, wall_seconds=time.perf_counter() - start,
+                      run_seconds=traj.stats["run_seconds"], compile_seconds=traj.stats.get("compile_seconds"),
+                      steps=int(traj.stats["num_steps"]), rejected=int(traj.stats.get("num_rejected_steps", 0)),
+                      least_platform_tension=float(np.min(np.asarray(traj.tension_platform))),
+                      least_tension=float(np.min(np.asarray(traj.tensions))),
+                      warnings=[str(w.message)[:200] for w in caught])
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--scenes", default=None, help="comma-separated indices into SCENES (default all)")
+    parser.add_argument("--rtol", type=float, default=1e-9)
+    parser.add_argument("--no-cost", action="store_true", help="skip the cost runs at the default rtol")
+    args = parser.parse_args()
+    path = RESULTS / "hermite_auto.json"
+    out = json.loads(path.read_text()) if path.exists() else dict(scenes={})
+    out.update(description=__doc__.split("\n\n")[0], started=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+               machine=machine_info(), rtol=args.rtol, reference=REFERENCE)
+    names = list(SCENES)
+    chosen = names if args.scenes is None else [names[int(i)] for i in args.scenes.split(",")]
+    for name in chosen:
+        toml = SCENES[name]["toml"]
+        loaded = jt.parse_scene(toml)
+        scene, t1 = loaded.scene, float(loaded.run.t1)
+        low, high = scene.deployer.length_range(float(scene.tether.length))
+        rigid = rigid_deployment(scene, 0.0, t1)
+        result = dict(toml=toml, held_out=SCENES[name]["held_out"], t1=t1, error_scale=high,
+                      mu=float(scene.tether.density) * high / float(scene.end_body.mass),
+                      rigid=dict(least_tension_ratio=rigid.least_tension_ratio, least_at=rigid.least_at,
+                                 largest_angle_deg=math.degrees(rigid.largest_angle)))
+        print(f"{name}: mu {result['mu']:.3g}, rigid least tension {rigid.least_tension_ratio:.3f} of static, "
+              f"largest angle {math.degrees(rigid.largest_angle):.1f} deg", flush=True)
+        reference, row = run(scene, REFERENCE, t1, args.rtol, "kvaerno5")
+        ref_end = np.asarray(reference.end_position)
+        result["reference"] = row
+        rows = []
+        for n in HERMITE_N:
+            traj, row = run(scene, f"hermite:{n}", t1, args.rtol, "kvaerno5")
+            distance = np.linalg.norm(np.asarray(traj.end_position) - ref_end, axis=-1) / high
+            row.update(error=float(distance[-1]), error_over_saves=float(np.max(distance)),
+                       estimate=_estimate(scene, f"hermite:{n}", t1))
+            rows.append(row)
+            print(f"  hermite:{n}: error {row['error']:.2e} (over saves {row['error_over_saves']:.2e}), "
+                  f"{row['steps']} steps, least platform tension {row['least_platform_tension']:.3g} N", flush=True)
+        result["rows"] = rows
+        if not args.no_cost:
+            cost = []
+            for spec in [f"hermite:{n}" for n in HERMITE_N[:4]] + ["bead:16"]:
+                try:
+                    _, row = run(scene, spec, t1, RTOL, "auto")
+                except jt.SimulationError as error:
+                    row = dict(model=spec, failed=str(error)[:300])
+                cost.append(row)
+                print(f"  cost {spec}: {row.get('run_seconds', float('nan')):.3g} s run "
+                      f"({row.get('solver')}, {row.get('steps')} steps)", flush=True)
+            result["cost"] = cost
+        out["scenes"][name] = result
+        write_json_atomic(path, out)
+
+
+def _estimate(scene, spec, t1):
+    try:
+        return jt.model_error_estimate(scene, spec, t1)
+    except ValueError:
+        return None
+
+
+if __name__ == "__main__":
+    main()
