@@ -41,10 +41,12 @@ DUMBBELL_SWING = 0.047
 # μ = ρL_max/M.
 BEAD_VARIABLE = 1.3
 # Hermite elements under a changing length (experiments/hermite_auto.py: taut deployments and retrievals in orbit,
-# hermite:1–6 against hermite:8, μ = ρL_max/M 0.05–1): the end-body error over the saves, an upper envelope
-# c·μ/n^p of the calibration scenes (the elements' h⁴; nodes superconverge to h⁵ on a quiet line, e.g. S2-taut,
-# where the envelope is 20× cautious).
-HERMITE_VARIABLE = (1.4e-4, 4)
+# hermite:1–6 against hermite:8, μ = ρL_max/M 0.05–0.5): the largest end-body error over the saves, an upper
+# envelope c·μ/n⁴ of the calibration scenes (the elements' h⁴; on a quiet line the nodes superconverge, h⁵), with
+# one c for deployments and one for runs that reel in (retrieval pumps the line's transverse waves).
+HERMITE_DEPLOYMENT = 4.0e-4
+HERMITE_RETRIEVAL = 7.0e-3
+HERMITE_ORDER = 4
 MAX_ELEMENTS_VARIABLE = 8
 # The Hermite fit covers a prescribed profile in orbit whose rigid dumbbell (jtether/_tautness.py) keeps its
 # tension above `TAUT_MARGIN` of the static one and stays within this angle of the local vertical.
@@ -206,8 +208,8 @@ def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: flo
         if (why := continuum_reason(scene, t0, t1)) is not None:
             raise ValueError(f"no error estimate for {model.spec} on this scene: {why}")
         _, longest = scene.deployer.length_range(L)
-        c, order = HERMITE_VARIABLE
-        return c * rho * longest / M / lumping.segments**order
+        c = HERMITE_RETRIEVAL if rigid_deployment(scene, float(t0), float(t1)).retrieves else HERMITE_DEPLOYMENT
+        return c * rho * longest / M / lumping.segments**HERMITE_ORDER
     if kind == "variable":
         if beads is None:
             raise ValueError(f"no error estimate for {model.spec} under a changing length; the rule covers bead:N, "
@@ -280,10 +282,13 @@ def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY, t0: float
     """The model `simulate(scene, model="auto", accuracy=...)` uses: the cheapest of the rigid dumbbell, the
     elastic dumbbell and bead:N (N = 2 … 64; 16 under a changing length, beads of L_max/N) whose
     `model_error_estimate` times `SAFETY` is at most `accuracy` (a relative end-body error at t1). Where the
-    line can go slack (`slack_reason`) or the length changes, only beads; a deployment from a free platform,
-    which only the continuum models represent, gets hermite:4 and a warning that no estimate covers it. Where no
-    bead count within the cap reaches the accuracy, or the scene is one no fit covers, the cap is used and a
-    warning says why.
+    line can go slack (`slack_reason`), only beads. Under a changing length: hermite:n (n ≤
+    `MAX_ELEMENTS_VARIABLE`, the fewest whose estimate times `SAFETY` meets the accuracy) where the Hermite fit
+    covers the scene (`continuum_reason`: a prescribed profile in orbit that keeps the line taut and near the
+    vertical), from a fixed or a free platform; otherwise bead:N, and a deployment from a free platform, which only
+    the continuum models represent, gets hermite:4 and a warning that no estimate covers it. Where no count
+    within the cap reaches the accuracy, or the scene is one no fit covers, the cap is used and a warning says
+    why.
 
     `rtol`: the run's tolerance where its solver is chosen automatically too (`simulate` passes it then; None: the
     solver is the caller's). With it, a taut fixed-length line in orbit whose chosen bead:N has its top axial
@@ -303,11 +308,11 @@ def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY, t0: float
         why = continuum_reason(scene, t0, t1)
         if why is None:
             c = model_error_estimate(scene, model_from_spec("hermite:1"), t1, t0)
-            n = max(1, math.ceil((SAFETY * c / accuracy) ** (1.0 / HERMITE_VARIABLE[1]) - 1e-9))
+            n = max(1, math.ceil((SAFETY * c / accuracy) ** (1.0 / HERMITE_ORDER) - 1e-9))
             if n > MAX_ELEMENTS_VARIABLE:
                 warnings.warn(f"model='auto': no element count up to {MAX_ELEMENTS_VARIABLE} reaches the accuracy "
                               f"{accuracy:g} asked on this scene; using hermite:{MAX_ELEMENTS_VARIABLE}, estimated "
-                              f"error {c / MAX_ELEMENTS_VARIABLE ** HERMITE_VARIABLE[1]:.2g} (docs/hermite.md §7)",
+                              f"error {c / MAX_ELEMENTS_VARIABLE ** HERMITE_ORDER:.2g} (docs/hermite.md §7)",
                               stacklevel=3)
                 n = MAX_ELEMENTS_VARIABLE
             return model_from_spec(f"hermite:{n}")

@@ -44,9 +44,11 @@ def simulate(
     - `scene`: a `Scene` (or a parsed `SceneFile`).
     - `model`: a model instance or spec (`jt.model_from_spec`; `jtether run --help` lists them), or
       'auto': `default_model(scene, t1, accuracy, t0, rtol)` (rtol passed where the solver is automatic too), the
-      cheapest of the dumbbells and bead:N whose estimated lumping error at t1 (`model_error_estimate`, with a 1.5
+      cheapest of the dumbbells and bead:N whose estimated model error at t1 (`model_error_estimate`, with a 1.5
       margin) is at most `accuracy`, a relative end-body error, or strain:M in place of an overdamped bead:N on a
-      stiff taut line in orbit (docs/benchmark.md, "The default model").
+      stiff taut line in orbit (docs/benchmark.md, "The default model"); under a changing length hermite:n, the
+      fewest elements whose estimate meets it, where a prescribed profile in orbit keeps the line taut and near
+      the vertical (`jt.continuum_reason`; docs/hermite.md §7), else bead:N.
     - `t1`, `t0`: end and start times [s]; `ts`: save times (default `n_saves` equally spaced).
     - `solver`: a diffrax solver, a name ('rk4', 'leapfrog', 'newmark', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3',
       'kvaerno5', 'kencarp3', 'kencarp4', 'kencarp5') or

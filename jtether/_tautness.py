@@ -15,6 +15,7 @@ tension impulse and e, w carry on; a jump up (the line paid out faster than the 
 import math
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -31,12 +32,13 @@ MAX_STEPS = 20_000
 
 class RigidDeployment(NamedTuple):
     """What the rigid dumbbell does under the profile: its least tension over the static one at the same length
-    (3ω²LM in orbit, gM on the ground; −inf at a jump up of L̇), the time of it [s], and its largest angle from
-    the local vertical [rad]."""
+    (3ω²LM in orbit, gM on the ground; −inf at a jump up of L̇), the time of it [s], its largest angle from
+    the local vertical [rad], and whether the profile reels in (L̇ < 0) anywhere in the run."""
 
     least_tension_ratio: float
     least_at: float
     largest_angle: float
+    retrieves: bool
 
 
 def _field_force(scene: Scene):
@@ -72,6 +74,24 @@ def _start(scene: Scene, rate0: float, length0: float):
     return None
 
 
+# Profile samples are taken in chunks of one size, so that one compile per profile type serves every call.
+CHUNK = 1024
+
+
+@eqx.filter_jit
+def _chunk(profile, times, length0):
+    return jax.vmap(lambda t: jnp.stack(profile.rates(t, length0)))(times)
+
+
+def _rates_at(profile: AbstractProfile, times, length0: float) -> np.ndarray:
+    """(L, L̇, L̈) at `times`, shape (len(times), 3)."""
+    times = np.atleast_1d(np.asarray(times, float))
+    padded = np.concatenate([times, np.full(-len(times) % CHUNK, times[-1])])
+    parts = [np.asarray(_chunk(profile, jnp.asarray(padded[i:i + CHUNK]), length0))
+             for i in range(0, len(padded), CHUNK)]
+    return np.concatenate(parts)[: len(times)]
+
+
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
@@ -88,7 +108,9 @@ def rigid_deployment(scene: Scene, t0: float, t1: float) -> RigidDeployment | No
     force, static, n = forces
     length0 = float(scene.tether.length)
     profile = scene.deployer
-    rates = jax.vmap(lambda t: jnp.stack(profile.rates(t, length0)))
+
+    def rates(times):
+        return _rates_at(profile, jnp.asarray(times, float), length0)
     kinks = sorted(float(k) for k in np.asarray(profile.kink_times(length0)) if t0 < float(k) < t1)
     first = np.asarray(rates(jnp.asarray([t0])))[0]
     start = _start(scene, float(first[1]), float(first[0]))
@@ -96,7 +118,7 @@ def rigid_deployment(scene: Scene, t0: float, t1: float) -> RigidDeployment | No
         return None
     e, w = start
     mass = float(scene.end_body.mass)
-    least, least_at, largest = math.inf, t0, 0.0
+    least, least_at, largest, retrieves = math.inf, t0, 0.0, False
     edges = [t0, *kinks, t1]
     for a, b in zip(edges[:-1], edges[1:]):
         coarse = np.asarray(rates(jnp.linspace(a, b, 65)))
@@ -111,10 +133,11 @@ def rigid_deployment(scene: Scene, t0: float, t1: float) -> RigidDeployment | No
         times[0] += 1e-9 * max(1.0, abs(a)) if a > t0 else 0.0
         times[-1] -= 1e-9 * max(1.0, abs(b)) if b < t1 else 0.0
         grid = np.asarray(rates(jnp.asarray(times))).tolist()
+        retrieves = retrieves or min(row[1] for row in grid) < 0.0
         if a > t0:
             before = float(np.asarray(rates(jnp.asarray([a - 1e-9 * max(1.0, abs(a))])))[0, 1])
             if grid[0][1] - before > 1e-12 * max(1.0, abs(before)):
-                return RigidDeployment(-math.inf, a, largest)
+                return RigidDeployment(-math.inf, a, largest, retrieves)
 
         def rate(k, e, w):
             length, ldot, lddot = grid[k]
@@ -152,4 +175,4 @@ def rigid_deployment(scene: Scene, t0: float, t1: float) -> RigidDeployment | No
         ratio = tension / (mass * static(grid[-1][0]))
         if ratio < least:
             least, least_at = ratio, b
-    return RigidDeployment(least, least_at, largest)
+    return RigidDeployment(least, least_at, largest, retrieves)
