@@ -8,11 +8,14 @@ element runs at 1e-9 and 1e-10 end 2–3e-13 of L_max apart, docs/benchmark.md "
 hermite:8's at t1 and its largest over the saves, over the longest deployed length; hermite:6's distance from
 hermite:8 bounds the reference's own error (at the observed order it is ≤ 1/4 of it). Beside them: what the
 rigid dumbbell does under the profile (jtether/_tautness.py: least tension over the static one, largest angle),
-the continuum's least platform tension over the saves, and, for the cost of the choice, the run time of each
-hermite:n and of bead:16 (the bead rule's cap) under the automatic solver at the default rtol.
+the continuum's least platform tension over the saves, the rule's estimate and choice (`model="auto"` at 1e-4 …
+1e-8), and, for the cost of the choice, the run time of auto's hermite:n at 1e-4 and 1e-6 and of bead:16 (the bead
+rule's cap) under the automatic solver at the default rtol.
 
-Run:  python experiments/hermite_auto.py [--scenes a,b,...] [--rtol 1e-10]     Writes results/hermite_auto.json
-(each scene's entry replaced, the others kept).
+Run:  python experiments/hermite_auto.py [--scenes i,j,...] [--rtol 1e-9] [--no-cost]
+      python experiments/hermite_auto.py --estimates            (the current rule's estimates and choices only)
+      python experiments/hermite_auto.py --cost-only [--scenes]  (the cost runs only)
+Writes results/hermite_auto.json (each scene's entry replaced, the others kept).
 """
 
 import argparse
@@ -119,9 +122,23 @@ def main():
     parser.add_argument("--scenes", default=None, help="comma-separated indices into SCENES (default all)")
     parser.add_argument("--rtol", type=float, default=1e-9)
     parser.add_argument("--no-cost", action="store_true", help="skip the cost runs at the default rtol")
+    parser.add_argument("--cost-only", action="store_true", help="only the cost runs, for the stored scenes")
+    parser.add_argument("--estimates", action="store_true",
+                        help="only re-evaluate the stored rows' estimates and auto's choice with the current rule")
     args = parser.parse_args()
     path = RESULTS / "hermite_auto.json"
     out = json.loads(path.read_text()) if path.exists() else dict(scenes={})
+    if args.estimates or args.cost_only:
+        for name, result in out["scenes"].items():
+            _estimates(result)
+            if args.cost_only and (args.scenes is None or name in [list(SCENES)[int(i)] for i in args.scenes.split(",")]):
+                print(name, flush=True)
+                loaded = jt.parse_scene(result["toml"])
+                _cost(result, loaded.scene, float(loaded.run.t1))
+                write_json_atomic(path, out)
+        out["estimates_evaluated"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+        write_json_atomic(path, out)
+        return
     out.update(description=__doc__.split("\n\n")[0], started=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                machine=machine_info(), rtol=args.rtol, reference=REFERENCE)
     names = list(SCENES)
@@ -151,19 +168,43 @@ def main():
             print(f"  hermite:{n}: error {row['error']:.2e} (over saves {row['error_over_saves']:.2e}), "
                   f"{row['steps']} steps, least platform tension {row['least_platform_tension']:.3g} N", flush=True)
         result["rows"] = rows
+        _estimates(result)
         if not args.no_cost:
-            cost = []
-            for spec in [f"hermite:{n}" for n in HERMITE_N[:4]] + ["bead:16"]:
-                try:
-                    _, row = run(scene, spec, t1, RTOL, "auto")
-                except jt.SimulationError as error:
-                    row = dict(model=spec, failed=str(error)[:300])
-                cost.append(row)
-                print(f"  cost {spec}: {row.get('run_seconds', float('nan')):.3g} s run "
-                      f"({row.get('solver')}, {row.get('steps')} steps)", flush=True)
-            result["cost"] = cost
+            _cost(result, scene, t1)
         out["scenes"][name] = result
         write_json_atomic(path, out)
+
+
+def _cost(result, scene, t1):
+    """Run time under the automatic solver at the default rtol of auto's choices at 1e-4 and 1e-6 and of bead:16
+    (the bead rule's cap under a changing length)."""
+    specs = sorted({result["auto"][a]["model"] for a in ("0.0001", "1e-06")})
+    specs += ["bead:16"] if scene.platform.fixed else []  # the chains pay out from the origin only
+    cost = []
+    for spec in specs:
+        try:
+            _, row = run(scene, spec, t1, RTOL, "auto")
+        except jt.SimulationError as error:
+            row = dict(model=spec, failed=str(error)[:300])
+        cost.append(row)
+        print(f"  cost {spec}: {row.get('run_seconds', float('nan')):.3g} s run ({row.get('solver')}, "
+              f"{row.get('steps')} steps)", flush=True)
+    result["cost"] = cost
+
+
+def _estimates(result):
+    """The rule's estimate beside each row and its choice at accuracies 1e-4 … 1e-8, from the scene's TOML."""
+    loaded = jt.parse_scene(result["toml"])
+    scene, t1 = loaded.scene, float(loaded.run.t1)
+    for row in result["rows"]:
+        row["estimate"] = _estimate(scene, row["model"], t1)
+    choices = {}
+    for accuracy in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            choices[f"{accuracy:g}"] = dict(model=jt.default_model(scene, t1, accuracy).spec,
+                                            warnings=[str(w.message)[:200] for w in caught])
+    result["auto"] = choices
 
 
 def _estimate(scene, spec, t1):

@@ -121,6 +121,7 @@ def t_machines(_=None):
              ("implicit_cost.json", "python experiments/implicit_cost.py"),
              ("auto_tolerance.json", "python experiments/auto_tolerance.py"),
              ("hermite_solvers.json", "python experiments/hermite_solvers.py"),
+             ("hermite_auto.json", "python experiments/hermite_auto.py"),
              ("strain_solvers.json", "python experiments/strain_solvers.py")]
     rows = []
     for name, command in files:
@@ -521,6 +522,50 @@ def t_fixed_step(_=None):
     return table(["scene", "code", "method", "step [s]", "run [s] (median)", "error / L"], rows)
 
 
+def t_hermite_auto(_=None):
+    d = load("hermite_auto.json")
+    counts = sorted({int(r["model"].split(":")[1]) for res in d["scenes"].values() for r in res["rows"]})
+    rows = []
+    for name, res in d["scenes"].items():
+        by = {int(r["model"].split(":")[1]): r for r in res["rows"]}
+        cells = []
+        for n in counts:
+            r = by.get(n)
+            if r is None:
+                cells.append("—")
+                continue
+            ratio = "" if r.get("estimate") is None else f" ({r['estimate'] / r['error_over_saves']:.2g}×)"
+            cells.append(f"{r['error_over_saves']:.2g}{ratio}")
+        rigid = res["rigid"]
+        rows.append([name + (" *(held out)*" if res["held_out"] and "held out" not in name else ""),
+                     f"{res['mu']:.2g}", f"{rigid['least_tension_ratio']:.3f}", f"{rigid['largest_angle_deg']:.1f}",
+                     *cells])
+    return table(["scene", "μ = ρL_max/M", "rigid: least T / static", "rigid: largest angle [°]",
+                  *[f"hermite:{n} error (estimate / error)" for n in counts]], rows)
+
+
+def t_hermite_auto_choice(_=None):
+    d = load("hermite_auto.json")
+    rows = []
+    for name, res in d["scenes"].items():
+        by = {r["model"]: r for r in res["rows"]}
+        cost = {r["model"]: r for r in res.get("cost", [])}
+        cells = []
+        for accuracy in ("0.0001", "1e-06", "1e-08"):
+            choice = res.get("auto", {}).get(accuracy)
+            if choice is None:
+                cells.append("—")
+                continue
+            model = choice["model"]
+            measured = by.get(model, {}).get("error_over_saves")
+            note = "" if measured is None else f", error {measured:.2g}"
+            cells.append(f"{model}{note}" + (" (warns)" if choice["warnings"] else ""))
+        runs = ", ".join(f"{m} {r['run_seconds']:.2g} s" for m, r in cost.items() if "run_seconds" in r) or "—"
+        rows.append([name, *cells, runs])
+    return table(["scene", "auto at 1e-4", "auto at 1e-6", "auto at 1e-8",
+                  "run [s] at rtol 1e-8, automatic solver"], rows)
+
+
 def t_term_cost(_=None):
     d = load("term_cost.json")
     return table(["variant", "jaxpr equations", "µs / evaluation"],
@@ -731,6 +776,8 @@ TABLES = {
     "model_resolution_cost": lambda _=None: model_resolution_cost(load("model_resolution.json")),
     "model_resolution_held_out": lambda _=None: model_resolution_held_out(load("model_resolution.json")),
     "term_cost": t_term_cost,
+    "hermite_auto": t_hermite_auto,
+    "hermite_auto_choice": t_hermite_auto_choice,
     "implicit_per_step": t_implicit_per_step,
     "auto_tolerance": t_auto_tolerance,
     "implicit_scenes": t_implicit_scenes,

@@ -39,6 +39,11 @@ HEAVY_DAMPING_FIXED = 1.0
 # Kvaerno5 only past the low end of that range. (Earlier measurement: α = 1 s on light beads, a rate ~1e3 s⁻¹,
 # took Tsit5 2.6 M steps and failed, where Kvaerno5 completed: reported in the issue notes, not re-run here.)
 HEAVY_DAMPING_VARIABLE = 6.0
+# That is for the chains that remesh, whose solve restarts at every save and remesh. A model that runs one solve
+# over a changing length (hermite:n, ritz:m) gets Kvaerno5 wherever it is stability-bound past
+# STIFFNESS_RATIO_IMPLICIT, at any rtol: hermite:2 on a 10 km → 2 km retrieval (ratio 2.2e5, damping factor 4.8)
+# 1.34 s against Tsit5's 12.0 s at rtol 1e-6, 4.3 s against 9.5 s at 1e-8; on a smooth 1 km → 6 km deployment
+# (2.9e5, 5.6) 0.16 s against 18.4 s at 1e-6, 0.94 s against 25 s at 1e-8 (experiments/hermite_auto.py's scenes).
 # When rk4 cannot be used (a Monte Carlo sweep, save times that are traced or do not run from t0 to t1): the
 # stiffness ratio (max_rate × slow time) above which Kvaerno5 beats an explicit adaptive solver, and the tightest
 # rtol at which it still does. S1-stiff (ratio 5.6e4): Kvaerno5 0.16–0.95 s at rtol 1e-5–1e-7 against 4–6 s for
@@ -234,8 +239,10 @@ def default_solver(scene: Scene, model: AbstractTetherModel, ts=None, rtol: floa
     a pure decay, bounds the step but is not read as damping), h_stable = `stable_substep(rate)` and
     h_accurate the RK4 step whose slow-mode error over the run is rtol (`SLOW_FREQUENCY_FACTOR`):
 
-    - **variable length** (a deployer, or a remeshing model): Kvaerno5 (Newton) if the run is stability-bound
-      (h_stable < h_accurate) and the damping factor exceeds `HEAVY_DAMPING_VARIABLE`, else Tsit5;
+    - **variable length** (a deployer, or a remeshing model): for a model that remeshes, Kvaerno5 (Newton) if the
+      run is stability-bound (h_stable < h_accurate) and the damping factor exceeds `HEAVY_DAMPING_VARIABLE`, else
+      Tsit5; for one that does not (hermite:n, ritz:m: one solve over the run), Kvaerno5 if stability-bound and
+      the stiffness ratio exceeds `STIFFNESS_RATIO_IMPLICIT`, else Tsit5;
     - **fixed length, not stability-bound** at this rtol (h_accurate ≤ h_stable: a scene whose fastest rate is
       not far above its slow one): Tsit5;
     - **fixed length, heavily damped** (damping factor > `HEAVY_DAMPING_FIXED` = 1: the top mode overdamped,
@@ -267,8 +274,10 @@ def _auto_name(scene, model, ts, rtol, sweep):
     if model.has_stiff_part and stability_bound and (variable or (
             stiffness_ratio(scene, model) > STIFFNESS_RATIO_IMPLICIT and rtol >= KENCARP_MIN_RTOL)):
         return "kencarp4"
-    if variable:
+    if variable and model.remeshes(scene):
         return "kvaerno5" if stability_bound and damping > HEAVY_DAMPING_VARIABLE else "tsit5"
+    if variable:
+        return "kvaerno5" if stability_bound and stiffness_ratio(scene, model) > STIFFNESS_RATIO_IMPLICIT else "tsit5"
     if not stability_bound:
         return "tsit5"
     if damping > HEAVY_DAMPING_FIXED * (1.0 + 1e-6):

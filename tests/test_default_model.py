@@ -290,3 +290,22 @@ def test_auto_without_an_estimate_runs_and_says_so():
         plan = prepare(scene, "auto", t1=1.0, n_saves=2)
     assert plan.settings["model"] == "bead:64" and plan.settings["model_error_estimate"] is None
     assert "no error estimate covers this scene" in _model_note(plan.settings)
+
+
+@pytest.mark.slow
+def test_auto_hermite_meets_the_accuracy_on_a_held_out_deployment():
+    """Slow (two Kvaerno5 runs of a 4 h deployment, ~2 min). A deployment in no fit (300 m → 8 km at L̇/L = 0.4ω,
+    μ = 0.4; experiments/hermite_auto.py's first held-out scene): simulate(model='auto', accuracy=1e-5) picks
+    hermite:3; its end body stays within 1e-5 of L_max of hermite:6's over the run (measured against hermite:8:
+    3.0e-7 for hermite:3, 7.6e-9 for hermite:6), and the estimate bounds the error."""
+    omega = float(jt.HillFrame.from_altitude(400e3).mean_motion)
+    kappa = 0.4 * omega
+    scene = jt.Scene(field=jt.HillFrame(omega), tether=jt.Tether(300.0, 2e-3, 3e4, jt.KelvinVoigt(0.1)),
+                     end_body=jt.EndBody(40.0), initial=jt.Equilibrium(theta=0.5 * math.asin(4.0 * kappa / (3.0 * omega))),
+                     deployer=jt.Exponential(kappa, 8000.0))
+    t1, accuracy = math.log(8000.0 / 300.0) / kappa - 20.0, 1e-5
+    auto = jt.simulate(scene, t1=t1, n_saves=31, accuracy=accuracy, rtol=1e-9, atol=1e-9)
+    assert auto.settings["model"] == "hermite:3" and auto.settings["solver"] == "kvaerno5"
+    reference = jt.simulate(scene, "hermite:6", t1=t1, n_saves=31, solver="kvaerno5", rtol=1e-9, atol=1e-9)
+    error = float(np.max(np.linalg.norm(np.asarray(auto.end_position - reference.end_position), axis=-1))) / 8000.0
+    assert error <= min(accuracy, auto.settings["model_error_estimate"]), (error, auto.settings)

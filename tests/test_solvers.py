@@ -289,6 +289,18 @@ def test_auto_picks_tsit5_for_variable_length(name):
             assert auto(scene, model, t1, rtol=rtol)[0] == "tsit5", (model, rtol)
 
 
+def test_auto_picks_kvaerno5_for_a_stiff_model_in_one_solve_over_a_changing_length():
+    # hermite:n runs one solve over the whole deployment (no remeshing restarts): stability-bound and stiff, it gets
+    # Kvaerno5 even where its exit element is lightly damped (S3-taut, damping factor 4.8 < HEAVY_DAMPING_VARIABLE,
+    # where bead:N's rule would give Tsit5: measured 1.3 s against 12 s at rtol 1e-6 on the 10 km → 2 km part).
+    for name in ("s2_taut", "s3_taut"):
+        scene, t1 = benchmark_scene(name)
+        model = jt.model_from_spec("hermite:2", scene)
+        assert jt.stiffness_ratio(scene, model) > 2e5
+        for rtol in (1e-5, 1e-8):
+            assert auto(scene, model, t1, rtol=rtol)[0] == "kvaerno5", (name, rtol)
+
+
 def test_auto_picks_kencarp4_for_a_model_with_a_stiff_part():
     # strain:10 declares its axial part stiff (experiments/results/strain_auto.json, one run): on S1-stiff (ratio
     # 5.6e4) KenCarp4 at rtol 1e-6 and 1e-8 (0.12 s and 0.41 s against rk4's 0.98 s and 1.09 s), rk4 at 1e-10
