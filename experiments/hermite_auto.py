@@ -178,17 +178,23 @@ def main():
 def _cost(result, scene, t1):
     """Run time under the automatic solver at the default rtol of auto's choices at 1e-4 and 1e-6 and of bead:16
     (the bead rule's cap under a changing length)."""
-    specs = sorted({result["auto"][a]["model"] for a in ("0.0001", "1e-06")})
+    pick = result["auto"]["1e-06"]["model"]
+    specs = [pick] + sorted({result["auto"]["0.0001"]["model"]} - {pick})
     specs += ["bead:16"] if scene.platform.fixed else []  # the chains pay out from the origin only
-    cost = []
+    cost, ends = [], None
     for spec in specs:
         try:
-            _, row = run(scene, spec, t1, RTOL, "auto")
+            traj, row = run(scene, spec, t1, RTOL, "auto")
         except jt.SimulationError as error:
-            row = dict(model=spec, failed=str(error)[:300])
+            cost.append(dict(model=spec, failed=str(error)[:300]))
+            continue
+        end = np.asarray(traj.end_position)
+        ends = end if ends is None else ends
+        # Against auto's pick at 1e-6 (itself within ~1e-7 of hermite:8 where measured, `rows`).
+        row["error_vs_pick"] = float(np.max(np.linalg.norm(end - ends, axis=-1))) / result["error_scale"]
         cost.append(row)
-        print(f"  cost {spec}: {row.get('run_seconds', float('nan')):.3g} s run ({row.get('solver')}, "
-              f"{row.get('steps')} steps)", flush=True)
+        print(f"  cost {spec}: {row['run_seconds']:.3g} s run ({row['solver']}, {row['steps']} steps), "
+              f"{row['error_vs_pick']:.2g} from {pick}", flush=True)
     result["cost"] = cost
 
 

@@ -522,6 +522,26 @@ def t_fixed_step(_=None):
     return table(["scene", "code", "method", "step [s]", "run [s] (median)", "error / L"], rows)
 
 
+def t_term_cost_sweep(_=None):
+    d = load("term_cost.json")
+    by = {}
+    for r in d.get("sweep", []):
+        by.setdefault(r["beads"], {})[r["variant"]] = r["microseconds_per_evaluation"]
+    base, eccentric, j2 = ("hill, hooke, fixed platform", "hill e = 0.02, hooke, end-body drag",
+                           "hill e = 0.02 + J2, hooke, end-body drag")
+    rows = [[f"bead:{n}", f"{v[base]:.3g}", f"{v[eccentric]:.3g} ({v[eccentric] / v[base]:.2g}×)",
+             f"{v[j2]:.3g} ({v[j2] / v[base]:.2g}×)"] for n, v in sorted(by.items())]
+    solves = {r["variant"]: r for r in d.get("sweep_solves", [])}
+    if solves:
+        b = solves[base]["run_seconds"]
+        rows.append(["bead:20, Tsit5 solve [s] (steps)", f"{b:.3g} ({solves[base]['steps']})",
+                     f"{solves[eccentric]['run_seconds']:.3g} ({solves[eccentric]['steps']}; "
+                     f"{solves[eccentric]['run_seconds'] / b:.2g}×)",
+                     f"{solves[j2]['run_seconds']:.3g} ({solves[j2]['steps']}; {solves[j2]['run_seconds'] / b:.2g}×)"])
+    return table(["model", "circular, no drag: µs / evaluation", "e = 0.02 + end-body drag", "e = 0.02 + J2 + end-body drag"],
+                 rows)
+
+
 def t_hermite_auto(_=None):
     d = load("hermite_auto.json")
     counts = sorted({int(r["model"].split(":")[1]) for res in d["scenes"].values() for r in res["rows"]})
@@ -560,10 +580,11 @@ def t_hermite_auto_choice(_=None):
             measured = by.get(model, {}).get("error_over_saves")
             note = "" if measured is None else f", error {measured:.2g}"
             cells.append(f"{model}{note}" + (" (warns)" if choice["warnings"] else ""))
-        runs = ", ".join(f"{m} {r['run_seconds']:.2g} s" for m, r in cost.items() if "run_seconds" in r) or "—"
+        runs = ", ".join(f"{m} {r['run_seconds']:.2g} s" + (f" ({r['error_vs_pick']:.1g} off)" if r["error_vs_pick"] else "")
+                         for m, r in cost.items() if "run_seconds" in r) or "—"
         rows.append([name, *cells, runs])
     return table(["scene", "auto at 1e-4", "auto at 1e-6", "auto at 1e-8",
-                  "run [s] at rtol 1e-8, automatic solver"], rows)
+                  "run [s] at rtol 1e-8, automatic solver (distance from the 1e-6 pick / L_max)"], rows)
 
 
 def t_term_cost(_=None):
@@ -776,6 +797,7 @@ TABLES = {
     "model_resolution_cost": lambda _=None: model_resolution_cost(load("model_resolution.json")),
     "model_resolution_held_out": lambda _=None: model_resolution_held_out(load("model_resolution.json")),
     "term_cost": t_term_cost,
+    "term_cost_sweep": t_term_cost_sweep,
     "hermite_auto": t_hermite_auto,
     "hermite_auto_choice": t_hermite_auto_choice,
     "implicit_per_step": t_implicit_per_step,

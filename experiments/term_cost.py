@@ -9,10 +9,16 @@ left out should add none) and the time per evaluation, from a compiled `lax.fori
 that feeds each result back into the state and advances the time (so XLA cannot hoist the work), median of
 `--repeats`.
 
-Run:  python experiments/term_cost.py      Writes results/term_cost.json.
+With `--sweep`: the circular Hill scene, the eccentric one with the end body's drag, and that with J2 too, at
+bead:5, 20, 80 and 320, and in a Tsit5 solve of bead:20 (issue 16: a scene with drag, J2 and an eccentric orbit at
+most 1.5× the same scene without them).
+
+Run:  python experiments/term_cost.py [--sweep]      Writes results/term_cost.json.
 """
 
 import argparse
+import json
+import math
 import statistics
 import time
 from pathlib import Path
@@ -92,11 +98,55 @@ def measure(scene, n, evaluations, repeats):
     return equations, statistics.median(times), times
 
 
+# Issue 16's speed item: a scene with drag, J2 and an eccentric orbit against the same scene without them, at several
+# bead counts (the frame's work is per evaluation, the chain's per node) and in a solve (what a user waits for).
+SWEEP = ("hill, hooke, fixed platform", "hill e = 0.02, hooke, end-body drag", "hill e = 0.02 + J2, hooke, end-body drag")
+SWEEP_BEADS = (5, 20, 80, 320)
+
+
+def measure_solve(scene, n, t1, repeats):
+    """Median run time [s] of bead:`n` over [0, `t1`] under Tsit5 at rtol = atol = 1e-8 (compiled once), and its
+    steps."""
+    runs = [jt.simulate(scene, jt.Bead(n), t1=t1, n_saves=11, solver="tsit5", rtol=1e-8, atol=1e-8)
+            for _ in range(repeats + 1)]
+    return statistics.median(r.stats["run_seconds"] for r in runs[1:]), int(runs[-1].stats["num_steps"])
+
+
+def sweep(evaluations, repeats):
+    scenes = variants()
+    rows = []
+    for n in SWEEP_BEADS:
+        for name in SWEEP:
+            equations, seconds, _ = measure(scenes[name], n, max(1000, evaluations * 20 // n), repeats)
+            rows.append(dict(variant=name, beads=n, jaxpr_equations=equations, microseconds_per_evaluation=seconds * 1e6))
+            print(f"bead:{n:<4d} {name:42s} {seconds * 1e6:8.3f} µs/evaluation", flush=True)
+    solves = []
+    for name in SWEEP:
+        # One orbit's tenth of the 1 km station-keeping line: Tsit5's steps are its stability limit.
+        seconds, steps = measure_solve(scenes[name], 20, 0.1 * 2 * math.pi / OMEGA, repeats)
+        solves.append(dict(variant=name, beads=20, solver="tsit5", rtol=1e-8, run_seconds=seconds, steps=steps,
+                           microseconds_per_step=seconds / steps * 1e6))
+        print(f"bead:20 tsit5 {name:42s} {seconds:.3g} s, {steps} steps, {seconds / steps * 1e6:.2f} µs/step",
+              flush=True)
+    return rows, solves
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--evaluations", type=int, default=20000)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--sweep", action="store_true", help="only the bead-count and solve sweep (issue 16's speed "
+                        "item); added to results/term_cost.json")
     args = parser.parse_args()
+    if args.sweep:
+        out = json.loads((RESULTS / "term_cost.json").read_text())
+        rows, solves = sweep(args.evaluations, args.repeats)
+        out.update(sweep=rows, sweep_solves=solves,
+                   sweep_note=f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, one run on the shared 2-core "
+                              "machine; evaluations per loop 20 000 × 20/N (at least 1 000), medians of --repeats")
+        write_json_atomic(RESULTS / "term_cost.json", out)
+        print("wrote", RESULTS / "term_cost.json")
+        return
     rows = []
     for name, scene in variants().items():
         equations, seconds, times = measure(scene, 20, args.evaluations, args.repeats)

@@ -1,6 +1,7 @@
 """The default model of a scene: the cheapest model whose estimated discretisation (lumping) error meets the
-accuracy asked. The estimates are fits to `experiments/model_resolution.py` (docs/benchmark.md, "The default
-model"); each is a relative end-body error at t1, as a fraction of the longest deployed length."""
+accuracy asked. The estimates are fits to `experiments/model_resolution.py` and, for hermite:n under a changing
+length, `experiments/hermite_auto.py` (docs/benchmark.md, "The default model"); each is a relative end-body error
+at t1, as a fraction of the longest deployed length."""
 
 import math
 import warnings
@@ -41,7 +42,7 @@ DUMBBELL_SWING = 0.047
 # μ = ρL_max/M.
 BEAD_VARIABLE = 1.3
 # Hermite elements under a changing length (experiments/hermite_auto.py: taut deployments and retrievals in orbit,
-# hermite:1–6 against hermite:8, μ = ρL_max/M 0.05–0.5): the largest end-body error over the saves, an upper
+# hermite:1–6 against hermite:8, μ = ρL_max/M 0.05–1): the largest end-body error over the saves, an upper
 # envelope c·μ/n⁴ of the calibration scenes (the elements' h⁴; on a quiet line the nodes superconverge, h⁵), with
 # one c for deployments and one for runs that reel in (retrieval pumps the line's transverse waves).
 HERMITE_DEPLOYMENT = 4.0e-4
@@ -343,8 +344,9 @@ def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY, t0: float
         if strain is not None:
             return strain
     if n > cap:
+        elements = f"; hermite:n is not taken because {why}" if kind == "variable" else ""
         warnings.warn(f"model='auto': no bead count up to {cap} reaches the accuracy {accuracy:g} asked on this "
-                      f"scene; using bead:{cap}, estimated error {c / cap**order:.2g} (docs/benchmark.md, 'The "
-                      "default model')", stacklevel=3)
+                      f"scene; using bead:{cap}, estimated error {c / cap**order:.2g}{elements} (docs/benchmark.md, "
+                      "'The default model')", stacklevel=3)
         n = cap
     return model_from_spec(f"bead:{n}")

@@ -264,7 +264,7 @@ def test_auto_takes_hermite_for_a_taut_deployment():
         warnings.simplefilter("error")
         assert jt.default_model(free.scene, t1, 1e-6).spec == jt.default_model(s2t.scene, t1, 1e-6).spec
     s2 = scene_file("s2_deploy")
-    with pytest.warns(UserWarning, match="no bead count up to 16"):
+    with pytest.warns(UserWarning, match="no bead count up to 16.*hermite:n is not taken because .* slack"):
         assert jt.default_model(s2.scene, 6000.0, 1e-6).spec == "bead:16"
     with pytest.raises(ValueError, match="tension falls to .* slack"):
         jt.model_error_estimate(s2.scene, "hermite:4", 6000.0)
@@ -294,7 +294,7 @@ def test_auto_without_an_estimate_runs_and_says_so():
 
 @pytest.mark.slow
 def test_auto_hermite_meets_the_accuracy_on_a_held_out_deployment():
-    """Slow (two Kvaerno5 runs of a 4 h deployment, ~2 min). A deployment in no fit (300 m → 8 km at L̇/L = 0.4ω,
+    """Slow (two Kvaerno5 runs of a 2.3 h deployment, 57 s). A deployment in no fit (300 m → 8 km at L̇/L = 0.4ω,
     μ = 0.4; experiments/hermite_auto.py's first held-out scene): simulate(model='auto', accuracy=1e-5) picks
     hermite:3; its end body stays within 1e-5 of L_max of hermite:6's over the run (measured against hermite:8:
     3.0e-7 for hermite:3, 7.6e-9 for hermite:6), and the estimate bounds the error."""
