@@ -23,6 +23,7 @@ import statistics
 import time
 from pathlib import Path
 
+import equinox as eqx
 import jax
 
 import jtether as jt
@@ -122,8 +123,10 @@ def sweep(evaluations, repeats):
             print(f"bead:{n:<4d} {name:42s} {seconds * 1e6:8.3f} µs/evaluation", flush=True)
     solves = []
     for name in SWEEP:
-        # One orbit's tenth of the 1 km station-keeping line: Tsit5's steps are its stability limit.
-        seconds, steps = measure_solve(scenes[name], 20, 0.1 * 2 * math.pi / OMEGA, repeats)
+        # A tenth of an orbit of the 1 km line librating 5° from its static equilibrium (the loop's straight start
+        # at 1e-4 strain sits at the tension-only law's kink): Tsit5's steps are its stability limit.
+        scene = eqx.tree_at(lambda s: s.initial, scenes[name], jt.Equilibrium(theta=math.radians(5.0)))
+        seconds, steps = measure_solve(scene, 20, 0.1 * 2 * math.pi / OMEGA, repeats)
         solves.append(dict(variant=name, beads=20, solver="tsit5", rtol=1e-8, run_seconds=seconds, steps=steps,
                            microseconds_per_step=seconds / steps * 1e6))
         print(f"bead:20 tsit5 {name:42s} {seconds:.3g} s, {steps} steps, {seconds / steps * 1e6:.2f} µs/step",
