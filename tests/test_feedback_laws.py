@@ -3,6 +3,7 @@ the reel's tension (`FeedbackTensionLaw`), the tether's current (`FeedbackCurren
 (`StateFeedback`) take any equinox module. Their affine special cases are exactly the fixed-form laws, their
 limits are smooth and bounded, and gradients flow to the module's weights."""
 
+import diffrax as dfx
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -95,17 +96,35 @@ def test_limits_are_smooth_and_bounded():
     assert np.isclose(float(current(near)), 2.0 * np.tanh((0.01 + 0.02 + 1.0) / 2.0), rtol=1e-14)
 
 
+def final_theta(p, adjoint=None):
+    """θ(t1) of the reel retrieval over a tenth of an orbit under a tension law given as eqx.nn.Linear(p[:4], p[4]),
+    through the rigid dumbbell (rtol 1e-10)."""
+    law = jt.FeedbackTensionLaw(linear(p[:4], p[4]), TARGET)
+    return jt.simulate(retrieval(reel(law)), "dumbbell", t1=0.1 * 2 * np.pi / OMEGA, n_saves=2, solver="tsit5",
+                       rtol=1e-10, atol=1e-10, max_steps=4096, adjoint=adjoint).theta[-1]
+
+
+WEIGHTS = np.array([4.0, 4.0, -1.0, 3.0, 3.0])
+
+
+def test_directional_derivative_reaches_the_modules_weights():
+    # Forward mode along a direction that moves every weight and the bias equals the central difference along it to
+    # 1e-6 (the default run's check; reverse mode, the full gradient, is `-m slow` below: its compile is ~30 s of
+    # the default run on the slowed 2-core machine).
+    direction = np.array([0.3, -0.5, 0.2, 0.7, -0.4])
+    forward = lambda p: final_theta(p, dfx.ForwardMode())  # noqa: E731
+    _, derivative = eqx.filter_jit(lambda p, d: jax.jvp(forward, (p,), (d,)))(jnp.asarray(WEIGHTS),
+                                                                              jnp.asarray(direction))
+    h = 1e-4
+    fd = (float(final_theta(jnp.asarray(WEIGHTS + h * direction)))
+          - float(final_theta(jnp.asarray(WEIGHTS - h * direction)))) / (2 * h)
+    assert abs(float(derivative) - fd) < 1e-6 * abs(fd), (float(derivative), fd)
+
+
+@pytest.mark.slow
 def test_gradient_reaches_the_modules_weights():
-    # d θ(t1)/d(weights, bias) of a tension law given as eqx.nn.Linear, through the reel and the rigid dumbbell over
-    # a tenth of an orbit, by reverse mode, equals central differences to 1e-6 (rtol 1e-10).
-    t1 = 0.1 * 2 * np.pi / OMEGA
-
-    def final_theta(p):
-        law = jt.FeedbackTensionLaw(linear(p[:4], p[4]), TARGET)
-        return jt.simulate(retrieval(reel(law)), "dumbbell", t1=t1, n_saves=2, solver="tsit5", rtol=1e-10,
-                           atol=1e-10, max_steps=4096).theta[-1]
-
-    assert_gradient_matches(final_theta, np.array([4.0, 4.0, -1.0, 3.0, 3.0]), rtol=1e-6)
+    # d θ(t1)/d(weights, bias) by reverse mode equals central differences to 1e-6.
+    assert_gradient_matches(final_theta, WEIGHTS, rtol=1e-6)
 
 
 def test_feedback_laws_are_checked_and_left_out_of_scene_files():
