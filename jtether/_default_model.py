@@ -14,7 +14,7 @@ from ._fields import FreeSpace, HillFrame, UniformGravity
 from ._models import AbstractTetherModel, model_from_spec
 from ._models._base import scales
 from ._scene import Equilibrium, Scene, StraightLine
-from ._tautness import rigid_deployment
+from ._tautness import RigidDeployment, rigid_deployment
 from ._validation import check_real, is_concrete
 
 # Each estimate is a relative end-body error at t1 (a fraction of the longest deployed length), a sum of terms
@@ -117,23 +117,30 @@ def _amplitude(scene: Scene) -> float:
     raise TypeError(f"no amplitude for an initial condition of type {type(ic).__name__}")
 
 
+def _continuum_coverage(scene: Scene, t0: float, t1: float) -> tuple[RigidDeployment | None, str | None]:
+    """(the rigid look-ahead or None, why the Hermite fit does not cover the scene or None): `continuum_reason`."""
+    if not isinstance(scene.field, HillFrame):
+        return None, "the Hermite fit covers deployments in orbit"
+    rigid = rigid_deployment(scene, float(t0), float(t1))
+    if rigid is None:
+        return None, ("the length follows the motion (a deployer with length dynamics) or the start is explicit: "
+                      "no a-priori test that the line stays taut")
+    if rigid.least_tension_ratio <= TAUT_MARGIN:
+        return rigid, (f"under this profile the rigid dumbbell's tension falls to "
+                       f"{max(rigid.least_tension_ratio, -99):.2g} of the static one at t = {rigid.least_at:.6g} s: "
+                       "the line can go slack")
+    if rigid.largest_angle > HERMITE_MAX_ANGLE:
+        return rigid, (f"under this profile the rigid dumbbell swings {math.degrees(rigid.largest_angle):.0f} deg "
+                       f"from the local vertical (the Hermite fit covers up to {math.degrees(HERMITE_MAX_ANGLE):.0f} "
+                       "deg)")
+    return rigid, None
+
+
 def continuum_reason(scene: Scene, t0: float, t1: float) -> str | None:
     """Why the Hermite elements' fit does not cover this variable-length scene from `t0` to `t1`, or None where it
     does: a prescribed profile in orbit under which the rigid dumbbell (`rigid_deployment`) keeps its tension
     above `TAUT_MARGIN` of the static one and its angle within `HERMITE_MAX_ANGLE` of the local vertical."""
-    if not isinstance(scene.field, HillFrame):
-        return "the Hermite fit covers deployments in orbit"
-    rigid = rigid_deployment(scene, float(t0), float(t1))
-    if rigid is None:
-        return ("the length follows the motion (a deployer with length dynamics) or the start is explicit: no "
-                "a-priori test that the line stays taut")
-    if rigid.least_tension_ratio <= TAUT_MARGIN:
-        return (f"under this profile the rigid dumbbell's tension falls to {max(rigid.least_tension_ratio, -99):.2g} "
-                f"of the static one at t = {rigid.least_at:.6g} s: the line can go slack")
-    if rigid.largest_angle > HERMITE_MAX_ANGLE:
-        return (f"under this profile the rigid dumbbell swings {math.degrees(rigid.largest_angle):.0f} deg from the "
-                f"local vertical (the Hermite fit covers up to {math.degrees(HERMITE_MAX_ANGLE):.0f} deg)")
-    return None
+    return _continuum_coverage(scene, t0, t1)[1]
 
 
 def _slack(scene: Scene) -> tuple[str, str | None]:
@@ -206,10 +213,11 @@ def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: flo
         if kind != "variable":
             raise ValueError(f"no error estimate for {model.spec} at a fixed length (its fit covers changing "
                              "lengths; at a fixed length the rule uses the dumbbells and bead:N)")
-        if (why := continuum_reason(scene, t0, t1)) is not None:
+        rigid, why = _continuum_coverage(scene, t0, t1)
+        if why is not None:
             raise ValueError(f"no error estimate for {model.spec} on this scene: {why}")
         _, longest = scene.deployer.length_range(L)
-        c = HERMITE_RETRIEVAL if rigid_deployment(scene, float(t0), float(t1)).retrieves else HERMITE_DEPLOYMENT
+        c = HERMITE_RETRIEVAL if rigid.retrieves else HERMITE_DEPLOYMENT
         return c * rho * longest / M / lumping.segments**HERMITE_ORDER
     if kind == "variable":
         if beads is None:
