@@ -1,6 +1,6 @@
 """An a-priori look at a prescribed deployment: the rigid dumbbell (a massless rod of the deployed length L(t) from
 the platform at the origin to the end body) driven by the scene's length profile, integrated here in plain
-Python (no compile). `model="auto"` reads its least tension and its largest angle from the vertical to decide
+Python (the profile sampled by one small compiled function per profile type). `model="auto"` reads its least tension and its largest angle from the vertical to decide
 whether a continuum model's fit covers the scene (jtether/_default_model.py).
 
 With r = L e (|e| = 1), w = ė ⊥ e and f(r, ṙ) the field's specific force,
@@ -42,6 +42,9 @@ class RigidDeployment(NamedTuple):
 
 
 def _field_force(scene: Scene):
+    """(f(r, v), the static tension per unit end mass at a length, the mean motion or None) in Python floats: the
+    circular frames of `HillFrame.acceleration` and `UniformGravity` (an eccentric or J2 frame read at its mean
+    motion), written out because an eager call of the JAX field costs ~100 µs, the whole look-ahead ~20 ms."""
     field = scene.field
     if isinstance(field, HillFrame):
         n = float(field.mean_motion)
