@@ -67,6 +67,9 @@ class AbstractLengthDynamics(AbstractDeployer):
         low, high = self.length_limits(initial_length)
         return float(low), float(high)
 
+    def longest_length(self, initial_length):
+        return self.length_limits(initial_length)[1]
+
     @abc.abstractmethod
     def length_acceleration(self, reading: DeployerReading, scene) -> tuple[Scalar, Scalar]:
         """(α [m/s²], β [m/(s² N)]) with L̈ = α + β·T_exit."""

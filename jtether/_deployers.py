@@ -21,6 +21,11 @@ def _hold(t, start, end):
 class AbstractDeployer(eqx.Module):
     """Sets the deployed length of the tether."""
 
+    def longest_length(self, initial_length: Scalar) -> Scalar:
+        """The greatest length [m] the deployer can reach, by traced arithmetic (an upper bound where the exact
+        value needs a search): the unit of a state that keeps one scale over a changing length."""
+        return initial_length
+
 
 class FixedLength(AbstractDeployer):
     """Station keeping: the deployed length stays the scene's `tether.length`."""
@@ -75,6 +80,9 @@ class UniformRate(AbstractProfile):
         ends = (float(initial_length), float(self.final_length))
         return min(ends), max(ends)
 
+    def longest_length(self, initial_length):
+        return jnp.maximum(initial_length, self.final_length)
+
     def kink_times(self, initial_length):
         return jnp.atleast_1d(self._end_time(initial_length))
 
@@ -103,6 +111,9 @@ class Exponential(AbstractProfile):
     def length_range(self, initial_length):
         ends = (float(initial_length), float(self.final_length))
         return min(ends), max(ends)
+
+    def longest_length(self, initial_length):
+        return jnp.maximum(initial_length, self.final_length)
 
     def kink_times(self, initial_length):
         return jnp.atleast_1d(self._end_time(initial_length))
@@ -171,6 +182,11 @@ class SmoothProfile(AbstractProfile):
         taus = jnp.linspace(0.0, 1.0, 1001)
         grid = jax.vmap(lambda tau: self.length(tau * self.duration, initial_length))(taus)
         return float(grid.min()), float(grid.max())
+
+    def longest_length(self, initial_length):
+        # The Bernstein form's control polygon bounds the curve: exact for coefficients in [0, 1].
+        c = jnp.concatenate([jnp.zeros(2), self.coefficients, jnp.ones(2)])
+        return jnp.max(initial_length + (self.final_length - initial_length) * c)
 
     def kink_times(self, initial_length):
         return jnp.atleast_1d(self.duration)

@@ -39,14 +39,15 @@ RETRIEVE_T1 = 0.999 * 1200.0 / abs(RETRIEVAL_RATE)
 @pytest.fixture(scope="module")
 def deployment_runs():
     scene = deployment_scene()
-    kw = dict(t1=DEPLOY_T1, n_saves=101, rtol=1e-9, atol=1e-9)
+    # rtol 1e-8: the budget closes to 1.4e-9 of the deployer work (3e-11 at 1e-9, for twice the run time).
+    kw = dict(t1=DEPLOY_T1, n_saves=101, rtol=1e-8, atol=1e-8)
     return scene, jt.simulate(scene, "bead:10", **kw), jt.simulate(scene, "dumbbell", **kw)
 
 
 @pytest.fixture(scope="module")
 def retrieval_runs():
     scene = retrieval_scene()
-    kw = dict(t1=RETRIEVE_T1, n_saves=401, rtol=1e-9, atol=1e-9)
+    kw = dict(t1=RETRIEVE_T1, n_saves=401, rtol=1e-8, atol=1e-8)
     return scene, jt.simulate(scene, "bead:10", **kw), jt.simulate(scene, "dumbbell", **kw)
 
 

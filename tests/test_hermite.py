@@ -101,7 +101,9 @@ def test_one_element_is_the_cubic_ritz_model():
     assert np.allclose(hermite.basis(sigma)[0] @ change, ritz.basis(sigma)[0], atol=1e-14)
     scene = exponential_deployment(500.0)
     y = ritz.initial_state(scene)
-    perturbation = jax.random.normal(jax.random.PRNGKey(0), y[1].shape) * 0.02
+    # 2 % of the deployed length (the state is in units of L_max): the line stays taut, where the two quadrature
+    # rules would integrate a slack point's kink differently.
+    perturbation = jax.random.normal(jax.random.PRNGKey(0), y[1].shape) * 0.02 * (500.0 / ritz.scales(scene)[0])
     y = (y[0] + 0.5 * perturbation[::-1], y[1] + perturbation, y[2] + 0.1)
     to_hermite = (jnp.asarray(change) @ y[0], jnp.asarray(change) @ y[1], y[2])
     t = 300.0

@@ -2,6 +2,7 @@
 
 import math
 
+import jax
 import numpy as np
 import pytest
 
@@ -141,3 +142,24 @@ def test_smooth_profile_without_interior_coefficients_is_the_smoothstep():
     np.testing.assert_allclose(np.array(rates, float), [115.625, 1.125, 0.03], rtol=1e-14)
     with pytest.raises(ValueError, match="deployment.coefficients must be a finite number"):
         jt.SmoothProfile(100.0, 200.0, [0.5, float("nan")])
+
+
+def test_longest_length_bounds_every_deployer_and_traces():
+    # The Galerkin models' state unit: the greatest length the deployer reaches, by traced arithmetic, so that a
+    # gradient's run is scaled as its forward run. Exact for the ramps, the reel's limits and a Bézier profile with
+    # coefficients in [0, 1]; with overshooting coefficients the control polygon's top bounds the sampled maximum.
+    assert float(jt.UniformRate(1.0, 2000.0).longest_length(100.0)) == 2000.0
+    assert float(jt.UniformRate(-0.1, 800.0).longest_length(2000.0)) == 2000.0
+    assert float(jt.Exponential(1e-4, 5000.0).longest_length(100.0)) == 5000.0
+    assert float(jt.SmoothProfile(100.0, 200.0, [0.2, 0.7]).longest_length(100.0)) == 200.0
+    overshoot = jt.SmoothProfile(100.0, 200.0, [0.4, 1.6])
+    sampled = overshoot.length_range(100.0)[1]
+    assert 200.0 < sampled <= float(overshoot.longest_length(100.0)) == 260.0
+    controller = jt.LinearRateController([4.0, 2.0, 0.0, 0.0], 1500.0, min_length=100.0, max_length=3000.0)
+    assert float(controller.longest_length(1000.0)) == 3000.0
+    assert float(jt.FixedLength().longest_length(1000.0)) == 1000.0
+    traced = jax.jit(lambda final: jt.Exponential(1e-4, final).longest_length(100.0))(5000.0)
+    assert float(traced) == 5000.0
+    scene = jt.Scene(jt.HillFrame(1e-3), jt.Tether(100.0, 1e-4, 1e4), jt.EndBody(10.0),
+                     deployer=jt.Exponential(1e-4, 5000.0))
+    assert float(jt.Hermite(2).scales(scene)[0]) == float(jt.Ritz(3).scales(scene)[0]) == 5000.0

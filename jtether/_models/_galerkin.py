@@ -23,7 +23,7 @@ from .._forces import body_forces
 from .._tether_loads import has_external_work, has_tether_loads, line_load, tether_current
 from .._scene import Equilibrium, ExplicitNodes, Scene
 from . import _length_state as length_state
-from ._base import AbstractTetherModel, Nodes
+from ._base import AbstractTetherModel, Nodes, scales_at
 from ._chain import _safe_norm, direction
 
 
@@ -44,10 +44,10 @@ class AbstractGalerkin(AbstractTetherModel):
     rule. Tension-only laws are applied point by point: a slack quadrature point carries no tension, so the vector
     field has a kink where a point crosses ε = 0 (use `Smoothed` for slack-prone runs).
 
-    State (scaled by the initial length L0 and the field's slow time T, as the bead model): `(q, p, w)` with
-    q = (q_i)/L0 and p = (q̇_i)T/L0 of shape (size, 3), and w = (dissipated energy, deployer work[, external
-    forces' work]) in units of M(L0/T)² (the forces' work only with body forces), then (L, L̇) under a deployer
-    with length dynamics.
+    State (scaled by the longest length L_max the deployer can reach, `scales`, and the field's slow time T):
+    `(q, p, w)` with q = (q_i)/L_max and p = (q̇_i)T/L_max of shape (size, 3), and w = (dissipated energy,
+    deployer work[, external forces' work]) in units of M(L_max/T)² (the forces' work only with body forces), then
+    (L, L̇) under a deployer with length dynamics. At a fixed length L_max = L.
 
     `observe` samples the curve at σ_k = 1 − k/`n_samples`, k = 0..n_samples (row 0 the end body, the last row the
     platform at the origin), with the material velocity there; segment k's tension is N at its midpoint
@@ -87,6 +87,15 @@ class AbstractGalerkin(AbstractTetherModel):
     @property
     def has_drift(self):
         return True
+
+    def scales(self, scene):
+        """The longest length the deployer can reach (`longest_length`, traced, so a gradient's run is scaled as
+        its forward run) and its slow time: one solve covers the whole run, so a state scaled by the initial
+        length would hold a deployment from 100 m to tolerances in units of its first 100 m (measured on S2-taut,
+        hermite:2, rtol = atol = 1e-8: 7 086 Kvaerno5 steps for a solver error of 3e-12 of L_max; in units of
+        L_max 1 570 steps, 1.3e-9). rtol and atol are then fractions of L_max, the unit of `model="auto"`'s
+        accuracy."""
+        return scales_at(scene, scene.deployer.longest_length(scene.tether.length))
 
     def drift(self, rest, scene):
         """dq/dt = p/T of the scaled state (q, p, …): what the leapfrog and Newmark's method need."""
@@ -411,7 +420,7 @@ class AbstractGalerkin(AbstractTetherModel):
         discretisation itself (the Galerkin equations with no motion), by Newton's method from the straight line
         stretched by 1e-6. A free platform's height is the last coefficient: its row balances the field force on
         the whole line, which puts the centre of mass at the origin (Hill frame)."""
-        length, _ = self.scales(scene)
+        length = scene.tether.length  # the deployed length at t = 0 (not the state's scale)
         zero = jnp.zeros((self.rows(scene), 3))
         lengths = (length, jnp.asarray(0.0), jnp.asarray(0.0))
 
