@@ -26,9 +26,12 @@ def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress
     if isinstance(solver, (SubsteppedRK4, SubsteppedLeapfrog)):
         # One diffrax step per save interval, so that saves fall on step boundaries (no interpolation).
         controller, dt0, solver = dfx.StepTo(ts), None, solver.for_adjoint(adjoint)
-    elif kinks.shape[0]:
-        # Step exactly onto the kinks of the length profile rather than across them.
-        controller = dfx.ClipStepSizeController(controller, jump_ts=kinks)
+    else:
+        if scene.variable_length and isinstance(controller, dfx.PIDController):
+            controller = NewtonAtInitialLength(controller, scene.tether.length / model.scales(scene)[0])
+        if kinks.shape[0]:
+            # Step exactly onto the kinks of the length profile rather than across them.
+            controller = dfx.ClipStepSizeController(controller, jump_ts=kinks)
     estimated = isinstance(solver, SubsteppedRK4)  # its solver state: the largest local error estimate
     saveat = dfx.SaveAt(subs=[dfx.SubSaveAt(ts=ts), dfx.SubSaveAt(t1=True)], solver_state=estimated)
     event = None
@@ -208,6 +211,40 @@ def _at_length(controller, fraction):
     if not isinstance(controller, dfx.PIDController):
         return controller
     return eqx.tree_at(lambda c: c.atol, controller, controller.atol * jnp.minimum(fraction, 1.0))
+
+
+class NewtonAtInitialLength(dfx.AbstractAdaptiveStepSizeController):
+    """A PID controller for one solve of a changing length whose state is scaled by the longest length L_max:
+    its steps are judged as the PID controller's (rtol and atol fractions of L_max), while the implicit solvers'
+    Newton iterations, which take the controller's tolerances, are held to atol·L0/L_max, L0 the initial length.
+    With the Newton tolerance in units of L_max a deployment from a short line stalls: S2-taut (100 m → 20 km),
+    hermite:2, Kvaerno5 at rtol = atol = 1e-4 took 100 000 steps (58 % rejected) and stayed near the start, where
+    with this one it takes 188 steps to 1.2e-5 of L_max."""
+
+    controller: dfx.PIDController
+    initial_fraction: Any
+
+    @property
+    def rtol(self):
+        return self.controller.rtol
+
+    @property
+    def atol(self):
+        return self.controller.atol * jnp.minimum(self.initial_fraction, 1.0)
+
+    @property
+    def norm(self):
+        return self.controller.norm
+
+    def wrap(self, direction):
+        return eqx.tree_at(lambda c: c.controller, self, self.controller.wrap(direction))
+
+    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
+        return self.controller.init(terms, t0, t1, y0, dt0, args, func, error_order)
+
+    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state):
+        return self.controller.adapt_step_size(t0, t1, y0, y1_candidate, args, y_error, error_order,
+                                               controller_state)
 
 
 def failure_reason(result: RESULTS, scene, model, max_remesh) -> str:
