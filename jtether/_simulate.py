@@ -68,7 +68,8 @@ def simulate(
       state by the longest length of the run; its atol applies relative to the deployed length at the start of
       each solve between saves and remeshes, so that a short line is resolved as asked. The Galerkin models
       ('hermite:n', 'ritz:m') run one solve and scale it by the longest length the deployer can reach: their
-      rtol and atol are fractions of L_max. A run of changing length
+      rtol and atol are fractions of L_max (their implicit stages' Newton iterations are held to atol at the
+      initial length, so a short start is solved as asked). A run of changing length
       solved by 'auto' has no error estimate: where its saves show the line slack, it warns (a slack line's whips
       amplify the local errors 10–1000×) and lists the spells in `settings['slack_spells']`.
     - `dt0`: first step (None: diffrax's automatic choice; (t1 − t0)·1e-4 for variable length); `max_steps`: step

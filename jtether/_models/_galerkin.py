@@ -93,8 +93,9 @@ class AbstractGalerkin(AbstractTetherModel):
         its forward run) and its slow time: one solve covers the whole run, so a state scaled by the initial
         length would hold a deployment from 100 m to tolerances in units of its first 100 m (measured on S2-taut,
         hermite:2, rtol = atol = 1e-8: 7 086 Kvaerno5 steps for a solver error of 3e-12 of L_max; in units of
-        L_max 1 570 steps, 1.3e-9). rtol and atol are then fractions of L_max, the unit of `model="auto"`'s
-        accuracy."""
+        L_max 1 537 steps, 1.4e-9). rtol and atol are then fractions of L_max, the unit of `model="auto"`'s
+        accuracy (the implicit solvers' Newton iterations keep atol at the initial length: `NewtonAtInitialLength`
+        in jtether/_solve.py)."""
         return scales_at(scene, scene.deployer.longest_length(scene.tether.length))
 
     def drift(self, rest, scene):
