@@ -245,16 +245,16 @@ def test_tolerances_are_fractions_of_the_longest_length():
     # One solve covers the changing length, its state scaled by L_max (docs/hermite.md §7): rtol = atol = tol bounds
     # the end body's error by ~tol of L_max, not of the initial 100 m, and a loose tolerance must not stall the
     # short start (the implicit stages' Newton iterations are held to atol at the initial length: with atol in
-    # units of L_max, S2-taut at 1e-4 took 100 000 steps). Measured on 100 m → 2 km (hermite:2, Kvaerno5): 4.6e-5
-    # of L_max in 189 steps at 1e-4, 1.2e-7 in 152 at 1e-6; with the Newton tolerance in units of L_max 793 and
-    # 785 steps.
+    # units of L_max, S2-taut at 1e-4 took 100 000 steps). Measured on 100 m → 2 km (hermite:2, Kvaerno5): 5.0e-6
+    # of L_max in 146 steps at 1e-4, 1.2e-7 in 152 at 1e-6; with the Newton tolerance in units of L_max 793 and
+    # 785 steps. The reference at 1e-8 (3 075 steps) is 5.9e-11 of L_max from one at 1e-9 (10 972 steps).
     scene, t1 = exponential_deployment(100.0), exponential_deployment_t1(100.0)
     assert float(HERMITE.scales(scene)[0]) == 2000.0
 
     def run(tol):
         return jt.simulate(scene, HERMITE, t1=t1, n_saves=41, solver="kvaerno5", rtol=tol, atol=tol)
 
-    reference = np.asarray(run(1e-10).end_position)
+    reference = np.asarray(run(1e-8).end_position)
     for tol in (1e-4, 1e-6):
         traj = run(tol)
         error = np.max(np.linalg.norm(np.asarray(traj.end_position) - reference, axis=-1)) / 2000.0

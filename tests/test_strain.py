@@ -249,11 +249,13 @@ def test_energy_budget_closes_with_damping():
 
 def test_max_frequency_bounds_the_jacobian():
     # The leapfrog and the explicit solvers size their steps by `max_frequency`: it must bound the vector field's
-    # fastest rate (the top axial mode; damping off) and not overstate it by much (the step count follows).
+    # fastest rate (the top axial mode; damping off) and not overstate it by much (the step count follows). The
+    # bound is attained here (the top mode's own frequency), so the two agree to the eigensolver's round-off:
+    # measured 1 − 1.4e-15 on an AMD EPYC, above 1 elsewhere.
     scene, _ = hanging_line(1.0)
     model = jt.Strain(6)
     fastest = np.max(np.abs(np.linalg.eigvals(jacobian(model, scene)).imag))
-    assert 1.0 <= model.max_frequency(scene) / fastest < 1.01, (model.max_frequency(scene), fastest)
+    assert 1.0 - 1e-12 <= model.max_frequency(scene) / fastest < 1.01, (model.max_frequency(scene), fastest)
 
 
 # -- deployment and retrieval (seed Eqs. 2.44–2.52) -----------------------------------------------------------------
