@@ -102,7 +102,10 @@ def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0
                              "from t0 to t1")
     controller = dfx.PIDController(rtol=jnp.asarray(rtol, float), atol=jnp.asarray(atol, float))
     meter = dfx.TqdmProgressMeter() if progress else dfx.NoProgressMeter()
-    adjoint = dfx.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    if adjoint is None:
+        # A concrete run is never differentiated (a gradient traces the scene): its loops need no checkpointing,
+        # and a plain while loop is traced and compiled once instead of twice.
+        adjoint = dfx.ForwardMode() if concrete else dfx.RecursiveCheckpointAdjoint()
     args = (model, solver, controller, t0, t1, ts, dt0, max_steps, meter, adjoint, field_size)
     settings = dict(model=model.spec, solver=solver_name, rtol=float(rtol) if concrete else None,
                     atol=float(atol) if concrete else None, t0=float(t0) if concrete else None,

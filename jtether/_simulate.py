@@ -77,7 +77,8 @@ def simulate(
     - `throw`: raise `SimulationError` if the solve does not reach `t1` (else return what was saved, with the
       failure in `stats['result']`).
     - `progress`: show a tqdm progress bar.
-    - `adjoint`: a diffrax adjoint (default: `RecursiveCheckpointAdjoint`, exact reverse-mode gradients).
+    - `adjoint`: a diffrax adjoint (default: `RecursiveCheckpointAdjoint`, exact reverse-mode gradients, under
+      tracing; a concrete run, which nothing differentiates, takes `ForwardMode`: plain loops, traced once).
     - `capacity`: for models that insert and remove nodes, the segments the padded arrays hold (the node rows
       besides the platform); default: what the profile's greatest length needs. `max_remesh`: sizes the scan of solves, which has
       n_saves + max_remesh + kinks + 2 slots (default max_remesh = 4 × capacity + 16); both are static sizes.
