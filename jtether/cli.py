@@ -18,8 +18,13 @@ EXIT_INPUT = 2  # a bad option, scene or output path: nothing was run
 EXIT_FAILED = 1  # the run (or some Monte Carlo samples) failed
 EXIT_INTERRUPTED = 130  # Ctrl-C, as a shell reports SIGINT
 
-# Without a terminal (a log file, a batch job) a line every this many seconds says the run is alive.
+# Without a terminal (a log file, a batch job) a line every this many seconds says the run is alive; on a terminal
+# the line is rewritten every TERMINAL_BEAT_SECONDS.
 HEARTBEAT_SECONDS = 30.0
+TERMINAL_BEAT_SECONDS = 1.0
+
+# Names the directory of JAX's persistent compilation cache, or 'off'.
+CACHE_VARIABLE = "JTETHER_COMPILE_CACHE"
 
 
 class UsageError(ValueError):
@@ -159,6 +164,92 @@ def _public(path: Path) -> None:
 
 
 # ---------------------------------------------------------------------------------------------------------------
+# The compilation cache: compiled programs kept on disk, so that the next process running the same program loads it.
+
+
+def compile_cache_directory(option: str | None) -> Path | None:
+    """The directory of this command's compilation cache, or None where it is off: `--compile-cache` (`option`),
+    else $JTETHER_COMPILE_CACHE, else the cache JAX was given (JAX_COMPILATION_CACHE_DIR), else
+    $XDG_CACHE_HOME/jtether/xla (~/.cache/jtether/xla). 'off' turns it off. A directory named by the option or
+    the variable must be creatable and writable (`UsageError`); the default one only may be (else no cache)."""
+    named = [(f"--compile-cache {option}", option), (f"{CACHE_VARIABLE}={os.environ.get(CACHE_VARIABLE)}",
+                                                     os.environ.get(CACHE_VARIABLE)),
+             ("JAX_COMPILATION_CACHE_DIR", os.environ.get("JAX_COMPILATION_CACHE_DIR"))]
+    source, value = next(((s, v) for s, v in named if v is not None), (None, None))
+    if value == "off":
+        return None
+    if value is None:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+        path = base / "jtether" / "xla"
+    else:
+        path = Path(value).expanduser()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".jtether-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        if source is None:
+            return None  # a home without a writable cache directory: run without
+        raise UsageError(f"{source}: cannot write a compilation cache there ({e.strerror}); give a writable "
+                         "directory, or 'off'") from None
+    return path
+
+
+def start_compile_cache(path: Path | None) -> None:
+    """Turn JAX's persistent compilation cache on in `path` (off for None), before anything compiles.
+
+    XLA stores no program that calls back into Python, so with the cache on the compiled runs are built without
+    callbacks: equinox's runtime checks answer NaN (the run then fails as a non-finite state) instead of raising
+    through a callback (`EQX_ON_ERROR=nan`, unless the environment sets it), and the solve's progress bar is left
+    out unless asked for (`--progress-bar`). The checks inside a run are of inputs this command has checked before
+    the compile; the one that can fail at run time, an initial statics solve, then reports a non-finite state."""
+    settings = {"jax_enable_compilation_cache": path is not None}
+    if path is not None:
+        settings.update(jax_compilation_cache_dir=str(path), jax_persistent_cache_min_compile_time_secs=0.0)
+        if "equinox" not in sys.modules:
+            os.environ.setdefault("EQX_ON_ERROR", "nan")
+    if "jax" in sys.modules:
+        import jax
+
+        for name, value in settings.items():
+            jax.config.update(name, value)
+    else:
+        for name, value in settings.items():
+            os.environ[name.upper()] = str(value).lower() if isinstance(value, bool) else str(value)
+
+
+class CacheCounter:
+    """Counts the compiles of this process that JAX's persistent cache answered, and those it did not."""
+
+    def __init__(self):
+        import jax.monitoring
+
+        self.requests = self.hits = 0
+        jax.monitoring.register_event_listener(self._event)
+
+    def _event(self, event: str, **_):
+        if event == "/jax/compilation_cache/compile_requests_use_cache":
+            self.requests += 1
+        elif event == "/jax/compilation_cache/cache_hits":
+            self.hits += 1
+
+    def line(self, path: Path | None) -> str:
+        if path is None:
+            return "cache     off (every program compiled)"
+        return (f"cache     {self.hits} of {self.requests} compiled programs loaded from {_home(path)}, "
+                f"{self.requests - self.hits} compiled")
+
+
+def _home(path: Path) -> str:
+    """`path` with the home directory as ~."""
+    try:
+        return "~/" + str(path.resolve().relative_to(Path.home().resolve()))
+    except ValueError:
+        return str(path)
+
+
+# ---------------------------------------------------------------------------------------------------------------
 # Feedback while a run compiles and runs.
 
 
@@ -168,27 +259,36 @@ def _say(args, message: str) -> None:
 
 
 class _Heartbeat:
-    """Without a terminal, a line every `HEARTBEAT_SECONDS` saying that the command is still at work."""
+    """A line saying that the command is still at work: without a terminal one every `HEARTBEAT_SECONDS`; on a
+    terminal one rewritten in place every `TERMINAL_BEAT_SECONDS` and cleared at the end (not beside a progress
+    bar, `bar`)."""
 
-    def __init__(self, args, what: str, detail=None):
-        self.enabled = not getattr(args, "quiet", False) and not sys.stderr.isatty()
+    def __init__(self, args, what: str, detail=None, bar: bool = False):
+        self.terminal = sys.stderr.isatty()
+        self.enabled = not getattr(args, "quiet", False) and not (self.terminal and bar)
         self.what, self.detail, self.stop = what, detail, threading.Event()
 
     def __enter__(self):
         if self.enabled:
             start = time.perf_counter()
+            interval, end = (TERMINAL_BEAT_SECONDS, "\r") if self.terminal else (HEARTBEAT_SECONDS, "\n")
 
             def beat():
-                while not self.stop.wait(HEARTBEAT_SECONDS):
+                while not self.stop.wait(interval):
                     detail = f", {self.detail()}" if self.detail else ""
                     print(f"jtether: {self.what}: {time.perf_counter() - start:.0f} s elapsed{detail}",
-                          file=sys.stderr, flush=True)
+                          file=sys.stderr, end=end, flush=True)
 
-            threading.Thread(target=beat, daemon=True).start()
+            self.thread = threading.Thread(target=beat, daemon=True)
+            self.thread.start()
         return self
 
     def __exit__(self, *exc):
         self.stop.set()
+        if self.enabled:
+            self.thread.join()
+            if self.terminal:
+                print("\r\033[K", file=sys.stderr, end="", flush=True)  # clear the line for what follows
         return False
 
 
@@ -386,6 +486,8 @@ def _check_accuracy(args, model) -> None:
 
 
 def _run(args) -> int:
+    cache = compile_cache_directory(args.compile_cache)
+    start_compile_cache(cache)
     output = check_output_file("-o", args.output, {"npz"}, "the result file")
     plot = None
     if args.plot != "":
@@ -409,13 +511,16 @@ def _run(args) -> int:
     settings = prepare(scene_file.scene, model, **options).settings
     _say(args, f"compiling {settings['model']} with {settings['solver']}{_solver_note(options['solver'], settings)}"
                f" for {settings['n_saves']} saves to t = {_duration(settings['t1'])} …")
-    with _Heartbeat(args, "simulating"):
-        traj = simulate(scene_file, model, progress=not args.quiet and sys.stderr.isatty(), **options)
+    counter = CacheCounter()
+    bar = args.progress_bar and not args.quiet
+    with _Heartbeat(args, "simulating", bar=bar):
+        traj = simulate(scene_file, model, progress=bar, **options)
     traj.save(output)
     _public(output)
     wrote = [str(output)]
     lines = [f"scene     {scene_file.name or args.scene or 'default scene'}"]
     lines += summary_lines(traj, scene_file, options["solver"])
+    lines.append(counter.line(cache))
     if plot is not None:
         from .plotting import plot_run
 
@@ -483,6 +588,8 @@ def _distributed(args) -> None:
 
 
 def _mc(args) -> int:
+    cache = compile_cache_directory(args.compile_cache)
+    start_compile_cache(cache)
     _distributed(args)
     out = check_output_directory("--out", args.out, "settings.json")
     scene_file = _scene(args.scene)
@@ -507,12 +614,14 @@ def _mc(args) -> int:
     _say(args, f"compiling {settings['model']} with {settings['solver']} for {args.n} samples in chunks of "
                f"{args.chunk_size} ({args.batch}), {settings['n_saves']} saves to t = {_duration(settings['t1'])} …")
     n_chunks = -(-args.n // args.chunk_size)
-    with _Heartbeat(args, "monte carlo", lambda: f"{len(list(out.glob('chunk_*.npz')))} of {n_chunks} chunks done"):
+    counter = CacheCounter()
+    with _Heartbeat(args, "monte carlo", lambda: f"{len(list(out.glob('chunk_*.npz')))} of {n_chunks} chunks done",
+                    bar=True):
         try:
             result = monte_carlo(
                 scene_file, model, None, args.n, args.seed, t1=t1, solver=solver, batch=args.batch,
                 batch_size=args.batch_size, chunk_size=args.chunk_size, out_dir=out,
-                progress=not args.quiet and sys.stderr.isatty(), **options)
+                progress=not args.quiet and sys.stderr.isatty(), **options)  # over chunks, not in the run
         except KeyboardInterrupt:
             done = len(list(out.glob("chunk_*.npz")))
             raise KeyboardInterrupt(f"{done} chunk(s) kept in {out}; the same command resumes the sweep") from None
@@ -535,6 +644,7 @@ def _mc(args) -> int:
         + (f" (process 0 of {args.processes}: its share; the others' in their reports)" if args.processes > 1 else ""),
         f"time      run {st['run_seconds']:.2f} s, compile {st['compile_seconds']:.1f} s",
         f"failed    {result.n_failed} of {result.n}",
+        counter.line(cache),
     ]
     units = dict(theta_final="deg", phi_final="deg", theta_max="deg", tension_max="N", tension_min="N",
                  deployment_time="s", budget_error="of the energy scale")
@@ -580,6 +690,10 @@ def _run_options(p, what: str) -> None:
     p.add_argument("--accuracy", type=_number("--accuracy", 0.0, 1.0),
                    help=f"relative end-body error in (0, 1] that --model auto chooses the model for ({what} "
                         "run.accuracy; default 1e-6)")
+    p.add_argument("--compile-cache", metavar="DIR|off",
+                   help=f"keep compiled programs in DIR, so that the next run of the same scene structure loads "
+                        f"them instead of compiling; 'off' for none (default ${CACHE_VARIABLE}, else "
+                        "$JAX_COMPILATION_CACHE_DIR, else ~/.cache/jtether/xla)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -603,8 +717,11 @@ def build_parser() -> argparse.ArgumentParser:
     _run_options(run, "overrides")
     run.add_argument("--animate", metavar="OUT.gif|OUT.mp4", help="also draw the tether's shape over time, in "
                                                                   "the x–z plane and out of it (.mp4 needs ffmpeg)")
-    run.add_argument("-q", "--quiet", action="store_true", help="no progress output (the bar shows only on a "
-                                                                "terminal; without one, a line every 30 s)")
+    run.add_argument("--progress-bar", action="store_true",
+                     help="a progress bar over the simulated time (its callback keeps the run's program out of the "
+                          "compilation cache); without it, a line with the time elapsed")
+    run.add_argument("-q", "--quiet", action="store_true", help="no progress output (on a terminal, a line with "
+                                                                "the time elapsed; without one, a line every 30 s)")
 
     mc = sub.add_parser("mc", help="Monte Carlo sweep of a scene file with an [uncertainty] section")
     mc.add_argument("scene", help="TOML scene file with an [uncertainty] section (see docs/montecarlo.md)")

@@ -6,6 +6,7 @@ other test solves nothing, and a fixture fails it if it tries."""
 
 import json
 import os
+import re
 import stat
 import subprocess
 import sys
@@ -74,6 +75,7 @@ def _error(capsys):
     (["--model", "bead:0"], "bead:N"),
     (["--solver", "euler"], "unknown solver 'euler'"),
     (["--model", "bead:2", "--accuracy", "1e-3"], "--accuracy chooses the model of --model auto"),
+    (["--compile-cache", "/proc/cache"], "--compile-cache /proc/cache: cannot write a compilation cache there"),
 ])
 def test_bad_outputs_and_engine_checks_fail_before_the_compile(extra, message, scene_path, tmp_path, monkeypatch,
                                                               capsys, no_solve):
@@ -321,6 +323,58 @@ def test_mc_failing_samples_exit_1_with_valid_json_and_resume_after_a_comment(tm
     path.write_text(SCENE.replace("alpha = 4.0", "alpha = 3.0") + UNCERTAINTY)
     assert main(args) == 2
     assert "other settings (scene)" in _error(capsys)
+
+
+@pytest.mark.xdist_group("cli_compile_cache")
+def test_a_second_process_loads_the_runs_programs_from_the_compilation_cache(scene_path, tmp_path):
+    # The cache is on by default, in $XDG_CACHE_HOME/jtether/xla: a first run stores its compiled programs (the
+    # solve included: it is built without host callbacks, which XLA cannot store), and a second process running
+    # the same scene loads every one of them instead of compiling it.
+    env = {k: v for k, v in os.environ.items() if k not in ("JAX_COMPILATION_CACHE_DIR", cli.CACHE_VARIABLE,
+                                                               "EQX_ON_ERROR")}
+    env["XDG_CACHE_HOME"] = str(tmp_path / "home_cache")
+
+    def cache_line(extra_env):
+        done = subprocess.run([sys.executable, "-m", "jtether.cli", "run", str(scene_path), "-o",
+                               str(tmp_path / "r.npz"), "--plot", ""], capture_output=True, text=True,
+                              env=env | extra_env)
+        assert done.returncode == 0, done.stderr
+        line = next(line for line in done.stdout.splitlines() if line.startswith("cache"))
+        loaded, requested = re.fullmatch(r"cache     (\d+) of (\d+) compiled programs loaded from .*, \d+ compiled",
+                                         line).group(1, 2)
+        return int(loaded), int(requested), line
+
+    loaded, requested, line = cache_line({})
+    assert loaded < requested and str(tmp_path / "home_cache" / "jtether" / "xla") in line
+    assert any((tmp_path / "home_cache" / "jtether" / "xla").iterdir())
+    # The same directory named by the variable: everything loaded.
+    loaded, requested_again, _ = cache_line({cli.CACHE_VARIABLE: str(tmp_path / "home_cache" / "jtether" / "xla")})
+    assert loaded == requested_again == requested
+
+
+def test_the_compile_cache_directory_follows_option_variable_jax_default(tmp_path, monkeypatch):
+    # Precedence: --compile-cache, $JTETHER_COMPILE_CACHE, $JAX_COMPILATION_CACHE_DIR, then the XDG default; 'off'
+    # from the option or the variable turns it off; a default that cannot be created means no cache, a named one
+    # that cannot be written is an error naming where it came from.
+    for name in (cli.CACHE_VARIABLE, "JAX_COMPILATION_CACHE_DIR"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cli.compile_cache_directory(None) == tmp_path / "xdg" / "jtether" / "xla"
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax"))
+    assert cli.compile_cache_directory(None) == tmp_path / "jax"
+    monkeypatch.setenv(cli.CACHE_VARIABLE, str(tmp_path / "ours"))
+    assert cli.compile_cache_directory(None) == tmp_path / "ours"
+    assert cli.compile_cache_directory(str(tmp_path / "option")) == tmp_path / "option"
+    assert cli.compile_cache_directory("off") is None
+    monkeypatch.setenv(cli.CACHE_VARIABLE, "off")
+    assert cli.compile_cache_directory(None) is None
+    monkeypatch.setenv(cli.CACHE_VARIABLE, "/proc/cache")
+    with pytest.raises(cli.UsageError, match=f"{cli.CACHE_VARIABLE}=/proc/cache: cannot write a compilation cache"):
+        cli.compile_cache_directory(None)
+    for name in (cli.CACHE_VARIABLE, "JAX_COMPILATION_CACHE_DIR"):
+        monkeypatch.delenv(name)
+    monkeypatch.setenv("XDG_CACHE_HOME", "/proc")
+    assert cli.compile_cache_directory(None) is None
 
 
 def test_without_a_terminal_a_line_says_the_command_is_alive(monkeypatch, capsys):
