@@ -122,7 +122,8 @@ def t_machines(_=None):
              ("auto_tolerance.json", "python experiments/auto_tolerance.py"),
              ("hermite_solvers.json", "python experiments/hermite_solvers.py"),
              ("hermite_auto.json", "python experiments/hermite_auto.py"),
-             ("strain_solvers.json", "python experiments/strain_solvers.py")]
+             ("strain_solvers.json", "python experiments/strain_solvers.py"),
+             ("compile_times.json", "python experiments/compile_times.py")]
     rows = []
     for name, command in files:
         d = load(name)
@@ -542,6 +543,27 @@ def t_term_cost_sweep(_=None):
                  rows)
 
 
+def t_compile_times(_=None):
+    d = load("compile_times.json")
+    rows = []
+    for name, c in d["cases"].items():
+        cold, cached = c["cold"], c["cached"]
+        loaded = f"{cached['hits']} of {cached['requests']}"
+        if "trace_s" in cold:
+            rows.append([name, f"{cold['trace_s']:.2f} + {cold['lower_s']:.2f}", f"{cold['compile_s']:.2f}",
+                         f"{cold['before_s'] + cold['trace_s'] + cold['lower_s'] + cold['compile_s']:.2f}",
+                         f"{cold['run_s']:.3f}",
+                         f"{cached['trace_s']:.2f} + {cached['lower_s']:.2f}", f"{cached['compile_s']:.2f}",
+                         f"{cached['before_s'] + cached['trace_s'] + cached['lower_s'] + cached['compile_s']:.2f}",
+                         loaded])
+        else:
+            rows.append([name, "—", "—", f"{cold['first_call_s']:.2f} (first call)", f"{cold['second_call_s']:.3f}",
+                         "—", "—", f"{cached['first_call_s']:.2f} (first call)", loaded])
+    return table(["case", "cold: trace + lower [s]", "cold: XLA compile [s]", "cold: import → integrating [s]",
+                  "run [s]", "cached: trace + lower [s]", "cached: load [s]", "cached: import → integrating [s]",
+                  "cached: programs loaded"], rows)
+
+
 def t_hermite_auto(_=None):
     d = load("hermite_auto.json")
     counts = sorted({int(r["model"].split(":")[1]) for res in d["scenes"].values() for r in res["rows"]})
@@ -799,6 +821,7 @@ TABLES = {
     "term_cost": t_term_cost,
     "term_cost_sweep": t_term_cost_sweep,
     "hermite_auto": t_hermite_auto,
+    "compile_times": t_compile_times,
     "hermite_auto_choice": t_hermite_auto_choice,
     "implicit_per_step": t_implicit_per_step,
     "auto_tolerance": t_auto_tolerance,
