@@ -44,7 +44,7 @@ RUNS = [
 GRADIENTS = [
     # tests/test_gradients.py's station keeping: d θ(t1)/d(θ0, EA, m), bead:3, Kvaerno5, reverse mode.
     ("gradient: bead:3 kvaerno5 station keeping", "grad_station"),
-    # The README's example: d θ(t1)/d m of the elastic dumbbell under Tsit5 (not jitted, as written there).
+    # The README's example: d θ(t1)/d m of the elastic dumbbell under Tsit5.
     ("gradient: README example (dumbbell:elastic)", "grad_readme"),
     # tests/test_gradients.py's deployment through insertions: d θ(t1)/d(profile coefficients), bead:3, Kvaerno5.
     ("gradient: bead:3 deployment through insertions", "grad_deploy"),
@@ -75,7 +75,7 @@ def child(what, model, solver):
 
     if what.startswith("grad_"):
         fn, x = gradient_case(what, jt)
-        grad = jax.jit(jax.grad(fn)) if what != "grad_readme" else jax.grad(fn)
+        grad = jax.jit(jax.grad(fn))
         a = time.perf_counter()
         jax.block_until_ready(grad(x))
         b = time.perf_counter()
