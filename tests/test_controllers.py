@@ -191,9 +191,10 @@ def test_hybrid_stops_at_its_shortest_length():
         jt.simulate(hill_scene(tension_reel()), "hybrid:3,7", **RETRIEVAL)
 
 
-@pytest.mark.parametrize("model", ["dumbbell", "dumbbell:elastic"])
+@pytest.mark.parametrize("model", ["dumbbell", pytest.param("dumbbell:elastic", marks=pytest.mark.slow)])
 def test_reel_length_limit_stops_with_error(model):
-    # The retrieval above passes 1500 m on its way to 1000 m; a reel that may not go below 1500 m stops there.
+    # The retrieval above passes 1500 m on its way to 1000 m; a reel that may not go below 1500 m stops there. The
+    # elastic dumbbell's case (16 s, its own compile) runs with -m slow: the limit is the deployer's, not the model's.
     reel = eqx.tree_at(lambda r: r.min_length, tension_reel(), jnp.asarray(1500.0))
     with pytest.raises(jt.SimulationError, match=r"deployer's range \[1500, 7000\] m"):
         jt.simulate(hill_scene(reel), model, **RETRIEVAL)

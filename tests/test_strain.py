@@ -179,8 +179,10 @@ def axial_error(n):
     return eig[up][first].imag / exact - 1, roundoff[up][first] / exact
 
 
+@pytest.mark.slow
 def test_first_axial_frequency_at_rate_h2():
     # β tan β = ρL/M = 1. Measured: 8.9e-4, 2.2e-4, 5.5e-5, 1.4e-5 at n = 4, 8, 16, 32 (from above; order 2.00).
+    # Slow (14 s, four Jacobian compiles): the default run keeps the strain model's h² through its statics.
     sizes = (4, 8, 16, 32)
     errors, roundoff = np.array([axial_error(n) for n in sizes]).T
     assert np.all(errors > 0) and np.all(roundoff < 1e-3 * errors), (errors, roundoff)
