@@ -12,6 +12,8 @@ class RESULTS(dfx.RESULTS):  # pyright: ignore[reportGeneralTypeIssues]
     remesh_attempts_exhausted = "more insertions, removals and kinks than max_remesh allows"
     length_limit_reached = "the deployed length reached the end of the deployer's range"
     state_not_finite = "the state became non-finite (NaN or inf)"
+    initial_state_not_finite = ("the initial state is not finite (NaN or inf): the scene's initial condition (an "
+                                "equilibrium's statics solve) gave no finite state")
 
 
 # The enumeration's integer codes, for files (Monte Carlo chunks) and for reading batched results: this module is

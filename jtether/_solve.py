@@ -32,6 +32,7 @@ def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress
         if kinks.shape[0]:
             # Step exactly onto the kinks of the length profile rather than across them.
             controller = dfx.ClipStepSizeController(controller, jump_ts=kinks)
+        controller = StopIfNotFinite(controller)
     estimated = isinstance(solver, SubsteppedRK4)  # its solver state: the largest local error estimate
     saveat = dfx.SaveAt(subs=[dfx.SubSaveAt(ts=ts), dfx.SubSaveAt(t1=True)], solver_state=estimated)
     event = None
@@ -49,6 +50,7 @@ def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress
     out = diagnostics(model, ts_saved, ys, scene)
     result = RESULTS.promote(sol.result)
     result = RESULTS.where(result == RESULTS.event_occurred, RESULTS.length_limit_reached, result)
+    result = RESULTS.where(_finite(y0), result, RESULTS.initial_state_not_finite)
     if estimated:
         out["error_estimate"] = sol.solver_state
     out.update(t_reached=sol.ts[1][0], result=_checked(result, out, throw), stats=sol.stats,
@@ -154,7 +156,8 @@ def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps
         done = (i_save >= n_saves) | (failure != RESULTS.successful)
         target = jnp.where(done, t, ts[jnp.minimum(i_save, n_saves - 1)])
         args = (scene, n, next_kink(t))
-        controller_here = _at_length(controller, model.deployed_length(t, y, (scene, n)) / length_scale)
+        fraction = model.deployed_length(t, y, (scene, n)) / length_scale
+        controller_here = StopIfNotFinite(_at_length(controller, fraction))
         sol = dfx.diffeqsolve(term, solver, t, target, dt, y, args=args, saveat=dfx.SaveAt(t1=True),
                               stepsize_controller=controller_here, event=event, max_steps=max_steps,
                               adjoint=adjoint, throw=False)
@@ -193,6 +196,7 @@ def solve_remeshing(scene, model, solver, controller, t0, t1, ts, dt0, max_steps
     t_end, _, _, i_save, _, failure, inserted, removed, _, steps = carry
     failure = RESULTS.where((failure == RESULTS.successful) & (i_save < n_saves), RESULTS.remesh_attempts_exhausted,
                             failure)
+    failure = RESULTS.where(_finite(y0), failure, RESULTS.initial_state_not_finite)
     idx = jnp.nonzero(reached, size=n_saves, fill_value=n_attempts - 1)[0]
     ys = jax.tree_util.tree_map(lambda a: a[idx], y_all)
     out = diagnostics(model, t_all[idx], ys, (scene, n_all[idx]))
@@ -211,6 +215,46 @@ def _at_length(controller, fraction):
     if not isinstance(controller, dfx.PIDController):
         return controller
     return eqx.tree_at(lambda c: c.atol, controller, controller.atol * jnp.minimum(fraction, 1.0))
+
+
+def _finite(y) -> jax.Array:
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in jax.tree_util.tree_leaves(y)
+                              if jnp.issubdtype(a.dtype, jnp.inexact)]))
+
+
+class StopIfNotFinite(dfx.AbstractAdaptiveStepSizeController):
+    """`controller`, ending the solve (diffrax's `nonfinite`) at a step that starts from a non-finite state, which
+    no step size mends: alone, an adaptive controller rejects every step from a NaN initial state until max_steps
+    (measured: 100 000 rejected steps, 6.7 s under Tsit5 on bead:5, reported as max_steps reached); a constant
+    step runs through to a non-finite end, reported as such. Its rtol, atol and norm are its inner controller's,
+    which the implicit solvers' Newton iterations read."""
+
+    controller: dfx.AbstractAdaptiveStepSizeController
+
+    @property
+    def rtol(self):
+        return self.controller.rtol
+
+    @property
+    def atol(self):
+        return self.controller.atol
+
+    @property
+    def norm(self):
+        return self.controller.norm
+
+    def wrap(self, direction):
+        return eqx.tree_at(lambda c: c.controller, self, self.controller.wrap(direction))
+
+    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
+        return self.controller.init(terms, t0, t1, y0, dt0, args, func, error_order)
+
+    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state):
+        keep, next_t0, next_t1, jump, state, result = self.controller.adapt_step_size(
+            t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state)
+        finite = _finite(y0)
+        return (keep & finite, next_t0, next_t1, jump, state,
+                dfx.RESULTS.where(finite, result, dfx.RESULTS.nonfinite))
 
 
 class NewtonAtInitialLength(dfx.AbstractAdaptiveStepSizeController):

@@ -200,10 +200,11 @@ def start_compile_cache(path: Path | None) -> None:
     """Turn JAX's persistent compilation cache on in `path` (off for None), before anything compiles.
 
     XLA stores no program that calls back into Python, so with the cache on the compiled runs are built without
-    callbacks: equinox's runtime checks answer NaN (the run then fails as a non-finite state) instead of raising
-    through a callback (`EQX_ON_ERROR=nan`, unless the environment sets it), and the solve's progress bar is left
+    callbacks: equinox's runtime checks answer NaN (the run then fails, saying its state is not finite) instead
+    of raising through a callback (`EQX_ON_ERROR=nan`, unless the environment sets it), and the solve's progress bar is left
     out unless asked for (`--progress-bar`). The checks inside a run are of inputs this command has checked before
-    the compile; the one that can fail at run time, an initial statics solve, then reports a non-finite state."""
+    the compile; the one that can fail at run time, an initial statics solve, then gives a NaN initial state, and
+    the run ends at its first step saying so."""
     settings = {"jax_enable_compilation_cache": path is not None}
     if path is not None:
         settings.update(jax_compilation_cache_dir=str(path), jax_persistent_cache_min_compile_time_secs=0.0)

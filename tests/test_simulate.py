@@ -1,6 +1,9 @@
 """simulate, the trajectory file, and the models' equations against docs/references.md §3 (the command line's run
 of the default scene is checked with the README's examples, tests/test_readme.py)."""
 
+import diffrax as dfx
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -44,6 +47,29 @@ def test_solver_failure_says_where_and_why():
         jt.simulate(libration_scene(theta_deg=2.0), "bead:3", t1=500.0, n_saves=11, max_steps=5)
     traj = jt.simulate(libration_scene(theta_deg=2.0), "bead:3", t1=500.0, n_saves=11, max_steps=5, throw=False)
     assert "maximum number" in traj.stats["result"]
+
+
+def test_a_non_finite_initial_state_ends_the_solve_at_once_and_says_so():
+    # No step size mends a NaN state: an adaptive controller alone rejected every step from one until max_steps
+    # (100 000 rejected steps, 6.7 s, reported as "maximum number of steps"). The engine's controller ends the
+    # solve at its first step with diffrax's `nonfinite`; a concrete run reports the initial state (the message of
+    # `RESULTS.initial_state_not_finite`), a traced one raises diffrax's "Nonfinite values detected". Here a NaN
+    # that the concrete input checks cannot see: a traced initial direction under jit.
+    from jtether._solve import StopIfNotFinite
+
+    sol = dfx.diffeqsolve(dfx.ODETerm(lambda t, y, args: -y), dfx.Tsit5(), 0.0, 1.0, 0.1, jnp.array([jnp.nan]),
+                          stepsize_controller=StopIfNotFinite(dfx.PIDController(rtol=1e-6, atol=1e-6)),
+                          max_steps=1000, throw=False)
+    assert sol.result == dfx.RESULTS.nonfinite and int(sol.stats["num_steps"]) == 1
+    scene = libration_scene(theta_deg=2.0)
+
+    @jax.jit
+    def final_theta(direction):
+        s = eqx.tree_at(lambda s: s.initial, scene, jt.StraightLine(direction=direction))
+        return jt.simulate(s, "bead:3", t1=500.0, n_saves=11, solver="tsit5").theta[-1]
+
+    with pytest.raises(Exception, match="Nonfinite .* values detected during solve"):
+        jax.block_until_ready(final_theta(jnp.array([jnp.nan, 0.0, 1.0])))
 
 
 def test_default_solver_follows_stiffness():
