@@ -222,14 +222,11 @@ def _finite(y) -> jax.Array:
                               if jnp.issubdtype(a.dtype, jnp.inexact)]))
 
 
-class StopIfNotFinite(dfx.AbstractAdaptiveStepSizeController):
-    """`controller`, ending the solve (diffrax's `nonfinite`) at a step that starts from a non-finite state, which
-    no step size mends: alone, an adaptive controller rejects every step from a NaN initial state until max_steps
-    (measured: 100 000 rejected steps, 6.7 s under Tsit5 on bead:5, reported as max_steps reached); a constant
-    step runs through to a non-finite end, reported as such. Its rtol, atol and norm are its inner controller's,
-    which the implicit solvers' Newton iterations read."""
+class _Delegating(dfx.AbstractAdaptiveStepSizeController):
+    """An adaptive controller that is its inner `controller` in everything a subclass does not change (diffrax's
+    implicit solvers read rtol, atol and norm for their Newton iterations)."""
 
-    controller: dfx.AbstractAdaptiveStepSizeController
+    controller: eqx.AbstractVar[dfx.AbstractAdaptiveStepSizeController]
 
     @property
     def rtol(self):
@@ -250,6 +247,19 @@ class StopIfNotFinite(dfx.AbstractAdaptiveStepSizeController):
         return self.controller.init(terms, t0, t1, y0, dt0, args, func, error_order)
 
     def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state):
+        return self.controller.adapt_step_size(t0, t1, y0, y1_candidate, args, y_error, error_order,
+                                               controller_state)
+
+
+class StopIfNotFinite(_Delegating):
+    """`controller`, ending the solve (diffrax's `nonfinite`) at a step that starts from a non-finite state, which
+    no step size mends: alone, an adaptive controller rejects every step from a NaN initial state until max_steps
+    (measured: 100 000 rejected steps, 6.7 s under Tsit5 on bead:5, reported as max_steps reached); a constant
+    step runs through to a non-finite end, reported as such."""
+
+    controller: dfx.AbstractAdaptiveStepSizeController
+
+    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state):
         keep, next_t0, next_t1, jump, state, result = self.controller.adapt_step_size(
             t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state)
         finite = _finite(y0)
@@ -257,7 +267,7 @@ class StopIfNotFinite(dfx.AbstractAdaptiveStepSizeController):
                 dfx.RESULTS.where(finite, result, dfx.RESULTS.nonfinite))
 
 
-class NewtonAtInitialLength(dfx.AbstractAdaptiveStepSizeController):
+class NewtonAtInitialLength(_Delegating):
     """A PID controller for one solve of a changing length whose state is scaled by the longest length L_max:
     its steps are judged as the PID controller's (rtol and atol fractions of L_max), while the implicit solvers'
     Newton iterations, which take the controller's tolerances, are held to atol·L0/L_max, L0 the initial length.
@@ -269,26 +279,8 @@ class NewtonAtInitialLength(dfx.AbstractAdaptiveStepSizeController):
     initial_fraction: Any
 
     @property
-    def rtol(self):
-        return self.controller.rtol
-
-    @property
     def atol(self):
         return self.controller.atol * jnp.minimum(self.initial_fraction, 1.0)
-
-    @property
-    def norm(self):
-        return self.controller.norm
-
-    def wrap(self, direction):
-        return eqx.tree_at(lambda c: c.controller, self, self.controller.wrap(direction))
-
-    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
-        return self.controller.init(terms, t0, t1, y0, dt0, args, func, error_order)
-
-    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state):
-        return self.controller.adapt_step_size(t0, t1, y0, y1_candidate, args, y_error, error_order,
-                                               controller_state)
 
 
 def failure_reason(result: RESULTS, scene, model, max_remesh) -> str:

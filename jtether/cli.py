@@ -201,10 +201,10 @@ def start_compile_cache(path: Path | None) -> None:
 
     XLA stores no program that calls back into Python, so with the cache on the compiled runs are built without
     callbacks: equinox's runtime checks answer NaN (the run then fails, saying its state is not finite) instead
-    of raising through a callback (`EQX_ON_ERROR=nan`, unless the environment sets it), and the solve's progress bar is left
-    out unless asked for (`--progress-bar`). The checks inside a run are of inputs this command has checked before
-    the compile; the one that can fail at run time, an initial statics solve, then gives a NaN initial state, and
-    the run ends at its first step saying so."""
+    of raising through a callback (`EQX_ON_ERROR=nan`, unless the environment sets it), and the solve's progress
+    bar is left out unless asked for (`--progress-bar`). The checks inside a run are of inputs this command has
+    checked before the compile; the one that can fail at run time, an initial statics solve, then gives a NaN
+    initial state, and the run ends at its first step saying so."""
     settings = {"jax_enable_compilation_cache": path is not None}
     if path is not None:
         settings.update(jax_compilation_cache_dir=str(path), jax_persistent_cache_min_compile_time_secs=0.0)
@@ -220,26 +220,38 @@ def start_compile_cache(path: Path | None) -> None:
             os.environ[name.upper()] = str(value).lower() if isinstance(value, bool) else str(value)
 
 
-class CacheCounter:
-    """Counts the compiles of this process that JAX's persistent cache answered, and those it did not."""
+# This process's compile requests that went to the persistent cache, and those it answered (one JAX listener).
+_CACHE_EVENTS: dict[str, int] | None = None
 
-    def __init__(self):
+
+def _cache_events() -> dict[str, int]:
+    global _CACHE_EVENTS
+    if _CACHE_EVENTS is None:
         import jax.monitoring
 
-        self.requests = self.hits = 0
-        jax.monitoring.register_event_listener(self._event)
+        counts = _CACHE_EVENTS = {"requests": 0, "hits": 0}
+        names = {"/jax/compilation_cache/compile_requests_use_cache": "requests",
+                 "/jax/compilation_cache/cache_hits": "hits"}
 
-    def _event(self, event: str, **_):
-        if event == "/jax/compilation_cache/compile_requests_use_cache":
-            self.requests += 1
-        elif event == "/jax/compilation_cache/cache_hits":
-            self.hits += 1
+        def listen(event: str, **_):
+            if event in names:
+                counts[names[event]] += 1
+
+        jax.monitoring.register_event_listener(listen)
+    return _CACHE_EVENTS
+
+
+class CacheCounter:
+    """Counts the compiles from its creation on that JAX's persistent cache answered, and those it did not."""
+
+    def __init__(self):
+        self.start = dict(_cache_events())
 
     def line(self, path: Path | None) -> str:
         if path is None:
             return "cache     off (every program compiled)"
-        return (f"cache     {self.hits} of {self.requests} compiled programs loaded from {_home(path)}, "
-                f"{self.requests - self.hits} compiled")
+        requests, hits = (_cache_events()[k] - self.start[k] for k in ("requests", "hits"))
+        return f"cache     {hits} of {requests} compiled programs loaded from {_home(path)}, {requests - hits} compiled"
 
 
 def _home(path: Path) -> str:
