@@ -44,9 +44,9 @@ DEFAULT_BATCH_SIZE = _defaults.BATCH_SIZE
 
 STATUSES = ("ok", "solver_failure", "capacity_exceeded", "out_of_remesh_attempts", "nan", "length_limit")
 # The status of each of jtether's own results; every other unsuccessful result is a 'solver_failure'.
-_STATUS_OF = ((RESULTS.capacity_exceeded, "capacity_exceeded"), (RESULTS.remesh_attempts_exhausted,
-              "out_of_remesh_attempts"), (RESULTS.state_not_finite, "nan"), (RESULTS.initial_state_not_finite, "nan"),
-              (RESULTS.length_limit_reached, "length_limit"))
+_STATUS_OF = ((RESULTS.capacity_exceeded, "capacity_exceeded"),
+              (RESULTS.remesh_attempts_exhausted, "out_of_remesh_attempts"), (RESULTS.state_not_finite, "nan"),
+              (RESULTS.initial_state_not_finite, "nan"), (RESULTS.length_limit_reached, "length_limit"))
 SUMMARIES = {
     "theta_final": "in-plane libration θ at t1 [rad]",
     "phi_final": "out-of-plane libration φ at t1 [rad]",
