@@ -1,12 +1,14 @@
-"""What an implicit (Kvaerno5) step costs on a bead chain with the dense LU of the stage Newton and with the
-structured block-tridiagonal solve (jtether/_block_solve.py), and where implicit solvers stand against explicit
-ones on the stiff scenes of issue 13.
+"""What an implicit (Kvaerno5) step costs on a bead chain, by stage solve (jtether's Kvaerno5 on one
+factorisation a step, jtether/_chord_esdirk.py, against diffrax's Kvaerno5 with a Newton solve of every stage,
+`StageNewton`) and by linear solve (dense LU, or the structured block-tridiagonal solve of jtether/_block_solve.py),
+and where implicit solvers stand against explicit ones on the stiff scenes of issue 13.
 
 1. Per-step cost against the node count: a 1 km Kelvin–Voigt chain (α = 0.05 s, EA 5e4 N, 10 g/m, a 50 kg end
    body) librating 0.1 rad in a 400 km orbit, 2000 s at rtol = atol = 1e-8, bead:N for N in `--nodes`; wall time
    of a compiled run over its steps, median of `--repeats` (each solver compiled once, before timing).
-2. S4a (examples/scenes/s4a_swing.toml) run for 20 s at 1e-8: Kvaerno5 (structured) against Tsit5, Dopri8 and the
-   automatic choice, each scored by its end-body error over the run against Dopri8 at 1e-12.
+2. S4a (examples/scenes/s4a_swing.toml) run for 20 s at 1e-8: Kvaerno5 (structured; and diffrax's Newton
+   Kvaerno5 it replaced) against Tsit5, Dopri8 and the automatic choice, each scored by its end-body error over
+   the run against Dopri8 at 1e-12.
 3. S1-stiff (examples/scenes/s1_stiff.toml, bead:10, one orbit) at 1e-6: the same, plus the leapfrog.
 
 Run:  python experiments/implicit_cost.py [--quick]      Writes results/implicit_cost.json.
@@ -23,7 +25,8 @@ import numpy as np
 
 import jtether as jt
 from jtether._block_solve import BorderedBlockTridiagonal
-from jtether._choice import newton_kvaerno
+from jtether._choice import linear_solver_for, newton_kvaerno
+from jtether._chord_esdirk import ChordKvaerno5
 from results_io import write_json_atomic
 from work_precision import machine_info
 
@@ -52,22 +55,26 @@ def per_step(nodes, repeats, t1):
     rows = []
     for n in nodes:
         model = jt.Bead(n)
-        solvers = {"dense LU": newton_kvaerno(dfx.Kvaerno5, lx.AutoLinearSolver(well_posed=None)),
-                   "structured": newton_kvaerno(dfx.Kvaerno5, BorderedBlockTridiagonal(model.jacobian_layout(scene)))}
+        structured = BorderedBlockTridiagonal(model.jacobian_layout(scene))
+        solvers = {("newton", "dense LU"): newton_kvaerno(dfx.Kvaerno5, lx.AutoLinearSolver(well_posed=None)),
+                   ("newton", "structured"): newton_kvaerno(dfx.Kvaerno5, structured),
+                   ("chord", "dense LU"): ChordKvaerno5(),
+                   ("chord", "structured"): ChordKvaerno5(structured)}
         ends = {}
-        for name, solver in solvers.items():
-            if name == "dense LU" and n > 100:
+        for (stages, name), solver in solvers.items():
+            if name == "dense LU" and n > (50 if stages == "newton" else 100):
                 continue
             traj, seconds, all_seconds = timed(scene, model, solver, repeats, t1=t1, n_saves=5, rtol=1e-8,
                                                atol=1e-8)
             steps = int(traj.stats["num_steps"])
-            ends[name] = np.asarray(traj.positions[-1, 0])
-            rows.append(dict(nodes=n, linear_solve=name, steps=steps, seconds=seconds, all_seconds=all_seconds,
-                             ms_per_step=1e3 * seconds / steps))
-            print(f"bead:{n:<4d} {name:10s} {steps:5d} steps  {seconds:7.3f} s  {1e3 * seconds / steps:7.3f} ms/step",
-                  flush=True)
-        if len(ends) == 2:
-            rows[-1]["end_body_difference_m"] = float(np.linalg.norm(ends["dense LU"] - ends["structured"]))
+            ends[stages, name] = np.asarray(traj.positions[-1, 0])
+            rows.append(dict(nodes=n, stages=stages, linear_solve=name, steps=steps, seconds=seconds,
+                             all_seconds=all_seconds, ms_per_step=1e3 * seconds / steps))
+            if stages == "chord" and ("newton", name) in ends:
+                rows[-1]["end_body_difference_from_newton_m"] = float(np.linalg.norm(ends["chord", name]
+                                                                                     - ends["newton", name]))
+            print(f"bead:{n:<4d} {stages:6s} {name:10s} {steps:5d} steps  {seconds:7.3f} s  "
+                  f"{1e3 * seconds / steps:7.3f} ms/step", flush=True)
     return rows
 
 
@@ -82,10 +89,14 @@ def scene_race(path, model_spec, t1, rtol, solvers, repeats):
     length = float(scene.tether.length)
     rows = []
     for name in solvers:
-        traj, seconds, all_seconds = timed(scene, model, name, repeats, **run, max_steps=2_000_000)
+        solver = name
+        if name == "kvaerno5 (diffrax, Newton)":  # the implicit solver before jtether/_chord_esdirk.py
+            solver = newton_kvaerno(dfx.Kvaerno5, linear_solver_for(scene, model) or lx.AutoLinearSolver(well_posed=None))
+        traj, seconds, all_seconds = timed(scene, model, solver, repeats, **run, max_steps=2_000_000)
         error = float(np.max(np.linalg.norm(np.asarray(traj.positions[:, 0] - reference.positions[:, 0]), axis=-1)))
-        rows.append(dict(scene=Path(path).stem, model=model_spec, t1=t1, rtol=rtol, solver=name,
-                         chosen=traj.settings.get("solver", name), steps=int(traj.stats["num_steps"]),
+        chosen = name if solver is not name else traj.settings.get("solver", name)
+        rows.append(dict(scene=Path(path).stem, model=model_spec, t1=t1, rtol=rtol, solver=name, chosen=chosen,
+                         steps=int(traj.stats["num_steps"]),
                          seconds=seconds, all_seconds=all_seconds, end_body_error_over_length=error / length))
         print(f"{Path(path).stem} {name:9s} ({rows[-1]['chosen']}) {rows[-1]['steps']:7d} steps {seconds:7.3f} s  "
               f"error/L {error / length:.2e}", flush=True)
@@ -105,9 +116,10 @@ def main():
                note="medians of one run on a shared 2-core machine",
                per_step=per_step(nodes, repeats, 200.0 if args.quick else 2000.0))
     out["s4a_20s"] = scene_race(SCENES / "s4a_swing.toml", "bead:20", 5.0 if args.quick else 20.0, 1e-8,
-                                ["kvaerno5", "tsit5", "dopri8", "auto"], repeats)
+                                ["kvaerno5", "kvaerno5 (diffrax, Newton)", "tsit5", "dopri8", "auto"], repeats)
     out["s1_stiff"] = scene_race(SCENES / "s1_stiff.toml", "bead:10", None, 1e-6,
-                                 ["kvaerno5", "tsit5", "dopri8", "auto", "leapfrog"], repeats)
+                                 ["kvaerno5", "kvaerno5 (diffrax, Newton)", "tsit5", "dopri8", "auto", "leapfrog"],
+                                 repeats)
     name = "implicit_cost_quick.json" if args.quick else "implicit_cost.json"
     write_json_atomic(RESULTS / name, out)
     print("wrote", RESULTS / name)

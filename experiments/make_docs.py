@@ -632,14 +632,17 @@ def t_implicit_per_step(_=None):
     d = load("implicit_cost.json")
     by = {}
     for r in d["per_step"]:
-        by.setdefault(r["nodes"], {})[r["linear_solve"]] = r
+        by.setdefault(r["nodes"], {})[r.get("stages", "newton"), r["linear_solve"]] = r
+    columns = [("newton", "dense LU"), ("newton", "structured"), ("chord", "dense LU"), ("chord", "structured")]
     rows = []
     for n, runs in sorted(by.items()):
-        dense, structured = runs.get("dense LU"), runs.get("structured")
         cell = lambda r: "—" if r is None else f"{r['ms_per_step']:.3g} ({r['steps']})"  # noqa: E731
-        gain = "—" if dense is None or structured is None else f"{dense['ms_per_step'] / structured['ms_per_step']:.2g}×"
-        rows.append([f"bead:{n}", 6 * n + 1, cell(dense), cell(structured), gain])
-    return table(["model", "states", "dense LU: ms/step (steps)", "structured: ms/step (steps)", "gain"], rows)
+        old, new = runs.get(("newton", "structured")), runs.get(("chord", "structured"))
+        gain = "—" if old is None or new is None else f"{old['ms_per_step'] / new['ms_per_step']:.2g}×"
+        rows.append([f"bead:{n}", 6 * n + 1, *(cell(runs.get(c)) for c in columns), gain])
+    return table(["model", "states", "Newton a stage, dense LU: ms/step (steps)", "Newton a stage, structured",
+                  "one factorisation a step, dense LU", "one factorisation a step, structured",
+                  "gain (structured)"], rows)
 
 
 def t_implicit_scenes(_=None):

@@ -20,6 +20,7 @@ __version__ = "0.1.0"
 # `model_from_spec` and `registered_models` come from `_models` (a new model is exported by its registration in
 # `_models/__init__.py`).
 _EXPORTS: dict[str, tuple[str, ...]] = {
+    "_chord_esdirk": ("ChordKvaerno3", "ChordKvaerno5"),
     "_controllers": ("AbstractLengthDynamics", "AbstractRateController", "AbstractTorqueLaw", "BrakeTorque",
                      "DeployerReading", "FeedbackRateController", "FeedbackTensionLaw", "LinearRateController",
                      "Reel", "TensionLaw"),

@@ -10,6 +10,7 @@ import lineax as lx
 import numpy as np
 
 from ._block_solve import BorderedBlockTridiagonal, StiffBlockTridiagonal
+from ._chord_esdirk import ChordKvaerno3, ChordKvaerno5
 from ._defaults import RTOL
 from ._models import AbstractTetherModel
 from ._models._base import scales
@@ -90,14 +91,17 @@ RK4_ESTIMATE_LIMIT = 0.05
 # (implicit_cost.json): bead:8 0.45 ms dense against 0.59 structured, bead:10 1.35 against 0.90.
 STRUCTURED_MIN_BLOCKS = 10
 
-_IMPLICIT = {"kvaerno3": dfx.Kvaerno3, "kvaerno5": dfx.Kvaerno5}
+# Kværnø's tableaus with one factorisation a step (jtether/_chord_esdirk.py): on S4a for 20 s (bead:20, rtol 1e-8,
+# 7 453 steps) 2.3–2.9 s against 12.7–16 s for diffrax's Kvaerno5 with `StageNewton` (a Jacobian and its
+# factorisation every Newton iteration) and 9.2–10 s with optimistix's chord (one a step, but a root find a stage).
+_IMPLICIT = {"kvaerno3": ChordKvaerno3, "kvaerno5": ChordKvaerno5}
 # Implicit–explicit: the model's `stiff_part` implicit, the rest explicit (docs/strain.md §7).
 _IMEX = {"kencarp3": dfx.KenCarp3, "kencarp4": dfx.KenCarp4, "kencarp5": dfx.KenCarp5}
 SOLVERS = ("tsit5", "dopri5", "dopri8", *_IMPLICIT, *_IMEX)
 
 
 def newton_kvaerno(cls, linear_solver: lx.AbstractLinearSolver = lx.AutoLinearSolver(well_posed=None)):
-    """`cls` (a diffrax Kvaerno or KenCarp solver) whose stages are solved by `StageNewton` at the step-size
+    """`cls` (a diffrax KenCarp or Kvaerno solver) whose stages are solved by `StageNewton` at the step-size
     controller's tolerances, with `linear_solver` for its Newton steps.
 
     diffrax's default VeryChord root finder misreads slow Newton convergence as divergence on tether chains
@@ -108,25 +112,27 @@ def newton_kvaerno(cls, linear_solver: lx.AbstractLinearSolver = lx.AutoLinearSo
     return cls(root_finder=dfx.with_stepsize_controller_tols(StageNewton)(linear_solver=linear_solver))
 
 
-def linear_solver_for(scene: Scene, model: AbstractTetherModel) -> lx.AbstractLinearSolver:
-    """The Newton steps' linear solver for this model: the structured block-tridiagonal solve of its
-    `jacobian_layout` when it declares one with at least `STRUCTURED_MIN_BLOCKS` node blocks, else dense LU."""
+def linear_solver_for(scene: Scene, model: AbstractTetherModel) -> BorderedBlockTridiagonal | None:
+    """The implicit stages' linear solver for this model: the structured block-tridiagonal solve of its
+    `jacobian_layout` when it declares one with at least `STRUCTURED_MIN_BLOCKS` node blocks, else None (dense
+    LU)."""
     layout = model.jacobian_layout(scene)
     if layout is not None:
         state = jax.eval_shape(model.initial_state, scene)
         blocks, _ = layout.indices(state[0] if model.remeshes(scene) else state)
         if blocks.shape[0] >= STRUCTURED_MIN_BLOCKS:
             return BorderedBlockTridiagonal(layout)
-    return lx.AutoLinearSolver(well_posed=None)
+    return None
 
 
 def named_solver(name: str, scene: Scene, model: AbstractTetherModel) -> dfx.AbstractSolver:
-    """The solver `name` (one of `SOLVERS`) for this model: the implicit ones with `newton_kvaerno` and
-    `linear_solver_for`, the implicit–explicit ones on the model's stiff part with its `stiff_layout`. (A chord
-    method, one Jacobian a stage, took the same steps 1.8× faster on S1-stiff at rtol 1e-5 but stalled at 1e-4,
-    399 986 rejected steps in 658 s of the orbit, where Newton takes 135 steps: docs/strain.md §7.)"""
+    """The solver `name` (one of `SOLVERS`) for this model: the implicit ones on one factorisation a step with
+    `linear_solver_for`, the implicit–explicit ones by `newton_kvaerno` on the model's stiff part with its
+    `stiff_layout`. (For those, optimistix's chord, one Jacobian a stage, took the same steps 1.8× faster on
+    S1-stiff at rtol 1e-5 but stalled at 1e-4, 399 986 rejected steps in 658 s of the orbit, where Newton takes 135
+    steps: docs/strain.md §7.)"""
     if name in _IMPLICIT:
-        return newton_kvaerno(_IMPLICIT[name], linear_solver_for(scene, model))
+        return _IMPLICIT[name](linear_solver=linear_solver_for(scene, model))
     if name in _IMEX:
         if not model.has_stiff_part:
             raise ValueError(f"solver {name!r} treats a model's stiff part implicitly and the rest explicitly; model "

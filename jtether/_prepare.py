@@ -2,6 +2,7 @@
 the model and the solver, size the model for the scene, and build the solve's arguments and settings. Every
 check runs here, before anything is compiled."""
 
+import dataclasses
 from typing import Any, Callable, NamedTuple
 
 import diffrax as dfx
@@ -10,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._choice import leapfrog_refusal, resolve_solver
+from ._chord_esdirk import AbstractChordESDIRK
 from ._default_model import default_model, model_error_estimate
 from ._defaults import ACCURACY, ATOL, MAX_STEPS, N_SAVES, RTOL
 from ._models import AbstractTetherModel, model_from_spec
@@ -106,6 +108,9 @@ def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0
         # A concrete run is never differentiated (a gradient traces the scene): its loops need no checkpointing,
         # and plain while loops trace faster (the default run's trace + lowering: 2.33 s → 1.87 s).
         adjoint = dfx.ForwardMode() if concrete else dfx.RecursiveCheckpointAdjoint()
+    if concrete and isinstance(solver, AbstractChordESDIRK) and solver.differentiable:
+        # Nor do its implicit stages need their derivative rule (a dense Jacobian a stage, in the trace).
+        solver = dataclasses.replace(solver, differentiable=False)
     args = (model, solver, controller, t0, t1, ts, dt0, max_steps, meter, adjoint, field_size)
     settings = dict(model=model.spec, solver=solver_name, rtol=float(rtol) if concrete else None,
                     atol=float(atol) if concrete else None, t0=float(t0) if concrete else None,

@@ -19,7 +19,6 @@ Checked:
   stiff stage: 1e-10 relative).
 """
 
-import diffrax as dfx
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -30,7 +29,8 @@ import pytest
 import jtether as jt
 from helpers import OMEGA
 from jtether._block_solve import BlockLayout, BorderedBlockTridiagonal, StiffBlockTridiagonal, StiffLayout
-from jtether._choice import STRUCTURED_MIN_BLOCKS, linear_solver_for, newton_kvaerno
+from jtether._choice import STRUCTURED_MIN_BLOCKS, linear_solver_for
+from jtether._chord_esdirk import ChordKvaerno5
 
 
 def _flat(tree):
@@ -138,8 +138,8 @@ def test_layout_refuses_rows_it_does_not_have():
 def test_linear_solver_choice():
     scene = _scenes()["damped"][0]
     assert isinstance(linear_solver_for(scene, jt.Bead(STRUCTURED_MIN_BLOCKS)), BorderedBlockTridiagonal)
-    assert not isinstance(linear_solver_for(scene, jt.Bead(STRUCTURED_MIN_BLOCKS - 1)), BorderedBlockTridiagonal)
-    assert not isinstance(linear_solver_for(scene, jt.Ritz(4)), BorderedBlockTridiagonal)  # no layout: dense
+    assert linear_solver_for(scene, jt.Bead(STRUCTURED_MIN_BLOCKS - 1)) is None  # dense LU
+    assert linear_solver_for(scene, jt.Ritz(4)) is None  # no layout: dense
 
 
 @pytest.mark.slow
@@ -147,9 +147,8 @@ def test_kvaerno5_structured_equals_dense():
     # Slow (20 s; the default run is at its 10-minute budget): the solve itself is checked against dense above.
     scene, model = _scenes()["damped"]
     run = dict(t1=300.0, n_saves=2, rtol=1e-9, atol=1e-9)
-    structured = jt.simulate(scene, model, solver=newton_kvaerno(dfx.Kvaerno5, linear_solver_for(scene, model)),
-                             **run)
-    dense = jt.simulate(scene, model, solver=newton_kvaerno(dfx.Kvaerno5), **run)
+    structured = jt.simulate(scene, model, solver=ChordKvaerno5(linear_solver_for(scene, model)), **run)
+    dense = jt.simulate(scene, model, solver=ChordKvaerno5(), **run)
     # Both runs meet rtol 1e-9 locally; their end bodies differ by the global error of either, ≪ 1e-6 of L.
     difference = float(np.max(np.abs(np.asarray(structured.positions[-1] - dense.positions[-1]))))
     assert difference < 1e-6 * 2000.0, difference

@@ -1,0 +1,246 @@
+"""The implicit Kvaerno solvers with one Jacobian and one factorisation a step: Kværnø's ESDIRK tableaus
+(diffrax's `Kvaerno3` and `Kvaerno5` data) with every stage solved by simplified Newton (chord) iterations on the
+matrix I − γ·h·∂f/∂y at the step's start.
+
+Why not diffrax's own Kvaerno solvers: each stage there is an optimistix root find, and jtether's `StageNewton`
+(jtether/_newton.py) recomputes the Jacobian and its factorisation at every Newton iteration. On S4a run for 20 s
+(bead:20, 123 states, rtol 1e-8: 7 484 steps) a step cost 1.7–2.1 ms that way and 1.3 ms with optimistix's chord
+(one Jacobian a step), against ~0.1 ms for the factorisation and ~20 µs a triangular solve when timed alone:
+the rest is the per-stage root-find machinery (docs/benchmark.md, "Implicit steps in O(N)"). Here a stage is a
+plain while loop of residual evaluations and triangular solves.
+
+An ESDIRK's implicit stages share the diagonal γ, so one factorisation serves all of them. Stage i solves for its
+increment k_i = h·f(t0 + c_i h, z_i + γ k_i), z_i = y0 + Σ_{j<i} a_ij k_j, from the tableau's predictor, by
+
+    k ← k − M⁻¹ (k − h·f(t_i, z_i + γ k)),    M = I − γ·h·J(t0, y0),
+
+and stops when the update's share of the stage value, γ·Δk, is below `STAGE_TOLERANCE` of the step-size
+controller's tolerance (atol + rtol·|y|, in its norm): the test in the units of the state, so that it can be met at
+any tolerance a float64 run asks (jtether/_newton.py says why a residual test cannot). A stage that has not
+converged in `root_find_max_steps` iterations, or turns non-finite, fails the step: its error estimate is then
+infinite, so an adaptive controller rejects it and shrinks the step (Hairer & Wanner, Solving ODEs II, §IV.8).
+
+Gradients: each stage's root is differentiated by the implicit function theorem (`jax.lax.custom_root`), with a
+dense solve of the exact stage matrix I − γ·h·J(t_i, z_i + γ k_i), so a gradient does not depend on the chord
+matrix or on the iterations taken; the iterations themselves are not differentiated."""
+
+from collections.abc import Callable
+from typing import ClassVar
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.flatten_util
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+import lineax as lx
+import numpy as np
+from jaxtyping import PyTree
+
+# The stage iterations stop when γ·|Δk| is below this fraction of the step's tolerance (scaled as the controller
+# scales the error estimate): the stages' error then stays a tenth of what the step is allowed.
+STAGE_TOLERANCE = 0.1
+# A factorisation is reused while the step is within this ratio of the one it was made for, and while no stage
+# needs more than STALE_ITERATIONS iterations on it.
+REFRESH_RATIO = 1.25
+STALE_ITERATIONS = 3
+
+
+class NewtonTolerances(eqx.Module):
+    """The tolerances of the stage iterations; diffrax fills them from the adaptive step-size controller."""
+
+    rtol: float
+    atol: float
+    norm: Callable[[PyTree], jax.Array]
+
+
+class _DenseFactors(eqx.Module):
+    lu: jax.Array
+    pivots: jax.Array
+
+    def solve(self, vector):
+        flat, unravel = jax.flatten_util.ravel_pytree(vector)
+        return unravel(jsl.lu_solve((self.lu, self.pivots), flat))
+
+
+class _LineaxFactors(eqx.Module):
+    solver: lx.AbstractLinearSolver = eqx.field(static=True)
+    state: PyTree
+
+    def solve(self, vector):
+        return self.solver.compute(self.state, vector, {})[0]
+
+
+def _factorise(matvec, y, linear_solver):
+    """The factors of the linear map `matvec` on states shaped like `y`: dense LU of its matrix (linear_solver
+    None), else the lineax solver's own factorisation."""
+    if linear_solver is None:
+        flat, unravel = jax.flatten_util.ravel_pytree(y)
+        matrix = jax.vmap(lambda e: jax.flatten_util.ravel_pytree(matvec(unravel(e)))[0], out_axes=1)(
+            jnp.eye(flat.size, dtype=flat.dtype))
+        return _DenseFactors(*jsl.lu_factor(matrix))
+    operator = lx.FunctionLinearOperator(matvec, jax.eval_shape(lambda: y))
+    return _LineaxFactors(linear_solver, linear_solver.init(operator, {}))
+
+
+def _exact_tangent_solve(linear_map, vector):
+    """Solve linear_map(x) = vector densely (the stage matrix at the root, for the implicit derivative)."""
+    flat, unravel = jax.flatten_util.ravel_pytree(vector)
+    matrix = jax.vmap(lambda e: jax.flatten_util.ravel_pytree(linear_map(unravel(e)))[0], out_axes=1)(
+        jnp.eye(flat.size, dtype=flat.dtype))
+    return unravel(jnp.linalg.solve(matrix, flat))
+
+
+def _stage_matrices(tableau: dfx.ButcherTableau):
+    """The tableau as full (stages × stages) lower-triangular arrays: the stage coefficients a_ij, the predictor's
+    and the nodes c_i, stage 0 the explicit one."""
+    stages = len(tableau.a_lower) + 1
+    a, predictor = np.zeros((stages, stages)), np.zeros((stages, stages))
+    for i, (row, guess) in enumerate(zip(tableau.a_lower, tableau.a_predictor), start=1):
+        a[i, :i], predictor[i, :i] = row, guess
+    return a, predictor, np.concatenate([[0.0], tableau.c])
+
+
+def _weighted(weights, ks):
+    """Σ_j weights[j]·ks[j] over the leading (stage) axis of every leaf."""
+    return jax.tree_util.tree_map(lambda k: jnp.tensordot(weights, k, axes=1), ks)
+
+
+class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver):
+    """An ESDIRK method (explicit first stage, one diagonal γ, stiffly accurate) whose stages are solved by chord
+    iterations on one factorisation a step (module docstring).
+
+    - `linear_solver`: a lineax solver for the stage matrix (e.g. jtether's structured block solve), or None for
+      a dense LU.
+    - `differentiable`: False where the run is never differentiated (concrete runs): the stages then skip the
+      implicit-derivative rule, whose trace is a dense Jacobian a stage."""
+
+    tableau: eqx.AbstractClassVar[dfx.ButcherTableau]
+    method_order: eqx.AbstractClassVar[int]
+    linear_solver: lx.AbstractLinearSolver | None = None
+    differentiable: bool = eqx.field(default=True, static=True)
+    root_finder: NewtonTolerances = dfx.with_stepsize_controller_tols(NewtonTolerances)()
+    root_find_max_steps: int = 10
+
+    term_structure: ClassVar = dfx.AbstractTerm
+    interpolation_cls: ClassVar = dfx.ThirdOrderHermitePolynomialInterpolation.from_k
+
+    def __check_init__(self):
+        tableau = self.tableau
+        gamma = tableau.a_diagonal[1]
+        if tableau.a_diagonal[0] != 0 or np.any(tableau.a_diagonal[1:] != gamma):
+            raise ValueError("the chord ESDIRK needs an explicit first stage and one diagonal coefficient")
+        if not np.allclose(tableau.b_sol, np.append(tableau.a_lower[-1], gamma)):
+            raise ValueError("the chord ESDIRK needs a stiffly accurate tableau (the solution is the last stage)")
+
+    def order(self, terms):
+        return self.method_order
+
+    def init(self, terms, t0, t1, y0, args):
+        # A placeholder of the factors' shape, marked stale: the first step factorises (one copy of that code).
+        shape = jax.eval_shape(lambda: self._factors(terms, t0, t1, y0, args))
+        return jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shape), t1 - t0, jnp.array(True)
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
+
+    def _factors(self, terms, t0, t1, y0, args):
+        """The factorisation of I − γ·∂k/∂y for the increment k = h·f(t0, y) at y0, h = t1 − t0 (outside
+        differentiation: only the iterations use it)."""
+        gamma = float(self.tableau.a_diagonal[1])
+        control = terms.contr(t0, t1)
+        _, jvp = jax.linearize(lambda y: terms.vf_prod(t0, y, args, control), jax.lax.stop_gradient(y0))
+        return jax.lax.stop_gradient(_factorise(
+            lambda v: jax.tree_util.tree_map(lambda a, b: a - gamma * b, v, jvp(v)), y0, self.linear_solver))
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        tableau = self.tableau
+        gamma = float(tableau.a_diagonal[1])
+        a, predictor, c = _stage_matrices(tableau)
+        control = terms.contr(t0, t1)
+        dt = t1 - t0
+
+        def increment(t, y):
+            return terms.vf_prod(t, y, args, control)
+
+        # The last factorisation serves while the step stays within REFRESH_RATIO of the step it was made for
+        # (the iterations' contraction on the stiff modes is then |1 − h/h_factored| ≤ 0.25) and its iterations
+        # converged quickly; otherwise it is made afresh at the step's start. A step that fails is rejected and
+        # retried at a fifth of its size, which refreshes it.
+        factors, factored_dt, stale = solver_state
+        ratio = dt / factored_dt
+        refresh = stale | made_jump | (ratio > REFRESH_RATIO) | (ratio < 1 / REFRESH_RATIO)
+        factors, factored_dt = jax.lax.cond(
+            refresh, lambda: (self._factors(terms, t0, t1, y0, args), dt), lambda: (factors, factored_dt))
+
+        k0 = increment(t0, y0)  # the explicit first stage
+        ks = jax.tree_util.tree_map(lambda k: jnp.zeros((len(c),) + k.shape, k.dtype).at[0].set(k), k0)
+
+        def stage(carry, stage_index):
+            ks, converged, most_iterations = carry
+            z = jax.tree_util.tree_map(jnp.add, y0, _weighted(jnp.asarray(a)[stage_index], ks))
+            guess = _weighted(jnp.asarray(predictor)[stage_index], ks)
+            c_i = jnp.asarray(c)[stage_index]
+            t_stage = jnp.where(c_i == 1, t1, t0 + c_i * dt)
+            k, ok, iterations = self._stage(increment, t_stage, z, guess, gamma, factors)
+            ks = jax.tree_util.tree_map(lambda s, x: s.at[stage_index].set(x), ks, k)
+            return (ks, converged & ok, jnp.maximum(most_iterations, iterations)), None
+
+        (ks, converged, most_iterations), _ = jax.lax.scan(
+            stage, (ks, jnp.array(True), jnp.array(0)), jnp.arange(1, len(c)))
+        last = jax.tree_util.tree_map(lambda k: k[-1], ks)
+        y1 = jax.tree_util.tree_map(lambda y, s, k: y + s + gamma * k, y0, _weighted(jnp.asarray(a)[-1], ks), last)
+        y_error = _weighted(jnp.asarray(tableau.b_error), ks)
+        y_error = jax.tree_util.tree_map(lambda e: jnp.where(converged, e, jnp.inf), y_error)
+        dense_info = dict(y0=y0, y1=y1, k=jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), k0, last))
+        result = dfx.RESULTS.where(converged, dfx.RESULTS.successful, dfx.RESULTS.nonlinear_max_steps_reached)
+        return y1, y_error, dense_info, (factors, factored_dt, most_iterations > STALE_ITERATIONS), result
+
+    def _stage(self, increment, t, z, guess, gamma, factors):
+        """The stage increment k = increment(t, z + γk) from `guess`, whether its iterations converged, and how
+        many they took."""
+        max_steps = self.root_find_max_steps
+        tolerances = self.root_finder
+
+        def residual(k, z):
+            stage_value = jax.tree_util.tree_map(lambda a, b: a + gamma * b, z, k)
+            return jax.tree_util.tree_map(jnp.subtract, k, increment(t, stage_value))
+
+        def size_of(k, delta, z):
+            scale = jax.tree_util.tree_map(lambda a, b: tolerances.atol + tolerances.rtol * jnp.abs(a + gamma * b), z, k)
+            return tolerances.norm(jax.tree_util.tree_map(lambda d, s: gamma * d / s, delta, scale))
+
+        def cond(carry):
+            _, size, iterations = carry
+            # (NaN and inf fail the comparisons: a non-finite update stops the iterations, unconverged.)
+            return (iterations == 0) | ((iterations < max_steps) & (size >= STAGE_TOLERANCE) & (size < jnp.inf))
+
+        def body(carry):
+            k, _, iterations = carry
+            delta = factors.solve(residual(k, z_fixed))
+            k = jax.tree_util.tree_map(jnp.subtract, k, delta)
+            return k, size_of(k, delta, z_fixed), iterations + 1
+
+        z_fixed = jax.lax.stop_gradient(z)
+        root, size, iterations = jax.lax.while_loop(
+            cond, body, (jax.lax.stop_gradient(guess), jnp.array(jnp.inf, dtype=float), jnp.array(0)))
+        if self.differentiable:
+            # The iterations run outside differentiation; the root's derivative comes from the implicit function
+            # theorem at the root they found (custom_root, whose solve returns that root).
+            root = jax.lax.custom_root(lambda k: residual(k, z), guess, lambda _, __: root, _exact_tangent_solve)
+        return root, size < STAGE_TOLERANCE, iterations
+
+
+class ChordKvaerno5(AbstractChordESDIRK):
+    """Kværnø's fifth-order ESDIRK (diffrax's `Kvaerno5` tableau, its embedded fourth-order error estimate and
+    third-order Hermite dense output), stages solved by chord iterations on one factorisation a step."""
+
+    tableau: ClassVar[dfx.ButcherTableau] = dfx.Kvaerno5.tableau
+    method_order: ClassVar[int] = 5
+
+
+class ChordKvaerno3(AbstractChordESDIRK):
+    """Kværnø's third-order ESDIRK (diffrax's `Kvaerno3` tableau), stages solved as `ChordKvaerno5`'s."""
+
+    tableau: ClassVar[dfx.ButcherTableau] = dfx.Kvaerno3.tableau
+    method_order: ClassVar[int] = 3
