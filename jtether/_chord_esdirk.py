@@ -44,6 +44,8 @@ STAGE_TOLERANCE = 0.1
 # needs more than STALE_ITERATIONS iterations on it.
 REFRESH_RATIO = 1.25
 STALE_ITERATIONS = 3
+# Stage iterations whose update shrinks by less than this factor refactorise at the current stage value.
+REFRESH_CONTRACTION = 0.5
 
 
 class NewtonTolerances(eqx.Module):
@@ -139,7 +141,8 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
     def init(self, terms, t0, t1, y0, args):
         # A placeholder of the factors' shape, marked stale: the first step factorises (one copy of that code).
         shape = jax.eval_shape(lambda: self._factors(terms, t0, t1, y0, args))
-        return jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shape), t1 - t0, jnp.array(True)
+        factors = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shape)
+        return factors, t1 - t0, jnp.array(True), jnp.array(False)
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
@@ -147,11 +150,13 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
     def _factors(self, terms, t0, t1, y0, args):
         """The factorisation of I − γ·∂k/∂y for the increment k = h·f(t0, y) at y0, h = t1 − t0 (outside
         differentiation: only the iterations use it)."""
+        return self._factors_at(lambda t, y: terms.vf_prod(t, y, args, terms.contr(t0, t1)), t0, y0)
+
+    def _factors_at(self, increment, t, y):
         gamma = float(self.tableau.a_diagonal[1])
-        control = terms.contr(t0, t1)
-        _, jvp = jax.linearize(lambda y: terms.vf_prod(t0, y, args, control), jax.lax.stop_gradient(y0))
+        _, jvp = jax.linearize(lambda x: increment(t, x), jax.lax.stop_gradient(y))
         return jax.lax.stop_gradient(_factorise(
-            lambda v: jax.tree_util.tree_map(lambda a, b: a - gamma * b, v, jvp(v)), y0, self.linear_solver))
+            lambda v: jax.tree_util.tree_map(lambda a, b: a - gamma * b, v, jvp(v)), y, self.linear_solver))
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         tableau = self.tableau
@@ -166,39 +171,50 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
         # The last factorisation serves while the step stays within REFRESH_RATIO of the step it was made for
         # (the iterations' contraction on the stiff modes is then |1 − h/h_factored| ≤ 0.25) and its iterations
         # converged quickly; otherwise it is made afresh at the step's start. A step that fails is rejected and
-        # retried at a fifth of its size, which refreshes it.
-        factors, factored_dt, stale = solver_state
+        # retried at a fifth of its size, which refreshes it. After a stage that had to refactorise (`_stage`),
+        # the step's later stages and the next step's refactorise at each stage's predictor (`eager`).
+        # (Every factorisation is made inside the stage iterations, at a stage value: one copy of its code.)
+        factors, factored_dt, stale, eager = solver_state
         ratio = dt / factored_dt
         refresh = stale | made_jump | (ratio > REFRESH_RATIO) | (ratio < 1 / REFRESH_RATIO)
-        factors, factored_dt = jax.lax.cond(
-            refresh, lambda: (self._factors(terms, t0, t1, y0, args), dt), lambda: (factors, factored_dt))
 
         k0 = increment(t0, y0)  # the explicit first stage
         ks = jax.tree_util.tree_map(lambda k: jnp.zeros((len(c),) + k.shape, k.dtype).at[0].set(k), k0)
 
         def stage(carry, stage_index):
-            ks, converged, most_iterations = carry
+            ks, factors, eager, refreshed, slowed, converged, most_iterations = carry
             z = jax.tree_util.tree_map(jnp.add, y0, _weighted(jnp.asarray(a)[stage_index], ks))
             guess = _weighted(jnp.asarray(predictor)[stage_index], ks)
             c_i = jnp.asarray(c)[stage_index]
             t_stage = jnp.where(c_i == 1, t1, t0 + c_i * dt)
-            k, ok, iterations = self._stage(increment, t_stage, z, guess, gamma, factors)
+            first = eager | (refresh & (stage_index == 1))
+            k, ok, iterations, factors, slow = self._stage(increment, t_stage, z, guess, gamma, factors, first)
             ks = jax.tree_util.tree_map(lambda s, x: s.at[stage_index].set(x), ks, k)
-            return (ks, converged & ok, jnp.maximum(most_iterations, iterations)), None
+            return (ks, factors, eager | slow, refreshed | first | slow, slowed | slow, converged & ok,
+                    jnp.maximum(most_iterations, iterations)), None
 
-        (ks, converged, most_iterations), _ = jax.lax.scan(
-            stage, (ks, jnp.array(True), jnp.array(0)), jnp.arange(1, len(c)))
+        (ks, factors, _, refreshed, slowed, converged, most_iterations), _ = jax.lax.scan(
+            stage, (ks, factors, eager, jnp.array(False), jnp.array(False), jnp.array(True), jnp.array(0)),
+            jnp.arange(1, len(c)))
         last = jax.tree_util.tree_map(lambda k: k[-1], ks)
         y1 = jax.tree_util.tree_map(lambda y, s, k: y + s + gamma * k, y0, _weighted(jnp.asarray(a)[-1], ks), last)
         y_error = _weighted(jnp.asarray(tableau.b_error), ks)
         y_error = jax.tree_util.tree_map(lambda e: jnp.where(converged, e, jnp.inf), y_error)
         dense_info = dict(y0=y0, y1=y1, k=jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), k0, last))
         result = dfx.RESULTS.where(converged, dfx.RESULTS.successful, dfx.RESULTS.nonlinear_max_steps_reached)
-        return y1, y_error, dense_info, (factors, factored_dt, most_iterations > STALE_ITERATIONS), result
+        state = (factors, jnp.where(refreshed, dt, factored_dt), most_iterations > STALE_ITERATIONS, slowed)
+        return y1, y_error, dense_info, state, result
 
-    def _stage(self, increment, t, z, guess, gamma, factors):
-        """The stage increment k = increment(t, z + γk) from `guess`, whether its iterations converged, and how
-        many they took."""
+    def _stage(self, increment, t, z, guess, gamma, factors, first):
+        """The stage increment k = increment(t, z + γk) from `guess`, whether its iterations converged, how many
+        they took, the factors they ended with, and whether they had to refactorise for slow convergence;
+        `first`: refactorise at the guess before the first iteration.
+
+        Iterations that contract by less than REFRESH_CONTRACTION refactorise at the current stage value (a
+        Newton step): the chord matrix of the step's start misses how a taut line's stiff axial direction turns
+        over a long step (its rotation δθ mixes the axial stiffness EA/ℓ, 1/ε times the transverse T/ℓ, into
+        the transverse rows). Measured on S1-stiff (bead:10, rtol 1e-6): without it, steps grew to ~20 s and
+        failed there, 1 168 steps (287 rejected) against 307 for a Newton solve of every stage."""
         max_steps = self.root_find_max_steps
         tolerances = self.root_finder
 
@@ -211,24 +227,29 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
             return tolerances.norm(jax.tree_util.tree_map(lambda d, s: gamma * d / s, delta, scale))
 
         def cond(carry):
-            _, size, iterations = carry
+            _, size, iterations, _, _, _ = carry
             # (NaN and inf fail the comparisons: a non-finite update stops the iterations, unconverged.)
             return (iterations == 0) | ((iterations < max_steps) & (size >= STAGE_TOLERANCE) & (size < jnp.inf))
 
         def body(carry):
-            k, _, iterations = carry
+            k, previous_size, iterations, factors, pending, any_slow = carry
+            factors = jax.lax.cond(pending, lambda: self._factors_at(increment, t, jax.tree_util.tree_map(
+                lambda a, b: a + gamma * b, z_fixed, k)), lambda: factors)
             delta = factors.solve(residual(k, z_fixed))
             k = jax.tree_util.tree_map(jnp.subtract, k, delta)
-            return k, size_of(k, delta, z_fixed), iterations + 1
+            size = size_of(k, delta, z_fixed)
+            slow = (size > REFRESH_CONTRACTION * previous_size) & (size >= STAGE_TOLERANCE) & (size < jnp.inf)
+            return k, size, iterations + 1, factors, slow, any_slow | slow
 
         z_fixed = jax.lax.stop_gradient(z)
-        root, size, iterations = jax.lax.while_loop(
-            cond, body, (jax.lax.stop_gradient(guess), jnp.array(jnp.inf, dtype=float), jnp.array(0)))
+        root, size, iterations, factors, _, slow = jax.lax.while_loop(cond, body, (
+            jax.lax.stop_gradient(guess), jnp.array(jnp.inf, dtype=float), jnp.array(0), factors, first,
+            jnp.array(False)))
         if self.differentiable:
             # The iterations run outside differentiation; the root's derivative comes from the implicit function
             # theorem at the root they found (custom_root, whose solve returns that root).
             root = jax.lax.custom_root(lambda k: residual(k, z), guess, lambda _, __: root, _exact_tangent_solve)
-        return root, size < STAGE_TOLERANCE, iterations
+        return root, size < STAGE_TOLERANCE, iterations, factors, slow
 
 
 class ChordKvaerno5(AbstractChordESDIRK):
