@@ -91,7 +91,8 @@ def scene_race(path, model_spec, t1, rtol, solvers, repeats):
     for name in solvers:
         solver = name
         if name == "kvaerno5 (diffrax, Newton)":  # the implicit solver before jtether/_chord_esdirk.py
-            solver = newton_kvaerno(dfx.Kvaerno5, linear_solver_for(scene, model) or lx.AutoLinearSolver(well_posed=None))
+            dense = lx.AutoLinearSolver(well_posed=None)
+            solver = newton_kvaerno(dfx.Kvaerno5, linear_solver_for(scene, model) or dense)
         traj, seconds, all_seconds = timed(scene, model, solver, repeats, **run, max_steps=2_000_000)
         error = float(np.max(np.linalg.norm(np.asarray(traj.positions[:, 0] - reference.positions[:, 0]), axis=-1)))
         chosen = name if solver is not name else traj.settings.get("solver", name)

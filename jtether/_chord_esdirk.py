@@ -1,24 +1,29 @@
-"""The implicit Kvaerno solvers with one Jacobian and one factorisation a step: Kværnø's ESDIRK tableaus
-(diffrax's `Kvaerno3` and `Kvaerno5` data) with every stage solved by simplified Newton (chord) iterations on the
-matrix I − γ·h·∂f/∂y at the step's start.
+"""The implicit Kvaerno solvers on as few factorisations as converge: Kværnø's ESDIRK tableaus (diffrax's
+`Kvaerno3` and `Kvaerno5` data) with every stage solved by simplified Newton (chord) iterations on a stage matrix
+I − γ·h·J that is kept while it works.
 
 Why not diffrax's own Kvaerno solvers: each stage there is an optimistix root find, and jtether's `StageNewton`
 (jtether/_newton.py) recomputes the Jacobian and its factorisation at every Newton iteration. On S4a run for 20 s
-(bead:20, 123 states, rtol 1e-8: 7 484 steps) a step cost 1.7–2.1 ms that way and 1.3 ms with optimistix's chord
-(one Jacobian a step), against ~0.1 ms for the factorisation and ~20 µs a triangular solve when timed alone:
-the rest is the per-stage root-find machinery (docs/benchmark.md, "Implicit steps in O(N)"). Here a stage is a
-plain while loop of residual evaluations and triangular solves.
+(bead:20, 121 states, rtol 1e-8: 7 484 steps) a step cost 1.7–2.1 ms that way and 1.3 ms with optimistix's chord
+(one Jacobian a step), against 0.17 ms for the structured assembly and factorisation and 15 µs a solve when timed
+alone: the rest is the per-stage root-find machinery (docs/benchmark.md, "Implicit steps in O(N)"). Here a stage
+is a plain while loop of residual evaluations and solves.
 
 An ESDIRK's implicit stages share the diagonal γ, so one factorisation serves all of them. Stage i solves for its
 increment k_i = h·f(t0 + c_i h, z_i + γ k_i), z_i = y0 + Σ_{j<i} a_ij k_j, from the tableau's predictor, by
 
-    k ← k − M⁻¹ (k − h·f(t_i, z_i + γ k)),    M = I − γ·h·J(t0, y0),
+    k ← k − M⁻¹ (k − h·f(t_i, z_i + γ k)),    M = I − γ·h·J,
 
 and stops when the update's share of the stage value, γ·Δk, is below `STAGE_TOLERANCE` of the step-size
 controller's tolerance (atol + rtol·|y|, in its norm): the test in the units of the state, so that it can be met at
 any tolerance a float64 run asks (jtether/_newton.py says why a residual test cannot). A stage that has not
 converged in `root_find_max_steps` iterations, or turns non-finite, fails the step: its error estimate is then
 infinite, so an adaptive controller rejects it and shrinks the step (Hairer & Wanner, Solving ODEs II, §IV.8).
+
+Which J: the last one made, carried from step to step, while the step size stays within `REFRESH_RATIO` of the
+one it was made for and no stage needed more than `STALE_ITERATIONS` iterations on it; else one at the first
+implicit stage's predictor. An iteration that contracts the update by less than `REFRESH_CONTRACTION` makes one
+at the current stage value (a Newton step). (Why: `_stage`.)
 
 Gradients: each stage's root is differentiated by the implicit function theorem (`jax.lax.custom_root`), with a
 dense solve of the exact stage matrix I − γ·h·J(t_i, z_i + γ k_i), so a gradient does not depend on the chord
@@ -142,7 +147,7 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
         # A placeholder of the factors' shape, marked stale: the first step factorises (one copy of that code).
         shape = jax.eval_shape(lambda: self._factors(terms, t0, t1, y0, args))
         factors = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shape)
-        return factors, t1 - t0, jnp.array(True), jnp.array(False)
+        return factors, t1 - t0, jnp.array(True)
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
@@ -170,11 +175,10 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
 
         # The last factorisation serves while the step stays within REFRESH_RATIO of the step it was made for
         # (the iterations' contraction on the stiff modes is then |1 − h/h_factored| ≤ 0.25) and its iterations
-        # converged quickly; otherwise it is made afresh at the step's start. A step that fails is rejected and
-        # retried at a fifth of its size, which refreshes it. After a stage that had to refactorise (`_stage`),
-        # the step's later stages and the next step's refactorise at each stage's predictor (`eager`).
-        # (Every factorisation is made inside the stage iterations, at a stage value: one copy of its code.)
-        factors, factored_dt, stale, eager = solver_state
+        # converged quickly; otherwise it is made afresh at the first implicit stage's predictor. A step that fails
+        # is rejected and retried at a fifth of its size, which refreshes it. (Every factorisation is made inside
+        # the stage iterations, at a stage value: one copy of its code.)
+        factors, factored_dt, stale = solver_state
         ratio = dt / factored_dt
         refresh = stale | made_jump | (ratio > REFRESH_RATIO) | (ratio < 1 / REFRESH_RATIO)
 
@@ -182,27 +186,26 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
         ks = jax.tree_util.tree_map(lambda k: jnp.zeros((len(c),) + k.shape, k.dtype).at[0].set(k), k0)
 
         def stage(carry, stage_index):
-            ks, factors, eager, refreshed, slowed, converged, most_iterations = carry
+            ks, factors, refreshed, converged, most_iterations = carry
             z = jax.tree_util.tree_map(jnp.add, y0, _weighted(jnp.asarray(a)[stage_index], ks))
             guess = _weighted(jnp.asarray(predictor)[stage_index], ks)
             c_i = jnp.asarray(c)[stage_index]
             t_stage = jnp.where(c_i == 1, t1, t0 + c_i * dt)
-            first = eager | (refresh & (stage_index == 1))
+            first = refresh & (stage_index == 1)
             k, ok, iterations, factors, slow = self._stage(increment, t_stage, z, guess, gamma, factors, first)
             ks = jax.tree_util.tree_map(lambda s, x: s.at[stage_index].set(x), ks, k)
-            return (ks, factors, eager | slow, refreshed | first | slow, slowed | slow, converged & ok,
-                    jnp.maximum(most_iterations, iterations)), None
+            carry = ks, factors, refreshed | first | slow, converged & ok, jnp.maximum(most_iterations, iterations)
+            return carry, None
 
-        (ks, factors, _, refreshed, slowed, converged, most_iterations), _ = jax.lax.scan(
-            stage, (ks, factors, eager, jnp.array(False), jnp.array(False), jnp.array(True), jnp.array(0)),
-            jnp.arange(1, len(c)))
+        (ks, factors, refreshed, converged, most_iterations), _ = jax.lax.scan(
+            stage, (ks, factors, jnp.array(False), jnp.array(True), jnp.array(0)), jnp.arange(1, len(c)))
         last = jax.tree_util.tree_map(lambda k: k[-1], ks)
         y1 = jax.tree_util.tree_map(lambda y, s, k: y + s + gamma * k, y0, _weighted(jnp.asarray(a)[-1], ks), last)
         y_error = _weighted(jnp.asarray(tableau.b_error), ks)
         y_error = jax.tree_util.tree_map(lambda e: jnp.where(converged, e, jnp.inf), y_error)
         dense_info = dict(y0=y0, y1=y1, k=jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), k0, last))
         result = dfx.RESULTS.where(converged, dfx.RESULTS.successful, dfx.RESULTS.nonlinear_max_steps_reached)
-        state = (factors, jnp.where(refreshed, dt, factored_dt), most_iterations > STALE_ITERATIONS, slowed)
+        state = (factors, jnp.where(refreshed, dt, factored_dt), most_iterations > STALE_ITERATIONS)
         return y1, y_error, dense_info, state, result
 
     def _stage(self, increment, t, z, guess, gamma, factors, first):
@@ -223,7 +226,8 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
             return jax.tree_util.tree_map(jnp.subtract, k, increment(t, stage_value))
 
         def size_of(k, delta, z):
-            scale = jax.tree_util.tree_map(lambda a, b: tolerances.atol + tolerances.rtol * jnp.abs(a + gamma * b), z, k)
+            scale = jax.tree_util.tree_map(lambda a, b: tolerances.atol + tolerances.rtol * jnp.abs(a + gamma * b),
+                                           z, k)
             return tolerances.norm(jax.tree_util.tree_map(lambda d, s: gamma * d / s, delta, scale))
 
         def cond(carry):

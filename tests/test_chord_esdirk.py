@@ -1,9 +1,9 @@
-"""The implicit solvers on one factorisation a step (jtether/_chord_esdirk.py): Kværnø's tableaus reach their
-orders, solve the same Runge–Kutta equations as diffrax's Kvaerno solvers, reject a step whose stage iterations
-fail, and differentiate exactly (forward and reverse) by the implicit function theorem. One small problem
-throughout (a few compiles, no scene): y' = Λ(y − cos t) − sin t + ε sin y, its eigenvalues −1 … −1e3 (stiff), or
-−1 … −10 where a fixed step is to show the classical order (on the stiff one ESDIRKs drop to their stage order,
-as Prothero and Robinson's problem is built to show)."""
+"""The implicit solvers on as few factorisations as converge (jtether/_chord_esdirk.py): Kværnø's tableaus reach
+their orders, solve the same Runge–Kutta equations as diffrax's Kvaerno solvers, reject a step whose stage
+iterations fail, and differentiate exactly (forward and reverse) by the implicit function theorem. One small
+problem throughout (a few compiles, no scene): y' = Λ(y − cos t) − sin t + ε sin y, its eigenvalues −1 … −1e3
+(stiff), or −1 … −10 where a fixed step is to show the classical order (on the stiff one ESDIRKs drop to their
+stage order, as Prothero and Robinson's problem is built to show)."""
 
 import diffrax as dfx
 import equinox as eqx
@@ -62,8 +62,8 @@ def mild_reference():
     return np.asarray(sol.ys[-1])
 
 
-@pytest.mark.parametrize("solver, order", [(ChordKvaerno5(root_finder=TIGHT), 5), (ChordKvaerno3(root_finder=TIGHT), 3)],
-                         ids=["kvaerno5", "kvaerno3"])
+@pytest.mark.parametrize("solver, order", [(ChordKvaerno5(root_finder=TIGHT), 5),
+                                           (ChordKvaerno3(root_finder=TIGHT), 3)], ids=["kvaerno5", "kvaerno3"])
 def test_fixed_step_order(solver, order, mild_reference):
     # Global error at t = 1 against the step count, 4 refinements from 16 steps (hλ ≤ 0.63), on the mild rates.
     steps = [16, 32, 64, 128]
