@@ -95,6 +95,7 @@ STRUCTURED_MIN_BLOCKS = 10
 # 7 453 steps) 2.3–2.9 s against 12.7–16 s for diffrax's Kvaerno5 with `StageNewton` (a Jacobian and its
 # factorisation every Newton iteration) and 9.2–10 s with optimistix's chord (one a step, but a root find a stage).
 _IMPLICIT = {"kvaerno3": ChordKvaerno3, "kvaerno5": ChordKvaerno5}
+_NEWTON_IMPLICIT = {"kvaerno3": dfx.Kvaerno3, "kvaerno5": dfx.Kvaerno5}  # for Monte Carlo sweeps (`named_solver`)
 # Implicit–explicit: the model's `stiff_part` implicit, the rest explicit (docs/strain.md §7).
 _IMEX = {"kencarp3": dfx.KenCarp3, "kencarp4": dfx.KenCarp4, "kencarp5": dfx.KenCarp5}
 SOLVERS = ("tsit5", "dopri5", "dopri8", *_IMPLICIT, *_IMEX)
@@ -125,14 +126,22 @@ def linear_solver_for(scene: Scene, model: AbstractTetherModel) -> BorderedBlock
     return None
 
 
-def named_solver(name: str, scene: Scene, model: AbstractTetherModel) -> dfx.AbstractSolver:
+def named_solver(name: str, scene: Scene, model: AbstractTetherModel, sweep: bool = False) -> dfx.AbstractSolver:
     """The solver `name` (one of `SOLVERS`) for this model: the implicit ones on one factorisation a step with
     `linear_solver_for`, the implicit–explicit ones by `newton_kvaerno` on the model's stiff part with its
     `stiff_layout`. (For those, optimistix's chord, one Jacobian a stage, took the same steps 1.8× faster on
     S1-stiff at rtol 1e-5 but stalled at 1e-4, 399 986 rejected steps in 658 s of the orbit, where Newton takes 135
-    steps: docs/strain.md §7.)"""
+    steps: docs/strain.md §7.)
+
+    A Monte Carlo sweep (`sweep`) gets diffrax's Kvaerno solvers with `newton_kvaerno` instead: batched by vmap,
+    the chord's decisions to refactorise become selects that factorise at every iteration (bead:10 Kvaerno5
+    sweep of experiments/mc_batching.py: 6.6 runs/s by vmap and 8.9 by lax.map of 4, against 18.0 for a loop of
+    single chord runs, and 24.9 and 29.7 with a Newton solve of every stage)."""
     if name in _IMPLICIT:
-        return _IMPLICIT[name](linear_solver=linear_solver_for(scene, model))
+        linear_solver = linear_solver_for(scene, model)
+        if sweep:
+            return newton_kvaerno(_NEWTON_IMPLICIT[name], linear_solver or lx.AutoLinearSolver(well_posed=None))
+        return _IMPLICIT[name](linear_solver=linear_solver)
     if name in _IMEX:
         if not model.has_stiff_part:
             raise ValueError(f"solver {name!r} treats a model's stiff part implicitly and the rest explicitly; model "
@@ -267,7 +276,7 @@ def default_solver(scene: Scene, model: AbstractTetherModel, ts=None, rtol: floa
     name = _auto_name(scene, model, ts, rtol, sweep)
     if name == "rk4":
         return resolve_solver("rk4", scene, model, ts, rtol)
-    return name, named_solver(name, scene, model)
+    return name, named_solver(name, scene, model, sweep=sweep)
 
 
 def _auto_name(scene, model, ts, rtol, sweep):
@@ -346,7 +355,7 @@ def resolve_solver(solver, scene, model, ts=None, rtol=RTOL, sweep=False, t0=Non
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; accepted: 'auto', 'rk4', 'leapfrog', 'newmark', "
                              f"{', '.join(map(repr, SOLVERS))}")
-        return solver, named_solver(solver, scene, model)
+        return solver, named_solver(solver, scene, model, sweep=sweep)
     if isinstance(solver, dfx.AbstractSolver):
         return type(solver).__name__, solver
     raise ValueError(f"solver must be a name or a diffrax solver; got {solver!r}")

@@ -14,9 +14,11 @@ import numpy as np
 import optimistix as optx
 import pytest
 
-from helpers import convergence_order
+import jtether as jt
+from helpers import convergence_order, libration_scene
+from jtether._block_solve import BorderedBlockTridiagonal
 from jtether._chord_esdirk import ChordKvaerno3, ChordKvaerno5, NewtonTolerances
-from jtether._choice import newton_kvaerno
+from jtether._choice import named_solver, newton_kvaerno
 from jtether._newton import StageNewton
 
 N = 4
@@ -124,3 +126,15 @@ def test_matches_diffrax_newton_kvaerno5_adaptively(reference):
     theirs, _ = _adaptive(newton_kvaerno(dfx.Kvaerno5), 0.3, 1e-9)
     assert np.max(np.abs(np.asarray(ours) - reference)) < 1e-8
     assert np.max(np.abs(np.asarray(theirs) - reference)) < 1e-8
+
+
+def test_single_runs_take_the_chord_solver_and_sweeps_the_newton_one():
+    # `solver="kvaerno5"`: a single run gets the chord solver (structured from 10 node blocks); a Monte Carlo
+    # sweep diffrax's Kvaerno5 with a Newton solve of every stage, which batches (jtether/_choice.py says why).
+    scene = libration_scene()
+    assert isinstance(named_solver("kvaerno5", scene, jt.Bead(10)), ChordKvaerno5)
+    assert isinstance(named_solver("kvaerno5", scene, jt.Bead(10)).linear_solver, BorderedBlockTridiagonal)
+    assert named_solver("kvaerno5", scene, jt.Bead(3)).linear_solver is None
+    assert isinstance(named_solver("kvaerno3", scene, jt.Bead(3)), ChordKvaerno3)
+    swept = named_solver("kvaerno5", scene, jt.Bead(10), sweep=True)
+    assert type(swept) is dfx.Kvaerno5 and isinstance(swept.root_finder, StageNewton)
