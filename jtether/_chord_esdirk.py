@@ -127,7 +127,7 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
     linear_solver: lx.AbstractLinearSolver | None = None
     differentiable: bool = eqx.field(default=True, static=True)
     root_finder: NewtonTolerances = dfx.with_stepsize_controller_tols(NewtonTolerances)()
-    root_find_max_steps: int = 10
+    root_find_max_steps: int = 20
 
     term_structure: ClassVar = dfx.AbstractTerm
     interpolation_cls: ClassVar = dfx.ThirdOrderHermitePolynomialInterpolation.from_k
@@ -192,7 +192,8 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
             c_i = jnp.asarray(c)[stage_index]
             t_stage = jnp.where(c_i == 1, t1, t0 + c_i * dt)
             first = refresh & (stage_index == 1)
-            k, ok, iterations, factors, slow = self._stage(increment, t_stage, z, guess, gamma, factors, first)
+            k, ok, iterations, factors, slow = self._stage(increment, t_stage, z, guess, gamma, factors, first,
+                                                           (t0, y0))
             ks = jax.tree_util.tree_map(lambda s, x: s.at[stage_index].set(x), ks, k)
             carry = ks, factors, refreshed | first | slow, converged & ok, jnp.maximum(most_iterations, iterations)
             return carry, None
@@ -208,10 +209,11 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
         state = (factors, jnp.where(refreshed, dt, factored_dt), most_iterations > STALE_ITERATIONS)
         return y1, y_error, dense_info, state, result
 
-    def _stage(self, increment, t, z, guess, gamma, factors, first):
+    def _stage(self, increment, t, z, guess, gamma, factors, first, start):
         """The stage increment k = increment(t, z + γk) from `guess`, whether its iterations converged, how many
         they took, the factors they ended with, and whether they had to refactorise for slow convergence;
-        `first`: refactorise at the guess before the first iteration.
+        `first`: refactorise at `start` (the step's (t0, y0)) before the first iteration. (There rather than at
+        the stage's predictor: on hermite:2's deployment from 100 m, rtol 1e-4, 419 steps against 1 135.)
 
         Iterations that contract by less than REFRESH_CONTRACTION refactorise at the current stage value (a
         Newton step): the chord matrix of the step's start misses how a taut line's stiff axial direction turns
@@ -237,8 +239,14 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
 
         def body(carry):
             k, previous_size, iterations, factors, pending, any_slow = carry
-            factors = jax.lax.cond(pending, lambda: self._factors_at(increment, t, jax.tree_util.tree_map(
-                lambda a, b: a + gamma * b, z_fixed, k)), lambda: factors)
+
+            def refactorise():
+                at_start = iterations == 0
+                point = jax.tree_util.tree_map(lambda a, b, c: jnp.where(at_start, a, b + gamma * c), start[1],
+                                               z_fixed, k)
+                return self._factors_at(increment, jnp.where(at_start, start[0], t), point)
+
+            factors = jax.lax.cond(pending, refactorise, lambda: factors)
             delta = factors.solve(residual(k, z_fixed))
             k = jax.tree_util.tree_map(jnp.subtract, k, delta)
             size = size_of(k, delta, z_fixed)

@@ -43,7 +43,7 @@ HEAVY_GROUPS = {
     "hybrid_retrieval": 55, "test_montecarlo": 60, "test_ritz": 43, "test_forces": 40, "test_readme": 15,
     "test_default_model": 28, "test_static": 28, "test_orbits": 50, "test_tether_loads": 35,
     "test_feedback_laws": 30, "test_block_solve": 36, "test_j2": 50, "test_hermite": 55, "taut_scenes": 14, "test_strain": 75,
-    "cli_compile_cache": 20,
+    "cli_compile_cache": 20, "test_chord_esdirk": 40,
 }
 
 
