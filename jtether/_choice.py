@@ -126,20 +126,24 @@ def linear_solver_for(scene: Scene, model: AbstractTetherModel) -> BorderedBlock
     return None
 
 
-def named_solver(name: str, scene: Scene, model: AbstractTetherModel, sweep: bool = False) -> dfx.AbstractSolver:
+def named_solver(name: str, scene: Scene, model: AbstractTetherModel, newton_stages: bool = False
+                 ) -> dfx.AbstractSolver:
     """The solver `name` (one of `SOLVERS`) for this model: the implicit ones on one factorisation a step with
     `linear_solver_for`, the implicit–explicit ones by `newton_kvaerno` on the model's stiff part with its
     `stiff_layout`. (For those, optimistix's chord, one Jacobian a stage, took the same steps 1.8× faster on
     S1-stiff at rtol 1e-5 but stalled at 1e-4, 399 986 rejected steps in 658 s of the orbit, where Newton takes 135
     steps: docs/strain.md §7.)
 
-    A Monte Carlo sweep (`sweep`) gets diffrax's Kvaerno solvers with `newton_kvaerno` instead: batched by vmap,
-    the chord's decisions to refactorise become selects that factorise at every iteration (bead:10 Kvaerno5
-    sweep of experiments/mc_batching.py: 6.6 runs/s by vmap and 8.9 by lax.map of 4, against 18.0 for a loop of
-    single chord runs, and 24.9 and 29.7 with a Newton solve of every stage)."""
+    With `newton_stages` (a Monte Carlo sweep, or a run under a JAX transformation) the Kvaerno solvers are
+    diffrax's with `newton_kvaerno` instead. Batched by vmap, the chord's decisions to refactorise become selects
+    that factorise at every iteration (bead:10 Kvaerno5 sweep of experiments/mc_batching.py: 6.6 runs/s by vmap
+    and 8.9 by lax.map of 4, against 18.6 and 23.9 with a Newton solve of every stage). Differentiated in reverse
+    mode, the chord solver disagreed with central differences on bead:3 (tests/test_gradients_tight.py: 3.5e-5
+    relative at rtol 1e-9, where the Newton solver agrees to 2e-10; tests/test_gradients.py's retrieval 4 %)
+    while its forward mode agreed: not understood yet, so a gradient's run keeps the solver it was verified with."""
     if name in _IMPLICIT:
         linear_solver = linear_solver_for(scene, model)
-        if sweep:
+        if newton_stages:
             return newton_kvaerno(_NEWTON_IMPLICIT[name], linear_solver or lx.AutoLinearSolver(well_posed=None))
         return _IMPLICIT[name](linear_solver=linear_solver)
     if name in _IMEX:
@@ -276,7 +280,7 @@ def default_solver(scene: Scene, model: AbstractTetherModel, ts=None, rtol: floa
     name = _auto_name(scene, model, ts, rtol, sweep)
     if name == "rk4":
         return resolve_solver("rk4", scene, model, ts, rtol)
-    return name, named_solver(name, scene, model, sweep=sweep)
+    return name, named_solver(name, scene, model, newton_stages=sweep)
 
 
 def _auto_name(scene, model, ts, rtol, sweep):
@@ -355,7 +359,7 @@ def resolve_solver(solver, scene, model, ts=None, rtol=RTOL, sweep=False, t0=Non
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; accepted: 'auto', 'rk4', 'leapfrog', 'newmark', "
                              f"{', '.join(map(repr, SOLVERS))}")
-        return solver, named_solver(solver, scene, model, sweep=sweep)
+        return solver, named_solver(solver, scene, model, newton_stages=sweep or not is_concrete((scene, rtol)))
     if isinstance(solver, dfx.AbstractSolver):
         return type(solver).__name__, solver
     raise ValueError(f"solver must be a name or a diffrax solver; got {solver!r}")

@@ -130,11 +130,11 @@ def test_matches_diffrax_newton_kvaerno5_adaptively(reference):
 
 def test_single_runs_take_the_chord_solver_and_sweeps_the_newton_one():
     # `solver="kvaerno5"`: a single run gets the chord solver (structured from 10 node blocks); a Monte Carlo
-    # sweep diffrax's Kvaerno5 with a Newton solve of every stage, which batches (jtether/_choice.py says why).
+    # sweep or a traced run diffrax's Kvaerno5 with a Newton solve of every stage (jtether/_choice.py says why).
     scene = libration_scene()
     assert isinstance(named_solver("kvaerno5", scene, jt.Bead(10)), ChordKvaerno5)
     assert isinstance(named_solver("kvaerno5", scene, jt.Bead(10)).linear_solver, BorderedBlockTridiagonal)
     assert named_solver("kvaerno5", scene, jt.Bead(3)).linear_solver is None
     assert isinstance(named_solver("kvaerno3", scene, jt.Bead(3)), ChordKvaerno3)
-    swept = named_solver("kvaerno5", scene, jt.Bead(10), sweep=True)
+    swept = named_solver("kvaerno5", scene, jt.Bead(10), newton_stages=True)
     assert type(swept) is dfx.Kvaerno5 and isinstance(swept.root_finder, StageNewton)
