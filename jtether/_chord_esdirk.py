@@ -133,6 +133,9 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
     interpolation_cls: ClassVar = dfx.ThirdOrderHermitePolynomialInterpolation.from_k
 
     def __check_init__(self):
+        if not isinstance(self.root_find_max_steps, int) or self.root_find_max_steps < 1:
+            raise ValueError(f"root_find_max_steps must be a positive integer (the stage iterations allowed); got "
+                             f"{self.root_find_max_steps!r}")
         tableau = self.tableau
         gamma = tableau.a_diagonal[1]
         if tableau.a_diagonal[0] != 0 or np.any(tableau.a_diagonal[1:] != gamma):

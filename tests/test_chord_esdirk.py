@@ -138,3 +138,8 @@ def test_single_runs_take_the_chord_solver_and_sweeps_the_newton_one():
     assert isinstance(named_solver("kvaerno3", scene, jt.Bead(3)), ChordKvaerno3)
     swept = named_solver("kvaerno5", scene, jt.Bead(10), newton_stages=True)
     assert type(swept) is dfx.Kvaerno5 and isinstance(swept.root_finder, StageNewton)
+
+
+def test_iteration_count_must_be_positive():
+    with pytest.raises(ValueError, match="root_find_max_steps must be a positive integer"):
+        ChordKvaerno5(root_find_max_steps=0)
