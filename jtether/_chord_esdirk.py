@@ -78,24 +78,27 @@ class _LineaxFactors(eqx.Module):
         return self.solver.compute(self.state, vector, {})[0]
 
 
+def _dense_matrix(linear_map, like):
+    """The matrix of `linear_map` on states shaped like `like` (flattened), and the unravelling of a flat vector."""
+    flat, unravel = jax.flatten_util.ravel_pytree(like)
+    matrix = jax.vmap(lambda e: jax.flatten_util.ravel_pytree(linear_map(unravel(e)))[0], out_axes=1)(
+        jnp.eye(flat.size, dtype=flat.dtype))
+    return matrix, unravel
+
+
 def _factorise(matvec, y, linear_solver):
     """The factors of the linear map `matvec` on states shaped like `y`: dense LU of its matrix (linear_solver
     None), else the lineax solver's own factorisation."""
     if linear_solver is None:
-        flat, unravel = jax.flatten_util.ravel_pytree(y)
-        matrix = jax.vmap(lambda e: jax.flatten_util.ravel_pytree(matvec(unravel(e)))[0], out_axes=1)(
-            jnp.eye(flat.size, dtype=flat.dtype))
-        return _DenseFactors(*jsl.lu_factor(matrix))
+        return _DenseFactors(*jsl.lu_factor(_dense_matrix(matvec, y)[0]))
     operator = lx.FunctionLinearOperator(matvec, jax.eval_shape(lambda: y))
     return _LineaxFactors(linear_solver, linear_solver.init(operator, {}))
 
 
 def _exact_tangent_solve(linear_map, vector):
     """Solve linear_map(x) = vector densely (the stage matrix at the root, for the implicit derivative)."""
-    flat, unravel = jax.flatten_util.ravel_pytree(vector)
-    matrix = jax.vmap(lambda e: jax.flatten_util.ravel_pytree(linear_map(unravel(e)))[0], out_axes=1)(
-        jnp.eye(flat.size, dtype=flat.dtype))
-    return unravel(jnp.linalg.solve(matrix, flat))
+    matrix, unravel = _dense_matrix(linear_map, vector)
+    return unravel(jnp.linalg.solve(matrix, jax.flatten_util.ravel_pytree(vector)[0]))
 
 
 def _stage_matrices(tableau: dfx.ButcherTableau):
@@ -148,19 +151,17 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
 
     def init(self, terms, t0, t1, y0, args):
         # A placeholder of the factors' shape, marked stale: the first step factorises (one copy of that code).
-        shape = jax.eval_shape(lambda: self._factors(terms, t0, t1, y0, args))
+        increment = lambda t, y: terms.vf_prod(t, y, args, terms.contr(t0, t1))  # noqa: E731
+        shape = jax.eval_shape(lambda: self._factors_at(increment, t0, y0))
         factors = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shape)
         return factors, t1 - t0, jnp.array(True)
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
 
-    def _factors(self, terms, t0, t1, y0, args):
-        """The factorisation of I − γ·∂k/∂y for the increment k = h·f(t0, y) at y0, h = t1 − t0 (outside
-        differentiation: only the iterations use it)."""
-        return self._factors_at(lambda t, y: terms.vf_prod(t, y, args, terms.contr(t0, t1)), t0, y0)
-
     def _factors_at(self, increment, t, y):
+        """The factorisation of I − γ·∂k/∂y at (t, y) for the step's increment k = increment(t, y) = h·f(t, y)
+        (outside differentiation: only the iterations use it)."""
         gamma = float(self.tableau.a_diagonal[1])
         _, jvp = jax.linearize(lambda x: increment(t, x), jax.lax.stop_gradient(y))
         return jax.lax.stop_gradient(_factorise(
