@@ -137,10 +137,11 @@ def named_solver(name: str, scene: Scene, model: AbstractTetherModel, newton_sta
     With `newton_stages` (a Monte Carlo sweep, or a run under a JAX transformation) the Kvaerno solvers are
     diffrax's with `newton_kvaerno` instead. Batched by vmap, the chord's decisions to refactorise become selects
     that factorise at every iteration (bead:10 Kvaerno5 sweep of experiments/mc_batching.py: 6.6 runs/s by vmap
-    and 8.9 by lax.map of 4, against 18.6 and 23.9 with a Newton solve of every stage). Differentiated in reverse
-    mode, the chord solver disagreed with central differences on bead:3 (tests/test_gradients_tight.py: 3.5e-5
-    relative at rtol 1e-9, where the Newton solver agrees to 2e-10; tests/test_gradients.py's retrieval 4 %)
-    while its forward mode agreed: not understood yet, so a gradient's run keeps the solver it was verified with."""
+    and 8.9 by lax.map of 4, against 18.6 and 23.9 with a Newton solve of every stage). Under jax.grad the chord
+    solver would be wrong: the backward pass's recomputation of the steps rounds differently and, through the
+    chord iterations' error in the error estimate, rejects other steps than the forward pass (3.5e-5 relative on
+    tests/test_gradients_tight.py's bead:3 retrieval, where the Newton solver agrees to 2e-10), so it refuses
+    reverse mode (jtether/_chord_esdirk.py) and a traced run takes the Newton one."""
     if name in _IMPLICIT:
         linear_solver = linear_solver_for(scene, model)
         if newton_stages:

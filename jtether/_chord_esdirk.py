@@ -21,19 +21,31 @@ converged in `root_find_max_steps` iterations, or turns non-finite, fails the st
 infinite, so an adaptive controller rejects it and shrinks the step (Hairer & Wanner, Solving ODEs II, §IV.8).
 
 Which J: the last one made, carried from step to step, while the step size stays within `REFRESH_RATIO` of the
-one it was made for and no stage needed more than `STALE_ITERATIONS` iterations on it; else one at the first
-implicit stage's predictor. An iteration that contracts the update by less than `REFRESH_CONTRACTION` makes one
+one it was made for and no stage needed more than `STALE_ITERATIONS` iterations on it; else one at the step's
+start (t0, y0). An iteration that contracts the update by less than `REFRESH_CONTRACTION` makes one
 at the current stage value (a Newton step). (Why: `_stage`.)
 
-Gradients: each stage's root is differentiated by the implicit function theorem (`jax.lax.custom_root`), with a
-dense solve of the exact stage matrix I − γ·h·J(t_i, z_i + γ k_i), so a gradient does not depend on the chord
-matrix or on the iterations taken; the iterations themselves are not differentiated."""
+Gradients, forward mode: each stage's root is differentiated by the implicit function theorem
+(`jax.lax.custom_root`), with a dense solve of the exact stage matrix I − γ·h·J(t_i, z_i + γ k_i), so a gradient
+does not depend on the chord matrix or on the iterations taken; the iterations themselves see no tangents.
+Reverse mode is refused (`REVERSE_MODE_REFUSAL`): diffrax's backward pass recomputes the steps from checkpoints,
+and a gradient is right only if the recomputation takes the forward pass's steps. It does not here. Measured on
+the bead:3 retrieval of tests/test_gradients_tight.py (100 s, rtol 1e-9): one vector-field evaluation inside a
+scan rounds differently in 3 of its 20 entries when the program is a VJP; the stiff field amplifies such ulps to
+1e-12 of a stage increment, and the chord iterations' error (up to `STAGE_TOLERANCE` of the tolerance, in the
+error estimate) to per cent of the error estimate when it is small, so a recomputation rejects other steps (the
+forward pass rejected steps 6, 8, 14, 20, 22, …, 48; recomputations 25 for 22, or 51 for 48) and the cotangents
+follow another step sequence: 1.2e-4 relative error with 2 checkpoints, 8e-9 with diffrax's default for 8 192
+steps, 1e-9 with a checkpoint at every step (no recomputation). Tighter stage iterations (1e-3 of the tolerance) left 3.1e-5. diffrax's Kvaerno5 with Newton
+stages recomputed the same steps (4e-14 with 2 checkpoints), and is what `solver="kvaerno5"` runs under a
+transformation."""
 
 from collections.abc import Callable
 from typing import ClassVar
 
 import diffrax as dfx
 import equinox as eqx
+import equinox.internal as eqxi
 import jax
 import jax.flatten_util
 import jax.numpy as jnp
@@ -51,6 +63,16 @@ REFRESH_RATIO = 1.25
 STALE_ITERATIONS = 3
 # Stage iterations whose update shrinks by less than this factor refactorise at the current stage value.
 REFRESH_CONTRACTION = 0.5
+
+
+REVERSE_MODE_REFUSAL = (
+    "reverse-mode differentiation through the chord Kvaerno solvers is refused: diffrax's backward pass recomputes "
+    "the steps from checkpoints, the recomputation rounds differently (XLA compiles the vector field anew under "
+    "the VJP), the chord stages' iteration errors and with them the error estimates change, some steps are accepted "
+    "in one pass and rejected in the other, and the cotangents are carried along another sequence of steps "
+    "(measured: 3.5e-5 to 1.2e-4 relative gradient errors on a bead:3 retrieval, docs/benchmark.md). Use "
+    "solver='kvaerno5' (jtether runs diffrax's Newton Kvaerno5 under a transformation), diffrax.Kvaerno5(), or "
+    "forward mode (adjoint=diffrax.ForwardMode() with jax.jvp / jax.jacfwd), which these solvers support")
 
 
 class NewtonTolerances(eqx.Module):
@@ -99,6 +121,12 @@ def _exact_tangent_solve(linear_map, vector):
     """Solve linear_map(x) = vector densely (the stage matrix at the root, for the implicit derivative)."""
     matrix, unravel = _dense_matrix(linear_map, vector)
     return unravel(jnp.linalg.solve(matrix, jax.flatten_util.ravel_pytree(vector)[0]))
+
+
+def _without_gradient(tree):
+    """`tree` with its array leaves under stop_gradient."""
+    dynamic, static = eqx.partition(tree, eqx.is_array)
+    return eqx.combine(jax.lax.stop_gradient(dynamic), static)
 
 
 def _stage_matrices(tableau: dfx.ButcherTableau):
@@ -177,9 +205,16 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
         def increment(t, y):
             return terms.vf_prod(t, y, args, control)
 
+        # What the iterations see: the same map with its parameters outside differentiation, so that forward mode
+        # carries no tangent through them (custom_root gives the root's).
+        fixed_terms, fixed_args, fixed_control = _without_gradient((terms, args, control))
+
+        def fixed_increment(t, y):
+            return fixed_terms.vf_prod(jax.lax.stop_gradient(t), y, fixed_args, fixed_control)
+
         # The last factorisation serves while the step stays within REFRESH_RATIO of the step it was made for
         # (the iterations' contraction on the stiff modes is then |1 − h/h_factored| ≤ 0.25) and its iterations
-        # converged quickly; otherwise it is made afresh at the first implicit stage's predictor. A step that fails
+        # converged quickly; otherwise it is made afresh at the step's start (t0, y0). A step that fails
         # is rejected and retried at a fifth of its size, which refreshes it. (Every factorisation is made inside
         # the stage iterations, at a stage value: one copy of its code.)
         factors, factored_dt, stale = solver_state
@@ -196,8 +231,8 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
             c_i = jnp.asarray(c)[stage_index]
             t_stage = jnp.where(c_i == 1, t1, t0 + c_i * dt)
             first = refresh & (stage_index == 1)
-            k, ok, iterations, factors, slow = self._stage(increment, t_stage, z, guess, gamma, factors, first,
-                                                           (t0, y0))
+            k, ok, iterations, factors, slow = self._stage(increment, fixed_increment, t_stage, z, guess, gamma,
+                                                           factors, first, (t0, y0))
             ks = jax.tree_util.tree_map(lambda s, x: s.at[stage_index].set(x), ks, k)
             carry = ks, factors, refreshed | first | slow, converged & ok, jnp.maximum(most_iterations, iterations)
             return carry, None
@@ -209,11 +244,12 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
         y_error = _weighted(jnp.asarray(tableau.b_error), ks)
         y_error = jax.tree_util.tree_map(lambda e: jnp.where(converged, e, jnp.inf), y_error)
         dense_info = dict(y0=y0, y1=y1, k=jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), k0, last))
+        y1, dense_info = eqxi.nondifferentiable_backward((y1, dense_info), msg=REVERSE_MODE_REFUSAL)
         result = dfx.RESULTS.where(converged, dfx.RESULTS.successful, dfx.RESULTS.nonlinear_max_steps_reached)
         state = (factors, jnp.where(refreshed, dt, factored_dt), most_iterations > STALE_ITERATIONS)
         return y1, y_error, dense_info, state, result
 
-    def _stage(self, increment, t, z, guess, gamma, factors, first, start):
+    def _stage(self, increment, fixed_increment, t, z, guess, gamma, factors, first, start):
         """The stage increment k = increment(t, z + γk) from `guess`, whether its iterations converged, how many
         they took, the factors they ended with, and whether they had to refactorise for slow convergence;
         `first`: refactorise at `start` (the step's (t0, y0)) before the first iteration. (There rather than at
@@ -227,7 +263,7 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
         max_steps = self.root_find_max_steps
         tolerances = self.root_finder
 
-        def residual(k, z):
+        def residual(k, z, increment=increment):
             stage_value = jax.tree_util.tree_map(lambda a, b: a + gamma * b, z, k)
             return jax.tree_util.tree_map(jnp.subtract, k, increment(t, stage_value))
 
@@ -248,10 +284,10 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
                 at_start = iterations == 0
                 point = jax.tree_util.tree_map(lambda a, b, c: jnp.where(at_start, a, b + gamma * c), start[1],
                                                z_fixed, k)
-                return self._factors_at(increment, jnp.where(at_start, start[0], t), point)
+                return self._factors_at(fixed_increment, jnp.where(at_start, start[0], t), point)
 
             factors = jax.lax.cond(pending, refactorise, lambda: factors)
-            delta = factors.solve(residual(k, z_fixed))
+            delta = factors.solve(residual(k, z_fixed, fixed_increment))
             k = jax.tree_util.tree_map(jnp.subtract, k, delta)
             size = size_of(k, delta, z_fixed)
             slow = (size > REFRESH_CONTRACTION * previous_size) & (size >= STAGE_TOLERANCE) & (size < jnp.inf)

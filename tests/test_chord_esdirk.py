@@ -1,9 +1,9 @@
 """The implicit solvers on as few factorisations as converge (jtether/_chord_esdirk.py): Kværnø's tableaus reach
 their orders, solve the same Runge–Kutta equations as diffrax's Kvaerno solvers, reject a step whose stage
-iterations fail, and differentiate exactly (forward and reverse) by the implicit function theorem. One small
-problem throughout (a few compiles, no scene): y' = Λ(y − cos t) − sin t + ε sin y, its eigenvalues −1 … −1e3
-(stiff), or −1 … −10 where a fixed step is to show the classical order (on the stiff one ESDIRKs drop to their
-stage order, as Prothero and Robinson's problem is built to show)."""
+iterations fail, differentiate exactly in forward mode by the implicit function theorem, and refuse reverse mode
+(REVERSE_MODE_REFUSAL says why). One small problem throughout (a few compiles, no scene): y' = Λ(y − cos t) − sin t
++ ε sin y, its eigenvalues −1 … −1e3 (stiff), or −1 … −10 where a fixed step is to show the classical order (on the
+stiff one ESDIRKs drop to their stage order, as Prothero and Robinson's problem is built to show)."""
 
 import diffrax as dfx
 import equinox as eqx
@@ -104,19 +104,22 @@ def test_a_step_whose_stages_do_not_converge_is_rejected():
     assert np.all(np.isinf(np.asarray(y_error)))
 
 
-def test_gradients_equal_central_differences_forward_and_reverse():
+def test_forward_gradient_equals_central_differences_and_reverse_mode_is_refused():
     # d Σy(1)²/d strength through the adaptive solve at rtol 1e-10, against central differences of Dopri8 at
-    # 1e-13 (step 1e-4: truncation ~1e-9 relative, round-off ~1e-13/1e-4): to 1e-6 relative.
+    # 1e-13 (step 1e-4: truncation ~1e-9 relative, round-off ~1e-13/1e-4): to 1e-6 relative. Reverse mode is
+    # refused, naming why: its checkpointed recomputation can take other steps than the forward pass
+    # (jtether/_chord_esdirk.py, REVERSE_MODE_REFUSAL).
     def loss(strength, solver, adjoint, tol):
         return jnp.sum(_adaptive(solver, strength, tol, adjoint)[0] ** 2)
 
     strength, h = 0.3, 1e-4
     expected = (loss(strength + h, dfx.Dopri8(), dfx.ForwardMode(), 1e-13)
                 - loss(strength - h, dfx.Dopri8(), dfx.ForwardMode(), 1e-13)) / (2 * h)
-    reverse = jax.jit(jax.grad(lambda s: loss(s, ChordKvaerno5(), dfx.RecursiveCheckpointAdjoint(), 1e-10)))(strength)
     forward = jax.jit(jax.jacfwd(lambda s: loss(s, ChordKvaerno5(), dfx.ForwardMode(), 1e-10)))(strength)
-    for gradient in (reverse, forward):
-        assert abs(float(gradient) / float(expected) - 1) < 1e-6, (float(gradient), float(expected))
+    assert abs(float(forward) / float(expected) - 1) < 1e-6, (float(forward), float(expected))
+    with pytest.raises(RuntimeError, match="reverse-mode differentiation through the chord Kvaerno solvers is "
+                                           "refused.*other sequence of steps"):
+        jax.grad(lambda s: loss(s, ChordKvaerno5(), dfx.RecursiveCheckpointAdjoint(), 1e-10))(strength)
 
 
 def test_matches_diffrax_newton_kvaerno5_adaptively(reference):

@@ -93,6 +93,19 @@ def test_reverse_mode_kvaerno5_tight():
 
 
 @pytest.mark.slow
+def test_forward_mode_chord_kvaerno5_tight():
+    # The chord solver a concrete solver="kvaerno5" run takes, given as an instance (a traced run would take the
+    # Newton one): forward mode only, as it refuses reverse mode (measured 4.4e-8 relative at 1e-9).
+    check(forward_gradient(jt.ChordKvaerno5()))
+
+
+@pytest.mark.slow
+def test_reverse_mode_through_the_chord_solver_is_refused():
+    with pytest.raises(RuntimeError, match="reverse-mode differentiation through the chord Kvaerno solvers"):
+        reverse_gradient(jt.ChordKvaerno5())(jnp.asarray(P0[0]), jnp.asarray(1e-9))
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", [forward_gradient, reverse_gradient])
 def test_kvaerno3_tight(mode):
     # Third order: 7 622 steps at 1e-9, 16 076 at 1e-10 and more than 2 × 16 384 at 1e-12.
