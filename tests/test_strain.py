@@ -303,21 +303,21 @@ def test_remeshing_keeps_the_other_points_in_place():
 @pytest.fixture(scope="module")
 def deployment():
     # 500 m → 2 km at L̇/L = 0.3ω from the dumbbell's steady angle (tests/test_hermite.py's scene), cells of 200 m.
-    # KenCarp4 (the model's own solver) at rtol 1e-10: 26 s where Kvaerno5 at 1e-9 took 44 s on a slowed machine.
+    # KenCarp4 (the model's own solver) at rtol 1e-9: 20 531 steps, 3.0 s after its compile (1e-10: 61 513, 9.0 s).
     scene, t1 = exponential_deployment(500.0), exponential_deployment_t1(500.0)
-    return scene, jt.simulate(scene, "strain:10", t1=t1, n_saves=101, solver="kencarp4", rtol=1e-10, atol=1e-10)
+    return scene, jt.simulate(scene, "strain:10", t1=t1, n_saves=101, solver="kencarp4", rtol=1e-9, atol=1e-9)
 
 
 def test_deployment_holds_the_steady_angle_and_closes_the_budget(deployment):
     # The angle holds θ* to the tether-mass effect (ρL/M ≤ 2e-3: measured 7.6e-5 rad, as bead:10 and hermite:2);
-    # E − E(0) + dissipated − deployer work − remesh jumps closes to the solver tolerance (measured 1.8e-11 of max
-    # |E| under KenCarp4 at 1e-10, 1.8e-13 under Kvaerno5 at 1e-9: the deployer power is the model's exact energy
-    # balance, docs/strain.md §4); the beads carry ρL(t); cells are split at L = (n − 1 + 1.5)h, so 500 m → 2 km
-    # splits 3 cells into 10.
+    # E − E(0) + dissipated − deployer work − remesh jumps closes to the solver tolerance (measured 1.9e-10 of max
+    # |E| under KenCarp4 at 1e-9, 1.8e-11 at 1e-10: the deployer power is the model's exact energy balance,
+    # docs/strain.md §4); the beads carry ρL(t); cells are split at L = (n − 1 + 1.5)h, so 500 m → 2 km splits 3
+    # cells into 10.
     scene, traj = deployment
     assert np.max(np.abs(np.asarray(traj.theta) - THETA_STAR)) < 4e-4
     energy, budget = np.asarray(traj.energy), np.asarray(traj.budget)
-    assert np.max(np.abs(budget - budget[0])) < 1e-10 * np.max(np.abs(energy))
+    assert np.max(np.abs(budget - budget[0])) < 1e-9 * np.max(np.abs(energy))
     assert np.max(np.abs(np.asarray(traj.deployer_work))) > 0.5 * np.max(np.abs(energy))
     rho_l = float(scene.tether.density) * np.asarray(traj.length)
     assert np.max(np.abs(np.asarray(traj.tether_mass) - rho_l)) < 1e-13 * rho_l.max()
