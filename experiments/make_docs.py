@@ -797,7 +797,7 @@ def model_resolution_tables(data):
 
 # ------------------------------------------------------------------------------------------------ registry
 SCENES = ("s4a_swing", "s4b_hang", "s1_stiff", "s1_soft", "s2_deploy", "s3_retrieve")
-TAUT_SCENES = ("s2_taut",)  # no peers: the cheapest model + solver per total error only
+TAUT_SCENES = ("s2_taut", "s3_taut")  # no peers: the cheapest model + solver per total error only
 TABLES = {
     "machines": t_machines,
     "work_precision_runs": t_work_precision_runs,

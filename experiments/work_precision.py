@@ -354,14 +354,14 @@ def configs(quick):
                scipy=["Radau", "BDF", "LSODA", "DOP853"], scipy_tols=[1e-5, 1e-7], peer_n=4, scipy_cap=40)
     # The taut deployment (issue 14): the Hermite elements under Kvaerno5 (their damped axial modes make every
     # explicit solver stability-bound), bead:10 under Tsit5 (what `solver="auto"` runs it with), no peers.
-    # References per family in `TAUT_REFERENCES`. S3-taut is not here: its exit strain falls to ~5e-6, the
-    # elements' quadrature points there cross into slack, and Kvaerno5 rejects 35–57 % of its steps (hermite:2
-    # and :4 took 32 s at rtol 1e-6; hermite:2's references at 1e-9 and 1e-10 differ by 3e-6 of L: docs/hermite.md).
+    # References per family in `TAUT_REFERENCES`. The taut retrieval (S3-taut) the same way. (With the 25 kg end
+    # body it had before, its exit strain fell to ~5e-6, the elements' quadrature points there crossed into slack,
+    # and Kvaerno5 rejected 35–57 % of its steps: hermite:2 and :4 took 32 s at rtol 1e-6, docs/hermite.md.)
     taut = dict(models=["hermite:2", "hermite:4", "bead:10"], solvers=["kvaerno5", "tsit5"],
                 tols=[1e-4, 1e-5, 1e-6, 1e-7, 1e-8], finest="hermite:4", references=TAUT_REFERENCES,
                 skip=lambda m, s, t: (s == "tsit5") != m.startswith("bead") or (m == "hermite:4" and t < 1e-7))
     return {"s4a_swing": s4, "s4b_hang": s4, "s1_stiff": s1, "s1_soft": s1, "s2_deploy": dep, "s3_retrieve": dep,
-            "s2_taut": taut}
+            "s2_taut": taut, "s3_taut": taut}
 
 
 # (primary, cross-check) per model family on the taut deployment: the Hermite elements at 1e-9 and 1e-10 under

@@ -499,7 +499,7 @@ def test_free_platform_libration_agrees_with_the_bead_chains():
 def test_taut_scenes_stay_taut(name):
     # Issue 14 item 0: platform tension > 0 after the first minute, the end body at ≥ 0.98 of the deployed length,
     # no tumble. bead:4 at rtol 1e-7 (the files' headers quote bead:10 at 1e-8). Measured: least platform tension
-    # 6.9e-3 N (S2-taut) and 9.0e-2 N (S3-taut), d/L ≥ 0.99995, |θ| ≤ 12.2° and 13.1°.
+    # 6.9e-3 N (S2-taut) and 0.90 N (S3-taut), d/L ≥ 0.99995, |θ| ≤ 12.2° and 11.95°.
     scene_file = jt.load_scene(f"examples/scenes/{name}.toml")
     traj = jt.simulate(scene_file, "bead:4", t1=scene_file.run.t1, n_saves=121, rtol=1e-7, atol=1e-7)
     t, tension = np.asarray(traj.t), np.asarray(traj.tension_platform)

@@ -291,10 +291,13 @@ def test_auto_picks_tsit5_for_variable_length(name):
 
 def test_auto_picks_kvaerno5_for_a_stiff_model_in_one_solve_over_a_changing_length():
     # hermite:n runs one solve over the whole deployment (no remeshing restarts): stability-bound and stiff, it gets
-    # Kvaerno5 even where its exit element is lightly damped (S3-taut, damping factor 4.8 < HEAVY_DAMPING_VARIABLE,
-    # where bead:N's rule would give Tsit5: measured 1.3 s against 12 s at rtol 1e-6 on the 10 km → 2 km part).
-    for name in ("s2_taut", "s3_taut"):
-        scene, t1 = benchmark_scene(name)
+    # Kvaerno5 even where its exit element is lightly damped: S3-taut with α = 0.05 s, damping factor 4.8 <
+    # HEAVY_DAMPING_VARIABLE, where bead:N's rule would give Tsit5 (measured on an earlier S3-taut of that factor:
+    # 1.3 s against 12 s at rtol 1e-6 on the 10 km → 2 km part). S3-taut itself (α = 0.1 s) reads 10.0.
+    s3_taut, t1_s3 = benchmark_scene("s3_taut")
+    light = eqx.tree_at(lambda s: s.tether.law.alpha, s3_taut, 0.05)
+    for name, (scene, t1) in [("s2_taut", benchmark_scene("s2_taut")), ("s3_taut", (s3_taut, t1_s3)),
+                              ("s3_taut, α = 0.05 s", (light, t1_s3))]:
         model = jt.model_from_spec("hermite:2", scene)
         assert jt.stiffness_ratio(scene, model) > 2e5
         for rtol in (1e-5, 1e-8):
