@@ -36,9 +36,9 @@ scan rounds differently in 3 of its 20 entries when the program is a VJP; the st
 error estimate) to per cent of the error estimate when it is small, so a recomputation rejects other steps (the
 forward pass rejected steps 6, 8, 14, 20, 22, …, 48; recomputations 25 for 22, or 51 for 48) and the cotangents
 follow another step sequence: 1.2e-4 relative error with 2 checkpoints, 8e-9 with diffrax's default for 8 192
-steps, 1e-9 with a checkpoint at every step (no recomputation). Tighter stage iterations (1e-3 of the tolerance) left 3.1e-5. diffrax's Kvaerno5 with Newton
-stages recomputed the same steps (4e-14 with 2 checkpoints), and is what `solver="kvaerno5"` runs under a
-transformation."""
+steps, 1e-9 with a checkpoint at every step (no recomputation). Tighter stage iterations (1e-3 of the tolerance)
+left 3.1e-5. diffrax's Kvaerno5 with Newton stages recomputed the same steps (4e-14 with 2 checkpoints), and is
+what `solver="kvaerno5"` runs under a transformation."""
 
 from collections.abc import Callable
 from typing import ClassVar
@@ -252,7 +252,8 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
     def _stage(self, increment, fixed_increment, t, z, guess, gamma, factors, first, start):
         """The stage increment k = increment(t, z + γk) from `guess`, whether its iterations converged, how many
         they took, the factors they ended with, and whether they had to refactorise for slow convergence;
-        `first`: refactorise at `start` (the step's (t0, y0)) before the first iteration. (There rather than at
+        `first`: refactorise at `start` (the step's (t0, y0)) before the first iteration; `fixed_increment`: the
+        same map as `increment` outside differentiation, which the iterations use. (There rather than at
         the stage's predictor: on hermite:2's deployment from 100 m, rtol 1e-4, 419 steps against 1 135.)
 
         Iterations that contract by less than REFRESH_CONTRACTION refactorise at the current stage value (a
