@@ -11,7 +11,8 @@ RTOL = 1e-8
 ATOL = 1e-8
 # Step cap of a solve (for variable length, of each solve between saves and remeshes).
 MAX_STEPS = 1_000_000
-# How a Monte Carlo sweep batches its samples, and for batch='map' the best lax.map batch size on the bead chain.
-BATCH_MODES = ("map", "vmap", "loop")
-BATCH = "vmap"
-BATCH_SIZE = 8
+# How a Monte Carlo sweep batches its samples ('auto': lax.map for an implicit solver, vmap otherwise;
+# docs/montecarlo.md), and for batch='map' the lax.map batch size measured best on the bead chain under Kvaerno5.
+BATCH_MODES = ("auto", "map", "vmap", "loop")
+BATCH = "auto"
+BATCH_SIZE = 4

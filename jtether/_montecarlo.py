@@ -2,14 +2,14 @@
 run), sharded over the devices present, written in chunks that an interrupted sweep resumes from
 (docs/montecarlo.md).
 
-The default batch mode is `vmap` (one lockstep batch a chunk of 64), from experiments/mc_batching.py (256 runs on
-this 2-core CPU, shared with other jobs; experiments/results/mc_batching.json): for the elastic dumbbell with
-Tsit5 (a 6-component state, where per-step overhead dominates) `vmap` gave 17× the throughput of a loop over one
-compiled run and `lax.map` 2.4–14× (batch size 1–32); for a 5-bead chain with Kvaerno5 (dense LU a step) every
-mode was within 0.8–1.6× of the loop (`vmap` 1.3×, `lax.map(batch_size=8)` 1.6×, noisy under the shared load).
-`vmap` is the clear winner where batching matters and near the best where it does not. Its cost: adaptive solves
-under `vmap` run in lockstep, so a chunk takes as many steps as its slowest member, and one sample that fails at
-`max_steps` holds its chunk until then; 'map' with a small `batch_size` bounds that.
+The default batch mode, 'auto', is `lax.map` in groups of 4 for an implicit solver and `vmap` (one lockstep batch
+a chunk of 64) for an explicit one, from experiments/mc_batching.py (256 runs on this 2-core CPU, shared with
+other jobs; experiments/results/mc_batching.json, docs/montecarlo.md): for the elastic dumbbell with Tsit5 (a
+6-component state, where per-step overhead dominates) `vmap` gave 17× the throughput of a loop over one compiled
+run and `lax.map` 2.4–14× (batch size 1–32); for a 10-bead chain with Kvaerno5 `lax.map` of 4 beat `vmap` in
+each of four runs (23.9 against 18.6, 28.1 against 23.3, 29.7 against 24.9 and 32.3 against 28.3 runs/s) and
+`lax.map` of 8. Adaptive solves under `vmap` run in lockstep, so a batch takes as many steps as its slowest
+member, and one sample that fails at `max_steps` holds its batch until then; small `lax.map` groups bound that.
 """
 
 import dataclasses
@@ -254,6 +254,14 @@ def _mesh(devices) -> Mesh | None:
     return Mesh(np.array(devices), (_AXIS,)) if len(devices) > 1 else None
 
 
+def resolved_batch(batch: str, plan) -> str:
+    """The batch mode `batch` means for a prepared sweep: 'auto' is 'map' for an implicit solver and 'vmap'
+    otherwise (module docstring); the others are themselves."""
+    if batch != "auto":
+        return batch
+    return "map" if isinstance(plan.args[1], dfx.AbstractImplicitSolver) else "vmap"
+
+
 def run_samples(
     scene: Scene | SceneFile,
     model: AbstractTetherModel | str,
@@ -293,6 +301,7 @@ def run_samples(
         raise ValueError(f"batch_size must be an integer ≥ 1; got {batch_size!r}")
     plan = prepare(scene, model, t1=t1, t0=t0, n_saves=n_saves, solver=solver, rtol=rtol, atol=atol, dt0=dt0,
                    max_steps=max_steps, capacity=capacity, max_remesh=max_remesh, accuracy=accuracy, sweep=True)
+    batch = resolved_batch(batch, plan)
     fn, args, extra = plan.fn, plan.args, plan.extra
     settings = dict(plan.settings, batch=batch, batch_size=batch_size)
     n = next(iter(sizes.values()))[0]
@@ -369,8 +378,9 @@ def monte_carlo(
       `capacity` if samples deploy further).
     - `uncertainty`: the distributions (`Uncertainty`); `n`: the number of samples; `key`: a PRNG key or int seed.
     - `t1`: end time [s]; `solver`: a diffrax solver or name ('auto' picks it from the nominal scene).
-    - `batch`: 'vmap' (one lockstep batch a chunk; the default, measured fastest here, see the module
-      docstring), 'map' (`lax.map` in groups of `batch_size`) or 'loop' (a Python loop over one compiled run).
+    - `batch`: 'auto' (the default: 'map' for an implicit solver, 'vmap' otherwise, as measured fastest here,
+      see the module docstring), 'vmap' (one lockstep batch a chunk), 'map' (`lax.map` in groups of
+      `batch_size`, default 4) or 'loop' (a Python loop over one compiled run). `settings` records the mode run.
     - `chunk_size`: samples a chunk; each chunk is one compiled call and, with `out_dir`, one file.
     - `out_dir`: where to write `settings.json` (the scene, its text, uncertainty, key and all settings), one
       `chunk_NNNNN.npz` a chunk (written atomically: a temporary file, then `os.replace`) and `summary.json`.
@@ -419,6 +429,7 @@ def monte_carlo(
         raise ValueError(f"unknown run option(s) {', '.join(unknown)}; accepted: {', '.join(sorted(_RUN_OPTIONS))}")
     # Validate everything (and fix the settings) before the first compile.
     plan = prepare(base, model, t1=t1, solver=solver, sweep=True, **run_options)
+    batch = resolved_batch(batch, plan)
     settings = dict(plan.settings, batch=batch, batch_size=batch_size, n=n, chunk_size=chunk_size,
                     key=_key_data(key), scene=dump_scene(base), scene_toml=scene_text,
                     uncertainty_toml=uncertainty.to_toml())

@@ -617,15 +617,17 @@ def _mc(args) -> int:
                    accuracy=_given(args.accuracy, run.accuracy))
     import numpy as np
 
-    from ._montecarlo import monte_carlo
+    from ._montecarlo import monte_carlo, resolved_batch
     from ._prepare import prepare
     from .plotting import plot_fan, plot_histograms, plot_scatter
 
     solver = _given(args.solver, run.solver)
     # Every check of the engine, before the compile (monte_carlo repeats it), and what it will compile.
-    settings = prepare(scene_file.scene, model, t1=t1, solver=solver, sweep=True, **options).settings
+    plan = prepare(scene_file.scene, model, t1=t1, solver=solver, sweep=True, **options)
+    settings = plan.settings
     _say(args, f"compiling {settings['model']} with {settings['solver']} for {args.n} samples in chunks of "
-               f"{args.chunk_size} ({args.batch}), {settings['n_saves']} saves to t = {_duration(settings['t1'])} …")
+               f"{args.chunk_size} ({resolved_batch(args.batch, plan)}), {settings['n_saves']} saves to t = "
+               f"{_duration(settings['t1'])} …")
     n_chunks = -(-args.n // args.chunk_size)
     counter = CacheCounter()
     with _Heartbeat(args, "monte carlo", lambda: f"{len(list(out.glob('chunk_*.npz')))} of {n_chunks} chunks done",
@@ -745,7 +747,7 @@ def build_parser() -> argparse.ArgumentParser:
     from . import _defaults
 
     mc.add_argument("--batch", choices=_defaults.BATCH_MODES, default=_defaults.BATCH,
-                    help=f"default {_defaults.BATCH}")
+                    help=f"default {_defaults.BATCH}: map for an implicit solver, vmap otherwise")
     mc.add_argument("--batch-size", type=_number("--batch-size", 1, integer=True), default=_defaults.BATCH_SIZE,
                     help=f"samples a lax.map group for --batch map, default {_defaults.BATCH_SIZE}")
     mc.add_argument("--chunk-size", type=_number("--chunk-size", 1, integer=True), default=64,

@@ -19,7 +19,7 @@ import pytest
 import scipy.stats
 
 import jtether as jt
-from helpers import LIBRATION_TOML
+from helpers import LIBRATION_TOML, OMEGA
 from jtether.cli import main
 
 SCENE = '\nname = "mc test"\n' + LIBRATION_TOML + """
@@ -329,3 +329,19 @@ def test_capacity_exceeded_is_reported():
     assert "capacity of 3 node rows" in result.reasons[1]
     # Deployment ends at (L1 − L0)/rate = 5000 s and 4900 s; the first save after it (spacing 60 s).
     np.testing.assert_allclose(result.summaries["deployment_time"][[0, 2]], [5040.0, 4920.0])
+
+
+def test_auto_batch_maps_implicit_solvers_and_vmaps_explicit_ones():
+    # The default batch mode (docs/montecarlo.md): lax.map in groups of 4 for an implicit solver, where it beat
+    # vmap in each of four runs on bead:10 under Kvaerno5 (1.14–1.28×), vmap for an explicit one (17× a loop on
+    # the elastic dumbbell under Tsit5).
+    from jtether._montecarlo import resolved_batch
+    from jtether._prepare import prepare
+
+    scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(1000.0, 1e-4, 1e4, jt.KelvinVoigt(4.0)), jt.EndBody(100.0))
+    assert jt.monte_carlo.__kwdefaults__["batch"] == "auto"
+    for solver, expected in (("kvaerno5", "map"), ("kencarp4", "map"), ("tsit5", "vmap"), ("dopri8", "vmap")):
+        model = "strain:4" if solver == "kencarp4" else "bead:3"
+        plan = prepare(scene, model, t1=100.0, solver=solver, sweep=True)
+        assert resolved_batch("auto", plan) == expected, solver
+        assert resolved_batch("loop", plan) == "loop"
