@@ -75,8 +75,9 @@ print(scene_file.uncertainty.to_toml())
 
 # %% [markdown]
 # ## The sweep
-# 'vmap' (the default) runs each chunk as one lockstep batch: the fastest mode measured on this CPU for this
-# model (experiments/mc_batching.py). 'map' or 'loop' give the same result to the solver's tolerance.
+# The default batch mode, 'auto', runs each chunk of this explicit run as one lockstep 'vmap' batch: the fastest
+# mode measured on this CPU for this model (experiments/mc_batching.py; an implicit solver gets 'map' in groups of
+# 4). 'map' or 'loop' give the same result to the solver's tolerance.
 
 # %%
 n = 16 if SMALL else 512
