@@ -259,7 +259,7 @@ def resolved_batch(batch: str, plan) -> str:
     otherwise (module docstring); the others are themselves."""
     if batch != "auto":
         return batch
-    return "map" if isinstance(plan.args[1], dfx.AbstractImplicitSolver) else "vmap"
+    return "map" if isinstance(plan.solver, dfx.AbstractImplicitSolver) else "vmap"
 
 
 def run_samples(
