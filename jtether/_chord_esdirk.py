@@ -264,7 +264,7 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
         max_steps = self.root_find_max_steps
         tolerances = self.root_finder
 
-        def residual(k, z, increment=increment):
+        def residual(k, z, increment):
             stage_value = jax.tree_util.tree_map(lambda a, b: a + gamma * b, z, k)
             return jax.tree_util.tree_map(jnp.subtract, k, increment(t, stage_value))
 
@@ -301,7 +301,8 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
         if self.differentiable:
             # The iterations run outside differentiation; the root's derivative comes from the implicit function
             # theorem at the root they found (custom_root, whose solve returns that root).
-            root = jax.lax.custom_root(lambda k: residual(k, z), guess, lambda _, __: root, _exact_tangent_solve)
+            root = jax.lax.custom_root(lambda k: residual(k, z, increment), guess, lambda _, __: root,
+                                       _exact_tangent_solve)
         return root, size < STAGE_TOLERANCE, iterations, factors, slow
 
 

@@ -20,6 +20,8 @@ import scipy.stats
 
 import jtether as jt
 from helpers import LIBRATION_TOML, OMEGA
+from jtether._montecarlo import resolved_batch
+from jtether._prepare import prepare
 from jtether.cli import main
 
 SCENE = '\nname = "mc test"\n' + LIBRATION_TOML + """
@@ -335,9 +337,6 @@ def test_auto_batch_maps_implicit_solvers_and_vmaps_explicit_ones():
     # The default batch mode (docs/montecarlo.md): lax.map in groups of 4 for an implicit solver, where it beat
     # vmap in each of four runs on bead:10 under Kvaerno5 (1.14–1.28×), vmap for an explicit one (17× a loop on
     # the elastic dumbbell under Tsit5).
-    from jtether._montecarlo import resolved_batch
-    from jtether._prepare import prepare
-
     scene = jt.Scene(jt.HillFrame(OMEGA), jt.Tether(1000.0, 1e-4, 1e4, jt.KelvinVoigt(4.0)), jt.EndBody(100.0))
     assert jt.monte_carlo.__kwdefaults__["batch"] == "auto"
     for solver, expected in (("kvaerno5", "map"), ("kencarp4", "map"), ("tsit5", "vmap"), ("dopri8", "vmap")):
