@@ -3,7 +3,8 @@ factorisation a step, jtether/_chord_esdirk.py, against diffrax's Kvaerno5 with 
 `StageNewton`) and by linear solve (dense LU, or the structured block-tridiagonal solve of jtether/_block_solve.py),
 and where implicit solvers stand against explicit ones on the stiff scenes of issue 13.
 
-1. Per-step cost against the node count: a 1 km Kelvin–Voigt chain (α = 0.05 s, EA 5e4 N, 10 g/m, a 50 kg end
+1. Per-step cost against the node count (and Newmark's, dense and structured: jt.Newmark, `newmark_for`): a 1 km
+   Kelvin–Voigt chain (α = 0.05 s, EA 5e4 N, 10 g/m, a 50 kg end
    body) librating 0.1 rad in a 400 km orbit, 2000 s at rtol = atol = 1e-8, bead:N for N in `--nodes`; wall time
    of a compiled run over its steps, median of `--repeats` (each solver compiled once, before timing).
 2. S4a (examples/scenes/s4a_swing.toml) run for 20 s at 1e-8: Kvaerno5 (structured; and diffrax's Newton
@@ -15,6 +16,7 @@ Run:  python experiments/implicit_cost.py [--quick]      Writes results/implicit
 """
 
 import argparse
+import json
 import statistics
 import time
 from pathlib import Path
@@ -25,7 +27,7 @@ import numpy as np
 
 import jtether as jt
 from jtether._block_solve import BorderedBlockTridiagonal
-from jtether._choice import linear_solver_for, newton_kvaerno
+from jtether._choice import linear_solver_for, newmark_for, newton_kvaerno
 from jtether._chord_esdirk import ChordKvaerno5
 from results_io import write_json_atomic
 from work_precision import machine_info
@@ -50,7 +52,7 @@ def timed(scene, model, solver, repeats, **run):
     return traj, statistics.median(seconds), seconds
 
 
-def per_step(nodes, repeats, t1):
+def per_step(nodes, repeats, t1, stages_run=("newton", "chord", "newmark")):
     scene = chain_scene()
     rows = []
     for n in nodes:
@@ -59,10 +61,12 @@ def per_step(nodes, repeats, t1):
         solvers = {("newton", "dense LU"): newton_kvaerno(dfx.Kvaerno5, lx.AutoLinearSolver(well_posed=None)),
                    ("newton", "structured"): newton_kvaerno(dfx.Kvaerno5, structured),
                    ("chord", "dense LU"): ChordKvaerno5(),
-                   ("chord", "structured"): ChordKvaerno5(structured)}
+                   ("chord", "structured"): ChordKvaerno5(structured),
+                   ("newmark", "dense LU"): newmark_for(scene, model, min_blocks=10**9),
+                   ("newmark", "structured"): newmark_for(scene, model, min_blocks=1)}
         ends = {}
         for (stages, name), solver in solvers.items():
-            if name == "dense LU" and n > (50 if stages == "newton" else 100):
+            if stages not in stages_run or (name == "dense LU" and n > (100 if stages == "chord" else 50)):
                 continue
             traj, seconds, all_seconds = timed(scene, model, solver, repeats, t1=t1, n_saves=5, rtol=1e-8,
                                                atol=1e-8)
@@ -109,7 +113,18 @@ def main():
     parser.add_argument("--quick", action="store_true", help="fewer sizes, one repeat, short runs")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--nodes", type=int, nargs="+", default=[5, 8, 10, 20, 50, 100, 200])
+    parser.add_argument("--newmark-only", action="store_true",
+                        help="part 1's Newmark rows only, replacing those of results/implicit_cost.json")
     args = parser.parse_args()
+    if args.newmark_only:
+        path = RESULTS / "implicit_cost.json"
+        out = json.loads(path.read_text())
+        rows = per_step(args.nodes, args.repeats, 2000.0, stages_run=("newmark",))
+        out["per_step"] = [r for r in out["per_step"] if r["stages"] != "newmark"] + rows
+        out["newmark_measured"] = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
+        write_json_atomic(path, out)
+        print("wrote", path)
+        return
     repeats = 1 if args.quick else args.repeats
     nodes = [5, 20, 100] if args.quick else args.nodes
     out = dict(description=__doc__.split("\n\n")[0], machine=machine_info(),

@@ -636,6 +636,8 @@ def t_implicit_per_step(_=None):
     columns = [("newton", "dense LU"), ("newton", "structured"), ("chord", "dense LU"), ("chord", "structured")]
     rows = []
     for n, runs in sorted(by.items()):
+        if not any(c in runs for c in columns):
+            continue
         cell = lambda r: "—" if r is None else f"{r['ms_per_step']:.3g} ({r['steps']})"  # noqa: E731
         old, new = runs.get(("newton", "structured")), runs.get(("chord", "structured"))
         gain = "—" if old is None or new is None else f"{old['ms_per_step'] / new['ms_per_step']:.2g}×"
@@ -643,6 +645,22 @@ def t_implicit_per_step(_=None):
     return table(["model", "states", "Newton a stage, dense LU: ms/step (steps)", "Newton a stage, structured",
                   "one factorisation a step, dense LU", "one factorisation a step, structured",
                   "gain (structured)"], rows)
+
+
+def t_newmark_per_step(_=None):
+    d = load("implicit_cost.json")
+    by = {}
+    for r in d["per_step"]:
+        if r.get("stages") == "newmark":
+            by.setdefault(r["nodes"], {})[r["linear_solve"]] = r
+    rows = []
+    for n, runs in sorted(by.items()):
+        dense, structured = runs.get("dense LU"), runs.get("structured")
+        cell = lambda r: "—" if r is None else f"{r['ms_per_step']:.3g} ({r['steps']})"  # noqa: E731
+        gain = "—" if dense is None or structured is None else f"{dense['ms_per_step'] / structured['ms_per_step']:.2g}×"
+        rows.append([f"bead:{n}", 3 * n + 1, cell(dense), cell(structured), gain])
+    return table(["model", "Newton unknowns", "Newmark, dense LU: ms/step (steps)", "Newmark, structured",
+                  "dense / structured"], rows)
 
 
 def t_implicit_scenes(_=None):
@@ -827,6 +845,7 @@ TABLES = {
     "compile_times": t_compile_times,
     "hermite_auto_choice": t_hermite_auto_choice,
     "implicit_per_step": t_implicit_per_step,
+    "newmark_per_step": t_newmark_per_step,
     "auto_tolerance": t_auto_tolerance,
     "implicit_scenes": t_implicit_scenes,
     "hermite_solvers": t_hermite_solvers,

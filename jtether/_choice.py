@@ -9,7 +9,7 @@ import jax
 import lineax as lx
 import numpy as np
 
-from ._block_solve import BorderedBlockTridiagonal, StiffBlockTridiagonal
+from ._block_solve import BlockLayout, BorderedBlockTridiagonal, StiffBlockTridiagonal
 from ._chord_esdirk import ChordKvaerno3, ChordKvaerno5
 from ._defaults import RTOL
 from ._models import AbstractTetherModel
@@ -90,6 +90,10 @@ RK4_ESTIMATE_LIMIT = 0.05
 # `jacobian_layout` rather than a dense LU. Kvaerno5 per step on the orbiting chain of experiments/implicit_cost.py
 # (implicit_cost.json): bead:8 0.45 ms dense against 0.59 structured, bead:10 1.35 against 0.90.
 STRUCTURED_MIN_BLOCKS = 10
+# The same for Newmark's Newton steps, whose unknowns are the velocities alone (3 a node, not 6): on that chain at
+# rtol 1e-8 (500 s, 139 steps) 0.14 ms a step dense against 0.30 structured at bead:12, 0.21 against 0.20 at
+# bead:20, 0.54 against 0.41 at bead:30 (experiments/implicit_cost.py, part 1's Newmark rows).
+NEWMARK_STRUCTURED_MIN_BLOCKS = 20
 
 # Kværnø's tableaus with one factorisation a step (jtether/_chord_esdirk.py): on S4a for 20 s (bead:20, rtol 1e-8,
 # 7 453 steps) 2.3–2.9 s against 12.7–16 s for diffrax's Kvaerno5 with `StageNewton` (a Jacobian and its
@@ -113,17 +117,35 @@ def newton_kvaerno(cls, linear_solver: lx.AbstractLinearSolver = lx.AutoLinearSo
     return cls(root_finder=dfx.with_stepsize_controller_tols(StageNewton)(linear_solver=linear_solver))
 
 
-def linear_solver_for(scene: Scene, model: AbstractTetherModel) -> BorderedBlockTridiagonal | None:
+def linear_solver_for(scene: Scene, model: AbstractTetherModel, min_blocks: int = STRUCTURED_MIN_BLOCKS
+                      ) -> BorderedBlockTridiagonal | None:
     """The implicit stages' linear solver for this model: the structured block-tridiagonal solve of its
-    `jacobian_layout` when it declares one with at least `STRUCTURED_MIN_BLOCKS` node blocks, else None (dense
-    LU)."""
+    `jacobian_layout` when it declares one with at least `min_blocks` node blocks, else None (dense LU)."""
     layout = model.jacobian_layout(scene)
     if layout is not None:
         state = jax.eval_shape(model.initial_state, scene)
         blocks, _ = layout.indices(state[0] if model.remeshes(scene) else state)
-        if blocks.shape[0] >= STRUCTURED_MIN_BLOCKS:
+        if blocks.shape[0] >= min_blocks:
             return BorderedBlockTridiagonal(layout)
     return None
+
+
+def newmark_for(scene: Scene, model: AbstractTetherModel, min_blocks: int = NEWMARK_STRUCTURED_MIN_BLOCKS
+                ) -> Newmark:
+    """`Newmark` for this model, its Newton steps on the structured block-tridiagonal solve where the model
+    declares a `jacobian_layout` with at least `min_blocks` node blocks. Newmark's unknowns are the
+    rates of the state's rest (p, *accumulators), so the layout is the model's without its q leaves; the Newton
+    matrix I + hγ·C + h²β·K·D (damping C and stiffness K couple neighbours, the drift D is node by node) is then
+    block tridiagonal with the border the model declares."""
+    solver = linear_solver_for(scene, model, min_blocks)
+    if solver is None:
+        return Newmark(model.drift)
+    state = jax.eval_shape(model.initial_state, scene)
+    drift_leaves = len(jax.tree_util.tree_leaves(state[0]))
+    layout = solver.layout
+    rest = BlockLayout(tuple(i - drift_leaves for i in layout.node_leaves if i >= drift_leaves), layout.border_rows)
+    return Newmark(model.drift, root_finder=dfx.with_stepsize_controller_tols(StageNewton)(
+        linear_solver=BorderedBlockTridiagonal(rest)))
 
 
 def named_solver(name: str, scene: Scene, model: AbstractTetherModel, newton_stages: bool = False
@@ -347,7 +369,7 @@ def resolve_solver(solver, scene, model, ts=None, rtol=RTOL, sweep=False, t0=Non
         if not model.has_drift:
             raise ValueError(f"the 'newmark' solver needs a state (q, *rest) with dq/dt a linear function of the "
                              f"rest (the model's `drift` hook); model {model.spec} has none")
-        return "newmark", Newmark(model.drift)
+        return "newmark", newmark_for(scene, model)
     if solver is None or solver == "auto":
         if not is_concrete((scene, rtol)):
             raise ValueError("solver='auto' reads the scene's values, which are traced here: under jax.grad/jit/vmap "

@@ -13,6 +13,9 @@ Checked:
   of the stage matrix I − h·a·J built from that Jacobian equals the dense one;
 - a Kvaerno5 run with the structured solve equals one with the dense LU to the step-size controller's tolerance
   (the two Newton iterations converge to the same roots; only round-off and the iteration count differ);
+- Newmark's layout (the model's without its position leaves: its unknowns are the rates of (p, *rest)) covers
+  the sparsity of its Newton matrix ∂/∂k [F_rest(q(k), rest(k))], q affine in the drift of k and rest in k, and a
+  Newmark run with the structured solve equals one with the dense LU;
 - the strain models' `stiff_layout` covers their stiff part's Jacobian (zero rows outside ε and ε̇, neighbours only
   within), on a perturbed damped 3-D line and on a padded deploying chain, and the implicit–explicit stage solve
   (`StiffBlockTridiagonal`) and its transpose equal the dense solve of I − c·∂g/∂y there (c·|∂g/∂y| up to 10³, a
@@ -29,7 +32,7 @@ import pytest
 import jtether as jt
 from helpers import OMEGA
 from jtether._block_solve import BlockLayout, BorderedBlockTridiagonal, StiffBlockTridiagonal, StiffLayout
-from jtether._choice import STRUCTURED_MIN_BLOCKS, linear_solver_for
+from jtether._choice import NEWMARK_STRUCTURED_MIN_BLOCKS, STRUCTURED_MIN_BLOCKS, linear_solver_for, newmark_for
 from jtether._chord_esdirk import ChordKvaerno5
 
 
@@ -140,6 +143,36 @@ def test_linear_solver_choice():
     assert isinstance(linear_solver_for(scene, jt.Bead(STRUCTURED_MIN_BLOCKS)), BorderedBlockTridiagonal)
     assert linear_solver_for(scene, jt.Bead(STRUCTURED_MIN_BLOCKS - 1)) is None  # dense LU
     assert linear_solver_for(scene, jt.Ritz(4)) is None  # no layout: dense
+    structured = newmark_for(scene, jt.Bead(NEWMARK_STRUCTURED_MIN_BLOCKS)).root_finder.linear_solver
+    assert isinstance(structured, BorderedBlockTridiagonal) and structured.layout.node_leaves == (0,)
+    for model in (jt.Bead(NEWMARK_STRUCTURED_MIN_BLOCKS - 1), jt.Ritz(4)):
+        assert not isinstance(newmark_for(scene, model).root_finder.linear_solver, BorderedBlockTridiagonal)
+
+
+@pytest.mark.parametrize("name", [name for name, (_, model) in _scenes().items() if not isinstance(model, int)])
+def test_newmark_layout_covers_its_newton_matrix(name):
+    # Newmark's unknown k is the step's increment of the rest (p, *accumulators); the positions follow it through
+    # the drift: q = q0 + c·drift(k). Its Newton matrix is ∂/∂k of F_rest at that state (up to the identity).
+    scene, model = _scenes()[name]
+    y0 = model.initial_state(scene)
+    rng = np.random.default_rng(2)
+    y = _unflat(_flat(y0) * (1.0 + 1e-3 * rng.normal(size=_flat(y0).size)), y0)
+    q, rest = y[0], y[1:]
+
+    def rates(flat):
+        k = _unflat(flat, rest)
+        moved = (jax.tree_util.tree_map(lambda a, b: a + 0.7 * b, q, model.drift(k, scene)),
+                 *jax.tree_util.tree_map(jnp.add, rest, k))
+        return _flat(model.vector_field(10.0, moved, scene)[1:])
+
+    layout = newmark_for(scene, model, min_blocks=1).root_finder.linear_solver.layout
+    jacobian = np.asarray(jax.jit(jax.jacfwd(rates))(jnp.zeros(_flat(rest).size)))
+    allowed = _allowed(layout, rest)
+    assert np.all(jacobian[~allowed] == 0.0), np.argwhere((jacobian != 0.0) & ~allowed)[:5]
+    matrix = np.eye(jacobian.shape[0]) - 0.3 * jacobian
+    rhs = _unflat(rng.normal(size=matrix.shape[0]), rest)
+    solution, _, _ = _structured_solves(BorderedBlockTridiagonal(layout), jnp.asarray(matrix), rhs)
+    np.testing.assert_allclose(_flat(solution), np.linalg.solve(matrix, _flat(rhs)), rtol=1e-10, atol=1e-12)
 
 
 @pytest.mark.slow
@@ -152,6 +185,20 @@ def test_kvaerno5_structured_equals_dense():
     # Both runs meet rtol 1e-9 locally; their end bodies differ by the global error of either, ≪ 1e-6 of L.
     difference = float(np.max(np.abs(np.asarray(structured.positions[-1] - dense.positions[-1]))))
     assert difference < 1e-6 * 2000.0, difference
+
+
+@pytest.mark.slow
+def test_newmark_structured_equals_dense():
+    # Slow (the compiles): as the Kvaerno5 test above, for Newmark's Newton steps.
+    scene, _ = _scenes()["damped"]
+    model = jt.Bead(NEWMARK_STRUCTURED_MIN_BLOCKS)
+    run = dict(t1=300.0, n_saves=2, rtol=1e-9, atol=1e-9)
+    structured = jt.simulate(scene, model, solver=newmark_for(scene, model), **run)
+    dense = jt.simulate(scene, model, solver=newmark_for(scene, model, min_blocks=10**9), **run)
+    # Newmark's global error is rtol^(2/3)-sized (docs/hermite.md §5): 1e-6 of L bounds both runs'.
+    difference = float(np.max(np.abs(np.asarray(structured.positions[-1] - dense.positions[-1]))))
+    assert difference < 1e-6 * 2000.0, difference
+    assert abs(structured.stats["num_steps"] - dense.stats["num_steps"]) <= 0.02 * dense.stats["num_steps"]
 
 
 def _strain_cases():
