@@ -9,12 +9,20 @@ hermite:8's at t1 and its largest over the saves, over the longest deployed leng
 hermite:8 bounds the reference's own error (at the observed order it is ≤ 1/4 of it). Beside them: what the
 rigid dumbbell does under the profile (jtether/_tautness.py: least tension over the static one, largest angle),
 the continuum's least platform tension over the saves, the rule's estimate and choice (`model="auto"` at 1e-4 …
-1e-8), and, for the cost of the choice, the run time of auto's hermite:n at 1e-4 and 1e-6 and of bead:16 (the bead
-rule's cap) under the automatic solver at the default rtol.
+1e-8), and, for the cost of the choice, the run time of auto's hermite:n at 1e-4 and 1e-6 at the rtol the rule
+gives them (`jt.default_rtol`) and of bead:16 (the bead rule's cap) at the default rtol, under the automatic
+solver.
+
+The solver's share (`--solver-error`): auto's picks at 1e-4 and 1e-6 under the automatic solver at rtol = atol =
+1e-5 … 1e-7, each against the same model at 1e-9 under Kvaerno5 (whose own error, ~0.1 of its rtol, is 1 % of
+the 1e-7 runs'): the largest end-body distance over the saves, over L_max, per unit rtol. Its largest value over
+the calibration scenes is `HERMITE_SOLVER_ERROR`, from which `model="auto"` sets the rtol of a hermite:n pick
+(jtether/_default_model.py, `default_rtol`).
 
 Run:  python experiments/hermite_auto.py [--scenes i,j,...] [--rtol 1e-9] [--no-cost]
       python experiments/hermite_auto.py --estimates            (the current rule's estimates and choices only)
       python experiments/hermite_auto.py --cost-only [--scenes]  (the cost runs only)
+      python experiments/hermite_auto.py --solver-error [--scenes]  (the solver's error per unit rtol only)
 Writes results/hermite_auto.json (each scene's entry replaced, the others kept).
 """
 
@@ -103,12 +111,12 @@ SCENES = dict([
 ])
 
 
-def run(scene, spec, t1, rtol, solver):
+def run(scene, spec, t1, rtol, solver, max_steps=4_000_000):
     start = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         traj = jt.simulate(scene, spec, solver=solver, t1=t1, n_saves=61, rtol=rtol, atol=rtol,
-                           max_steps=4_000_000)
+                           max_steps=max_steps)
     return traj, dict(model=spec, solver=traj.settings["solver"], rtol=rtol, wall_seconds=time.perf_counter() - start,
                       run_seconds=traj.stats["run_seconds"], compile_seconds=traj.stats.get("compile_seconds"),
                       steps=int(traj.stats["num_steps"]), rejected=int(traj.stats.get("num_rejected_steps", 0)),
@@ -123,18 +131,24 @@ def main():
     parser.add_argument("--rtol", type=float, default=1e-9)
     parser.add_argument("--no-cost", action="store_true", help="skip the cost runs at the default rtol")
     parser.add_argument("--cost-only", action="store_true", help="only the cost runs, for the stored scenes")
+    parser.add_argument("--solver-error", action="store_true",
+                        help="only the solver's error per unit rtol of auto's picks, for the stored scenes")
     parser.add_argument("--estimates", action="store_true",
                         help="only re-evaluate the stored rows' estimates and auto's choice with the current rule")
     args = parser.parse_args()
     path = RESULTS / "hermite_auto.json"
     out = json.loads(path.read_text()) if path.exists() else dict(scenes={})
-    if args.estimates or args.cost_only:
+    if args.estimates or args.cost_only or args.solver_error:
         for name, result in out["scenes"].items():
             _estimates(result)
-            if args.cost_only and (args.scenes is None or name in [list(SCENES)[int(i)] for i in args.scenes.split(",")]):
-                print(name, flush=True)
+            if args.scenes is None or name in [list(SCENES)[int(i)] for i in args.scenes.split(",")]:
                 loaded = jt.parse_scene(result["toml"])
-                _cost(result, loaded.scene, float(loaded.run.t1))
+                if args.cost_only:
+                    print(name, flush=True)
+                    _cost(result, loaded.scene, float(loaded.run.t1))
+                if args.solver_error:
+                    print(name, flush=True)
+                    _solver_error(result, loaded.scene, float(loaded.run.t1))
                 write_json_atomic(path, out)
         out["estimates_evaluated"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
         write_json_atomic(path, out)
@@ -176,15 +190,16 @@ def main():
 
 
 def _cost(result, scene, t1):
-    """Run time under the automatic solver at the default rtol of auto's choices at 1e-4 and 1e-6 and of bead:16
-    (the bead rule's cap under a changing length)."""
-    pick = result["auto"]["1e-06"]["model"]
-    specs = [pick] + sorted({result["auto"]["0.0001"]["model"]} - {pick})
-    specs += ["bead:16"] if scene.platform.fixed else []  # the chains pay out from the origin only
+    """Run time under the automatic solver of auto's choices at 1e-4 and 1e-6, each at the rtol = atol the rule
+    gives it there (`jt.default_rtol`), and of bead:16 (the bead rule's cap under a changing length) at the
+    default rtol."""
+    picks = {"1e-06": result["auto"]["1e-06"]["model"], "0.0001": result["auto"]["0.0001"]["model"]}
+    specs = [(picks["1e-06"], 1e-6)] + ([(picks["0.0001"], 1e-4)] if picks["0.0001"] != picks["1e-06"] else [])
     cost, ends = [], None
-    for spec in specs:
+    for spec, accuracy in specs + ([("bead:16", None)] if scene.platform.fixed else []):  # chains: from the origin
+        rtol = RTOL if accuracy is None else jt.default_rtol(scene, jt.model_from_spec(spec), t1, accuracy)
         try:
-            traj, row = run(scene, spec, t1, RTOL, "auto")
+            traj, row = run(scene, spec, t1, rtol, "auto")
         except jt.SimulationError as error:
             cost.append(dict(model=spec, failed=str(error)[:300]))
             continue
@@ -193,9 +208,40 @@ def _cost(result, scene, t1):
         # Against auto's pick at 1e-6 (itself within ~1e-7 of hermite:8 where measured, `rows`).
         row["error_vs_pick"] = float(np.max(np.linalg.norm(end - ends, axis=-1))) / result["error_scale"]
         cost.append(row)
-        print(f"  cost {spec}: {row['run_seconds']:.3g} s run ({row['solver']}, {row['steps']} steps), "
-              f"{row['error_vs_pick']:.2g} from {pick}", flush=True)
+        print(f"  cost {spec} at rtol {rtol:.3g}: {row['run_seconds']:.3g} s run ({row['solver']}, {row['steps']} "
+              f"steps), {row['error_vs_pick']:.2g} from {picks['1e-06']}", flush=True)
     result["cost"] = cost
+
+
+# (At 1e-4 the S2-taut calibration scene's hermite:2 went slack at t = 520 s and ground on: 30 000 steps, 57 %
+# rejected, in 119 s without reaching t1; at 1e-5 it ran 248 steps, taut throughout.)
+SOLVER_RTOLS = (1e-5, 1e-6, 1e-7)
+SOLVER_MAX_STEPS = 100_000
+SOLVER_REFERENCE_RTOL = 1e-9
+
+
+def _solver_error(result, scene, t1):
+    """The automatic solver's error per unit rtol on auto's picks at 1e-4 and 1e-6, against the same model at
+    `SOLVER_REFERENCE_RTOL` (each model's own converged motion: this is the solver's share alone)."""
+    rows = []
+    for spec in sorted({result["auto"]["0.0001"]["model"], result["auto"]["1e-06"]["model"]}):
+        reference, _ = run(scene, spec, t1, SOLVER_REFERENCE_RTOL, "kvaerno5")
+        ref_end = np.asarray(reference.end_position)
+        for rtol in SOLVER_RTOLS:
+            try:
+                traj, row = run(scene, spec, t1, rtol, "auto", SOLVER_MAX_STEPS)
+            except jt.SimulationError as error:
+                rows.append(dict(model=spec, rtol=rtol, failed=str(error)[:300]))
+                print(f"  {spec} rtol {rtol:g}: failed ({str(error)[:120]})", flush=True)
+                continue
+            distance = np.linalg.norm(np.asarray(traj.end_position) - ref_end, axis=-1) / result["error_scale"]
+            row.update(error=float(distance[-1]), error_over_saves=float(np.max(distance)),
+                       ratio=float(np.max(distance)) / rtol)
+            rows.append(row)
+            print(f"  {spec} rtol {rtol:g} ({row['solver']}): {row['error_over_saves']:.2e} over the saves "
+                  f"({row['ratio']:.3g} rtol), {row['steps']} steps, {row['run_seconds']:.3g} s", flush=True)
+    result["solver_error"] = dict(reference_rtol=SOLVER_REFERENCE_RTOL, measured=time.strftime(
+        "%Y-%m-%d %H:%M UTC", time.gmtime()), rows=rows)
 
 
 def _estimates(result):

@@ -122,6 +122,7 @@ def t_machines(_=None):
              ("auto_tolerance.json", "python experiments/auto_tolerance.py"),
              ("hermite_solvers.json", "python experiments/hermite_solvers.py"),
              ("hermite_auto.json", "python experiments/hermite_auto.py"),
+             ("taut_convergence.json", "python experiments/taut_convergence.py"),
              ("strain_solvers.json", "python experiments/strain_solvers.py"),
              ("compile_times.json", "python experiments/compile_times.py")]
     rows = []
@@ -586,6 +587,38 @@ def t_hermite_auto(_=None):
                   *[f"hermite:{n} error (estimate / error)" for n in counts]], rows)
 
 
+def t_hermite_solver_error(_=None):
+    d = load("hermite_auto.json")
+    rtols = sorted({r["rtol"] for res in d["scenes"].values() for r in res.get("solver_error", {}).get("rows", [])},
+                   reverse=True)
+    rows = []
+    for name, res in d["scenes"].items():
+        measured = res.get("solver_error", {}).get("rows", [])
+        if not measured:
+            continue
+        models = sorted({r["model"] for r in measured}, key=lambda m: int(m.split(":")[1]))
+        cells = []
+        for rtol in rtols:
+            at = [r for r in measured if r["rtol"] == rtol]
+            cells.append(", ".join("failed" if "failed" in r else f"{r['ratio']:.2g}" for r in at) or "—")
+        ratios = [r["ratio"] for r in measured if "ratio" in r]
+        rows.append([name + (" *(held out)*" if res["held_out"] and "held out" not in name else ""), ", ".join(models),
+                     *cells, f"{max(ratios):.2g}"])
+    return table(["scene", "models", *[f"error / rtol at {rtol:g}" for rtol in rtols], "largest"], rows)
+
+
+def t_taut_auto(_=None):
+    d = load("taut_convergence.json")
+    rows = []
+    for name, entry in d["scenes"].items():
+        for r in entry.get("auto", []):
+            rows.append([SCENE_LABEL.get(name, name), f"{r['accuracy']:g}", r["model"], r["solver"], f"{r['rtol']:.2g}",
+                         f"{r['error']:.2g}", f"{r['accuracy'] / r['error']:.2g}×", thousands(r["steps"]),
+                         f"{r['run_seconds']:.3g}"])
+    return table(["scene", "accuracy", "auto's model", "solver", "rtol = atol (default_rtol)", "error / L_max",
+                  "to spare", "steps", "run [s] (median of 3)"], rows)
+
+
 def t_hermite_auto_choice(_=None):
     d = load("hermite_auto.json")
     rows = []
@@ -606,7 +639,8 @@ def t_hermite_auto_choice(_=None):
                          for m, r in cost.items() if "run_seconds" in r) or "—"
         rows.append([name, *cells, runs])
     return table(["scene", "auto at 1e-4", "auto at 1e-6", "auto at 1e-8",
-                  "run [s] at rtol 1e-8, automatic solver (distance from the 1e-6 pick / L_max)"], rows)
+                  "run [s] under the automatic solver: auto's picks at their rtol (jt.default_rtol), bead:16 at 1e-8 "
+                  "(distance from the 1e-6 pick / L_max)"], rows)
 
 
 def t_term_cost(_=None):
@@ -844,6 +878,8 @@ TABLES = {
     "hermite_auto": t_hermite_auto,
     "compile_times": t_compile_times,
     "hermite_auto_choice": t_hermite_auto_choice,
+    "hermite_solver_error": t_hermite_solver_error,
+    "taut_auto": t_taut_auto,
     "implicit_per_step": t_implicit_per_step,
     "newmark_per_step": t_newmark_per_step,
     "auto_tolerance": t_auto_tolerance,

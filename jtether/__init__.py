@@ -36,7 +36,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "_scene": ("AbstractInitialCondition", "EndBody", "Equilibrium", "ExplicitNodes", "Platform", "Scene",
                "StraightLine", "Tether"),
     "_choice": ("default_solver", "fallback_solver", "max_rate", "stiffness_ratio"),
-    "_default_model": ("continuum_reason", "default_model", "model_error_estimate", "slack_reason"),
+    "_default_model": ("continuum_reason", "default_model", "default_rtol", "model_error_estimate", "slack_reason"),
     "_results": ("RESULTS", "SimulationError"),
     "_scene_file": ("RunSettings", "SceneFile", "dump_scene", "load_scene", "parse_scene"),
     "_simulate": ("simulate",),

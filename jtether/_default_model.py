@@ -13,6 +13,7 @@ from ._defaults import ACCURACY
 from ._fields import FreeSpace, HillFrame, UniformGravity
 from ._models import AbstractTetherModel, model_from_spec
 from ._models._base import scales
+from ._models._hermite import Hermite
 from ._scene import Equilibrium, Scene, StraightLine
 from ._tautness import RigidDeployment, rigid_deployment
 from ._validation import check_real, is_concrete
@@ -49,6 +50,19 @@ HERMITE_DEPLOYMENT = 4.0e-4
 HERMITE_RETRIEVAL = 7.0e-3
 HERMITE_ORDER = 4
 MAX_ELEMENTS_VARIABLE = 8
+# Where `model="auto"` sets the tolerance too (rtol not given, the solver automatic), the elements take what their
+# estimate (times SAFETY) needs, at most this share of the accuracy asked, and the solver the rest: rtol = atol is
+# the rest over SAFETY × the automatic solver's largest end-body error per unit rtol on the calibration scenes
+# (experiments/hermite_auto.py, `--solver-error`: over the saves, against the same model at rtol 1e-9, over L_max;
+# auto's picks at 1e-4 and 1e-6 at rtol 1e-5, 1e-6, 1e-7), one for deployments and one for runs that reel in.
+# Measured: exponential deployments 0.09–0.22, the smooth rest-to-rest one 2.33 (it librates; its error hardly
+# falls from rtol 1e-5 to 1e-6), retrievals 0.55–0.69; held out 0.09, 0.21 and 3.35 (the smooth 500 m → 3 km:
+# within the margin) and 0.85 (a retrieval). Never looser than 1e-5: at 1e-4 the solver's error let S2-taut's
+# hermite:2 go slack at t = 520 s, after which it ground on (30 000 steps, 57 % rejected, t1 not reached).
+HERMITE_MODEL_SHARE = 0.7
+HERMITE_SOLVER_DEPLOYMENT = 2.4
+HERMITE_SOLVER_RETRIEVAL = 0.7
+HERMITE_LOOSEST_RTOL = 1e-5
 # The Hermite fit covers a prescribed profile in orbit whose rigid dumbbell (jtether/_tautness.py) keeps its
 # tension above `TAUT_MARGIN` of the static one and stays within this angle of the local vertical.
 HERMITE_MAX_ANGLE = math.radians(30.0)
@@ -286,13 +300,33 @@ def _strain_in_place_of_beads(scene: Scene, beads: int, accuracy: float, t0: flo
     return strain if stiffness_ratio(scene, strain) > STIFFNESS_RATIO_IMPLICIT else None
 
 
+def default_rtol(scene: Scene, model: AbstractTetherModel, t1: float, accuracy: float = ACCURACY,
+                 t0: float = 0.0) -> float | None:
+    """The rtol (= atol) `simulate(scene, model="auto", accuracy=...)` runs its choice at when neither rtol nor
+    the solver is given: for hermite:n on a changing length the Hermite fit covers, what the accuracy leaves after
+    the elements' estimate, (accuracy − `SAFETY`·estimate) / (`SAFETY`·c), c the automatic solver's end-body error
+    per unit rtol measured on the calibration scenes (`HERMITE_SOLVER_DEPLOYMENT`, or `HERMITE_SOLVER_RETRIEVAL` for
+    a run that reels in), with at least 1 − `HERMITE_MODEL_SHARE` of the accuracy left to the solver and rtol at
+    most `HERMITE_LOOSEST_RTOL`; None for every other choice, whose runs take the default rtol (`RTOL`, 1e-8)."""
+    check_real("accuracy", accuracy, low=0.0, low_open=True, high=1.0)
+    if not (isinstance(model, Hermite) and scene.variable_length):
+        return None
+    rigid, why = _continuum_coverage(scene, t0, t1)
+    if why is not None:
+        return None
+    left = max(accuracy - SAFETY * model_error_estimate(scene, model, t1, t0), (1.0 - HERMITE_MODEL_SHARE) * accuracy)
+    per_rtol = HERMITE_SOLVER_RETRIEVAL if rigid.retrieves else HERMITE_SOLVER_DEPLOYMENT
+    return min(HERMITE_LOOSEST_RTOL, left / (SAFETY * per_rtol))
+
+
 def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY, t0: float = 0.0,
                   rtol: float | None = None) -> AbstractTetherModel:
     """The model `simulate(scene, model="auto", accuracy=...)` uses: the cheapest of the rigid dumbbell, the
     elastic dumbbell and bead:N (N = 2 … 64; 16 under a changing length, beads of L_max/N) whose
     `model_error_estimate` times `SAFETY` is at most `accuracy` (a relative end-body error at t1). Where the
     line can go slack (`slack_reason`), only beads. Under a changing length: hermite:n (n ≤
-    `MAX_ELEMENTS_VARIABLE`, the fewest whose estimate times `SAFETY` meets the accuracy) where the Hermite fit
+    `MAX_ELEMENTS_VARIABLE`, the fewest whose estimate times `SAFETY` is within `HERMITE_MODEL_SHARE` of the
+    accuracy, the rest being the solver's: `default_rtol`) where the Hermite fit
     covers the scene (`continuum_reason`: a prescribed profile in orbit that keeps the line taut and near the
     vertical), from a fixed or a free platform; otherwise bead:N, and a deployment from a free platform, which only
     the continuum models represent, gets hermite:4 and a warning that no estimate covers it. Where no count
@@ -317,7 +351,8 @@ def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY, t0: float
         why = continuum_reason(scene, t0, t1)
         if why is None:
             c = model_error_estimate(scene, model_from_spec("hermite:1"), t1, t0)
-            n = max(1, math.ceil((SAFETY * c / accuracy) ** (1.0 / HERMITE_ORDER) - 1e-9))
+            share = HERMITE_MODEL_SHARE * accuracy
+            n = max(1, math.ceil((SAFETY * c / share) ** (1.0 / HERMITE_ORDER) - 1e-9))
             if n > MAX_ELEMENTS_VARIABLE:
                 warnings.warn(f"model='auto': no element count up to {MAX_ELEMENTS_VARIABLE} reaches the accuracy "
                               f"{accuracy:g} asked on this scene; using hermite:{MAX_ELEMENTS_VARIABLE}, estimated "

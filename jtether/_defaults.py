@@ -6,7 +6,8 @@ ACCURACY = 1e-6
 # Save times from t0 to t1, both included.
 N_SAVES = 401
 # Tolerances of the step-size controller on the scaled state (lengths in tether lengths, velocities in tether
-# lengths per slow time unit).
+# lengths per slow time unit), where none is given and no rule sets them (`default_rtol` does for model="auto"'s
+# hermite:n picks).
 RTOL = 1e-8
 ATOL = 1e-8
 # Step cap of a solve (for variable length, of each solve between saves and remeshes).

@@ -12,7 +12,7 @@ import numpy as np
 
 from ._choice import leapfrog_refusal, resolve_solver
 from ._chord_esdirk import AbstractChordESDIRK
-from ._default_model import default_model, model_error_estimate
+from ._default_model import default_model, default_rtol, model_error_estimate
 from ._defaults import ACCURACY, ATOL, MAX_STEPS, N_SAVES, RTOL
 from ._models import AbstractTetherModel, model_from_spec
 from ._scene import Scene
@@ -35,22 +35,32 @@ class Plan(NamedTuple):
 
 
 def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0.0, ts=None, n_saves=N_SAVES,
-            solver=None, rtol=RTOL, atol=ATOL, dt0=None, max_steps=MAX_STEPS, capacity=None, max_remesh=None,
+            solver=None, rtol=None, atol=None, dt0=None, max_steps=MAX_STEPS, capacity=None, max_remesh=None,
             accuracy=ACCURACY, progress=False, adjoint=None, sweep=False) -> Plan:
     """Arguments as `simulate`'s; `sweep`: the run is one of a Monte Carlo sweep, whose samples differ from the
     nominal `scene` (so no fixed step sized from it, and the model rule reads the nominal scene)."""
     if not isinstance(scene, Scene):
         raise ValueError(f"scene must be a jtether.Scene or SceneFile; got {type(scene).__name__}")
     automatic = isinstance(model, str) and model == "auto"
+    automatic_solver = solver is None or (isinstance(solver, str) and solver == "auto")
     if automatic:
         # The strain model is a candidate only where the solver is automatic too (it is cheapest under KenCarp4).
-        automatic_solver = solver is None or (isinstance(solver, str) and solver == "auto")
-        model = default_model(scene, t1, accuracy, t0, rtol if automatic_solver else None)
+        model = default_model(scene, t1, accuracy, t0, (RTOL if rtol is None else rtol) if automatic_solver else None)
     elif isinstance(model, str):
         model = model_from_spec(model, scene)
     if not isinstance(model, AbstractTetherModel):
         raise ValueError(f"model must be a tether model or a spec string; got {model!r}")
     model = model.sized_for(scene, capacity)
+    # Where the model and the solver are automatic, the tolerance may be too (a hermite:n pick: `default_rtol`).
+    tolerance_rule = None
+    if rtol is None:
+        chosen = default_rtol(scene, model, t1, accuracy, t0) if automatic and automatic_solver else None
+        rtol = RTOL if chosen is None else chosen
+        if chosen is not None:
+            atol = chosen if atol is None else atol
+            tolerance_rule = (f"model='auto': rtol = atol = {chosen:.3g}, the solver's share of the accuracy "
+                              f"{float(accuracy):g} (jt.default_rtol)")
+    atol = ATOL if atol is None else atol
     # A traced solver (a substep count under vmap or grad) runs under the caller's trace, as a traced scene does.
     concrete = is_concrete((scene, t0, t1, ts, rtol, atol, solver))
     check_integer("max_steps", max_steps, low=1)
@@ -122,6 +132,8 @@ def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0
         except ValueError:  # a scene no fit covers: the choice has warned why
             estimate = None
         settings.update(model_rule="auto", accuracy=float(accuracy), model_error_estimate=estimate)
+        if tolerance_rule:
+            settings.update(tolerance_rule=tolerance_rule)
     if fixed_step:
         settings.update(substeps=int(solver.substeps) if is_concrete(solver.substeps) else None)
     if not model.remeshes(scene):

@@ -79,8 +79,8 @@ class RunSettings:
     model: str = "auto"
     accuracy: float = _defaults.ACCURACY
     solver: str = "auto"
-    rtol: float = _defaults.RTOL
-    atol: float = _defaults.ATOL
+    rtol: float | None = None  # None: `simulate`'s default (1e-8, or auto's tolerance rule)
+    atol: float | None = None
     max_steps: int = _defaults.MAX_STEPS
 
 

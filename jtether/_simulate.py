@@ -6,7 +6,7 @@ import warnings
 import diffrax as dfx
 
 from ._choice import RK4_ESTIMATE_LIMIT, fallback_solver
-from ._defaults import ACCURACY, ATOL, MAX_STEPS, N_SAVES, RTOL
+from ._defaults import ACCURACY, MAX_STEPS, N_SAVES
 from ._models import AbstractTetherModel
 from ._prepare import prepare
 from ._results import SimulationError
@@ -27,8 +27,8 @@ def simulate(
     ts=None,
     n_saves: int = N_SAVES,
     solver: dfx.AbstractSolver | str | None = None,
-    rtol: float = RTOL,
-    atol: float = ATOL,
+    rtol: float | None = None,
+    atol: float | None = None,
     dt0: float | None = None,
     max_steps: int = MAX_STEPS,
     throw: bool = True,
@@ -64,7 +64,9 @@ def simulate(
       'kencarp5' (implicit–explicit: the model's `stiff_part` implicit, the rest explicit; for models that declare
       it, e.g. 'strain:N', docs/strain.md §7) are named, and 'auto' picks KenCarp4 for such a model on a stiff run.
     - `rtol`, `atol`: tolerances of the PID step-size controller, applied to the scaled state (positions in tether
-      lengths, velocities in tether lengths per slow time unit). A model that inserts and removes nodes scales its
+      lengths, velocities in tether lengths per slow time unit). None: 1e-8, except where the model, the solver and
+      the tolerance are all automatic and the model is hermite:n on a changing length: then rtol = atol =
+      `jt.default_rtol(scene, model, t1, accuracy)`, the solver's share of the accuracy (`settings['tolerance_rule']`). A model that inserts and removes nodes scales its
       state by the longest length of the run; its atol applies relative to the deployed length at the start of
       each solve between saves and remeshes, so that a short line is resolved as asked. The Galerkin models
       ('hermite:n', 'ritz:m') run one solve and scale it by the longest length the deployer can reach: their

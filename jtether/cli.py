@@ -413,7 +413,7 @@ def summary_lines(traj, scene_file, requested_solver=None) -> list[str]:
     scene = scene_file.scene
     s, st = traj.settings, traj.stats
     lines = [f"model     {s['model']}{_model_note(s)}, solver {s['solver']}{_solver_note(requested_solver, s)}, "
-             f"rtol {s['rtol']:g}, atol {s['atol']:g}"]
+             f"rtol {s['rtol']:g}, atol {s['atol']:g}{' (auto: the solver’s share of the accuracy)' if s.get('tolerance_rule') else ''}"]
     if st:
         steps, accepted, rejected, note = solver_steps(st, s)
         lines.append(f"steps     {steps} {note or ''}".rstrip() + f" ({accepted} accepted, {rejected} rejected)")
@@ -692,7 +692,9 @@ def _mc(args) -> int:
 
 def _run_options(p, what: str) -> None:
     p.add_argument("--rtol", type=_number("--rtol", 0.0, 1.0),
-                   help=f"relative tolerance of the step-size controller, in (0, 1] ({what} run.rtol; default 1e-8)")
+                   help=f"relative tolerance of the step-size controller, in (0, 1] ({what} run.rtol; default 1e-8, "
+                        "or, where model, solver and rtol are all automatic and the model is hermite:n, rtol = atol "
+                        "= the solver's share of --accuracy: jt.default_rtol)")
     p.add_argument("--atol", type=_number("--atol", 0.0, 1.0),
                    help=f"absolute tolerance in (0, 1], on the scaled state: positions in tether lengths, velocities "
                         f"in tether lengths per slow time unit ({what} run.atol; default 1e-8)")

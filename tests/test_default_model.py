@@ -248,17 +248,18 @@ def test_rigid_deployment_sees_slack_and_tumbling():
 
 def test_auto_takes_hermite_for_a_taut_deployment():
     """A taut prescribed deployment in orbit gets hermite:n, the fewest elements whose estimate c·μ/n^p (times the
-    margin) meets the accuracy; a slack or tumbling one, or a closed-loop deployer, keeps the bead rule (with its
-    warning); a free platform's taut deployment takes the same n, an uncovered one hermite:4 with a warning."""
+    margin) meets the elements' share of the accuracy (the rest is the solver's); a slack or tumbling one, or a
+    closed-loop deployer, keeps the bead rule (with its warning); a free platform's taut deployment takes the same
+    n, an uncovered one hermite:4 with a warning."""
     s2t = scene_file("s2_taut")
     t1 = float(s2t.run.t1)
     for accuracy in (1e-4, 1e-6, 1e-7):
         model = jt.default_model(s2t.scene, t1, accuracy)
-        n = model.lumping.segments
+        n, share = model.lumping.segments, rule.HERMITE_MODEL_SHARE * accuracy
         assert model.spec.startswith("hermite:")
-        assert rule.SAFETY * jt.model_error_estimate(s2t.scene, model, t1) <= accuracy
+        assert rule.SAFETY * jt.model_error_estimate(s2t.scene, model, t1) <= share
         if n > 1:
-            assert rule.SAFETY * jt.model_error_estimate(s2t.scene, f"hermite:{n - 1}", t1) > accuracy
+            assert rule.SAFETY * jt.model_error_estimate(s2t.scene, f"hermite:{n - 1}", t1) > share
     free = scene_file("s2_free")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -278,6 +279,37 @@ def test_auto_takes_hermite_for_a_taut_deployment():
         assert jt.default_model(slack_free, 6000.0, 1e-6).spec == "hermite:4"
 
 
+def test_auto_sets_the_tolerance_of_a_hermite_pick_only():
+    """Where model, solver and rtol are all automatic and the model is hermite:n on a covered changing length, the
+    run's rtol = atol is what the accuracy leaves after the elements' estimate, over the solver's measured error
+    per unit rtol (`jt.default_rtol`: a retrieval's coefficient on S3-taut, a deployment's on S2-taut), and the
+    settings say so; a given rtol or atol, a named solver or model, a bead pick and a fixed length keep the
+    defaults (the plans are built; nothing is compiled here)."""
+    from jtether._defaults import ATOL, RTOL
+    from jtether._prepare import prepare
+
+    for name, per_rtol in (("s3_taut", rule.HERMITE_SOLVER_RETRIEVAL), ("s2_taut", rule.HERMITE_SOLVER_DEPLOYMENT)):
+        scene = scene_file(name).scene
+        t1 = float(scene_file(name).run.t1)
+        model = jt.default_model(scene, t1, 1e-6)
+        left = 1e-6 - rule.SAFETY * jt.model_error_estimate(scene, model, t1)
+        assert model.spec.startswith("hermite:") and left >= (1.0 - rule.HERMITE_MODEL_SHARE) * 1e-6
+        expected = left / (rule.SAFETY * per_rtol)
+        assert jt.default_rtol(scene, model, t1, 1e-6) == pytest.approx(expected, rel=1e-12)
+        settings = prepare(scene, "auto", t1=t1, accuracy=1e-6).settings
+        assert settings["rtol"] == settings["atol"] == pytest.approx(expected, rel=1e-12)
+        assert "default_rtol" in settings["tolerance_rule"]
+    assert jt.default_rtol(scene, model, t1, 0.5) == rule.HERMITE_LOOSEST_RTOL
+    assert prepare(scene, "auto", t1=t1, accuracy=1e-6, atol=1e-9).settings["atol"] == 1e-9
+    for options in (dict(rtol=1e-7), dict(solver="kvaerno5"), dict(model=model.spec)):
+        settings = prepare(scene, **dict(dict(model="auto"), **options), t1=t1, accuracy=1e-6).settings
+        assert settings["rtol"] == options.get("rtol", RTOL) and settings["atol"] == ATOL
+        assert "tolerance_rule" not in settings
+    assert jt.default_rtol(scene, jt.model_from_spec("bead:10"), t1) is None
+    assert jt.default_rtol(scene_file("s1_soft").scene, jt.model_from_spec("hermite:4"), 100.0) is None
+    assert prepare(scene_file("s1_soft").scene, "auto", t1=100.0).settings["rtol"] == RTOL
+
+
 def test_auto_without_an_estimate_runs_and_says_so():
     """Where the rule warns that no fit covers the scene, the run goes on with the model it named (the plan is
     built; nothing is compiled here), its settings carry no estimate, and `jtether run`'s model line says so."""
@@ -294,18 +326,24 @@ def test_auto_without_an_estimate_runs_and_says_so():
 
 @pytest.mark.slow
 def test_auto_hermite_meets_the_accuracy_on_a_held_out_deployment():
-    """Slow (two Kvaerno5 runs of a 2.3 h deployment, 57 s). A deployment in no fit (300 m → 8 km at L̇/L = 0.4ω,
-    μ = 0.4; experiments/hermite_auto.py's first held-out scene): simulate(model='auto', accuracy=1e-5) picks
-    hermite:3; its end body stays within 1e-5 of L_max of hermite:6's over the run (measured against hermite:8:
-    3.0e-7 for hermite:3, 7.6e-9 for hermite:6), and the estimate bounds the error."""
+    """Slow (two Kvaerno5 runs of a 2.3 h deployment). A deployment in no fit (300 m → 8 km at L̇/L = 0.4ω,
+    μ = 0.4; experiments/hermite_auto.py's first held-out scene): simulate(model='auto', accuracy=1e-5), the
+    solver and its tolerance automatic too, picks hermite:3 at the rtol `default_rtol` leaves it (1.95e-6); its end
+    body stays within 1e-5 of L_max of hermite:6's at rtol 1e-9 over the run (measured against hermite:8: 3.0e-7
+    for hermite:3 at rtol 1e-9, 7.6e-9 for hermite:6; the solver's error per unit rtol here, hermite:2 and 5 at
+    rtol 1e-5 … 1e-7: 0.02–0.09),
+    and the estimate plus the solver's share bounds the error."""
     omega = float(jt.HillFrame.from_altitude(400e3).mean_motion)
     kappa = 0.4 * omega
     scene = jt.Scene(field=jt.HillFrame(omega), tether=jt.Tether(300.0, 2e-3, 3e4, jt.KelvinVoigt(0.1)),
                      end_body=jt.EndBody(40.0), initial=jt.Equilibrium(theta=0.5 * math.asin(4.0 * kappa / (3.0 * omega))),
                      deployer=jt.Exponential(kappa, 8000.0))
     t1, accuracy = math.log(8000.0 / 300.0) / kappa - 20.0, 1e-5
-    auto = jt.simulate(scene, t1=t1, n_saves=31, accuracy=accuracy, rtol=1e-9, atol=1e-9)
+    auto = jt.simulate(scene, t1=t1, n_saves=31, accuracy=accuracy)
     assert auto.settings["model"] == "hermite:3" and auto.settings["solver"] == "kvaerno5"
+    assert auto.settings["rtol"] == jt.default_rtol(scene, jt.Hermite(3), t1, accuracy) and "tolerance_rule" in auto.settings
     reference = jt.simulate(scene, "hermite:6", t1=t1, n_saves=31, solver="kvaerno5", rtol=1e-9, atol=1e-9)
     error = float(np.max(np.linalg.norm(np.asarray(auto.end_position - reference.end_position), axis=-1))) / 8000.0
-    assert error <= min(accuracy, auto.settings["model_error_estimate"]), (error, auto.settings)
+    bound = rule.SAFETY * (auto.settings["model_error_estimate"]
+                           + rule.HERMITE_SOLVER_DEPLOYMENT * auto.settings["rtol"])
+    assert error <= min(accuracy, bound), (error, auto.settings)

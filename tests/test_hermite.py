@@ -515,12 +515,19 @@ def test_taut_scenes_agree_with_ritz_and_close_the_budget(name):
     # Kvaerno5 at rtol 1e-9, agree to 1e-6 of L_max over 31 saves, each energy budget (the Carnot term included)
     # closed to the solver tolerance. Measured: 3.5e-9 (S2-taut) and 3.5e-8 (S3-taut) of L_max; budgets 9.4e-10 and
     # 2.3e-9 (S2-taut), 8.8e-11 and 5.4e-12 (S3-taut) of max |E|. (The bead chains approach them: on S3-taut
-    # 4.1e-6, 1.9e-6, 1.1e-6 of L_max at bead:16, 32, 64; docs/hermite.md §7.) Slow: 40 s a scene.
+    # 4.1e-6, 1.9e-6, 1.1e-6 of L_max at bead:16, 32, 64; docs/hermite.md §7.) Slow: 45 s a scene.
     scene_file = jt.load_scene(f"examples/scenes/{name}.toml")
     runs = [jt.simulate(scene_file, spec, t1=scene_file.run.t1, n_saves=31, solver="kvaerno5", rtol=1e-9, atol=1e-9,
                         max_steps=400_000) for spec in ("hermite:4", "ritz:6")]
     longest = float(np.max(np.asarray(runs[0].length)))
     gap = np.linalg.norm(np.asarray(runs[0].end_position) - np.asarray(runs[1].end_position), axis=-1)
+    assert np.max(gap) < 1e-6 * longest, np.max(gap) / longest
+    # Issue 14 item 6: model="auto" at accuracy 1e-6, its solver and tolerance automatic too (hermite:4 at the rtol
+    # jt.default_rtol sets, 1.1e-7 and 4.4e-7), ends within it of ritz:6 (measured 7.9e-9 and 3.5e-9 of L_max
+    # against hermite:4, experiments/taut_convergence.py).
+    auto = jt.simulate(scene_file, t1=scene_file.run.t1, n_saves=31, accuracy=1e-6)
+    assert auto.settings["model"] == "hermite:4" and "tolerance_rule" in auto.settings
+    gap = np.linalg.norm(np.asarray(auto.end_position) - np.asarray(runs[1].end_position), axis=-1)
     assert np.max(gap) < 1e-6 * longest, np.max(gap) / longest
     for traj in runs:
         energy, budget = np.asarray(traj.energy), np.asarray(traj.budget)
