@@ -619,6 +619,22 @@ def t_taut_auto(_=None):
                   "to spare", "steps", "run [s] (median of 3)"], rows)
 
 
+def t_taut_beads(_=None):
+    d = load("taut_convergence.json")
+    rows = []
+    for name, entry in d["scenes"].items():
+        for r in entry.get("summary", []):
+            if not r["model"].startswith("bead:"):
+                continue
+            cell = lambda key, fmt="{:.2g}": "—" if key not in r else fmt.format(r[key])  # noqa: E731
+            rows.append([SCENE_LABEL.get(name, name), r["model"], f"{r['distance']:.2g}", f"{r['distance_from_ritz']:.2g}",
+                         cell("ratio", "{:.2f}"), cell("extrapolated_first_order"), cell("extrapolated_second_order"),
+                         thousands(r["steps"]), f"{r['run_seconds']:.3g}"])
+    return table(["scene", "chain", "from hermite:4 / L_max", "from ritz:6 / L_max", "ratio a halving",
+                  "first-order extrapolation (2x_N − x_N/2)", "second-order ((4x_N − x_N/2)/3)", "Tsit5 steps",
+                  "run [s]"], rows)
+
+
 def t_hermite_auto_choice(_=None):
     d = load("hermite_auto.json")
     rows = []
@@ -880,6 +896,7 @@ TABLES = {
     "hermite_auto_choice": t_hermite_auto_choice,
     "hermite_solver_error": t_hermite_solver_error,
     "taut_auto": t_taut_auto,
+    "taut_beads": t_taut_beads,
     "implicit_per_step": t_implicit_per_step,
     "newmark_per_step": t_newmark_per_step,
     "auto_tolerance": t_auto_tolerance,

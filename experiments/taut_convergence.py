@@ -10,7 +10,7 @@ ratio to the previous N (4 a halving for h², 2 for h), and the Richardson extra
 it ends (results/taut_convergence.json, atomically) and skipped when rerun, so the long runs can be resumed.
 
 `model="auto"` at accuracy 1e-4, 1e-5 and 1e-6 (rtol not given: hermite:n at `jt.default_rtol`), scored the same
-way, with its run time (median of 3 compiled runs) and its choice.
+way, with its run time (median of 3 compiled runs) and its choice; run once (`--auto-only` reruns it).
 
 Run:  python experiments/taut_convergence.py [--scenes s2_taut,s3_taut] [--beads 16 32 64 128] [--auto-only]
 """
@@ -115,8 +115,9 @@ def main():
                 print(f"{name} {spec}: {last['model']} {last['distance']:.2e} of L_max from hermite:4{ratio}, "
                       f"{entry['runs'][spec]['run_seconds']:.1f} s", flush=True)
             write_json_atomic(path, out)
-        entry["auto"] = [run_auto(scene_file, accuracy) for accuracy in AUTO_ACCURACIES]
-        entry["auto_measured"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+        if args.auto_only or "auto" not in entry:
+            entry["auto"] = [run_auto(scene_file, accuracy) for accuracy in AUTO_ACCURACIES]
+            entry["auto_measured"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
         summarise(entry)
         for result in entry["auto"]:
             print(f"{name} auto at {result['accuracy']:g}: {result['model']} {result['solver']} rtol "
