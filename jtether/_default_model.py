@@ -157,7 +157,7 @@ def continuum_reason(scene: Scene, t0: float, t1: float) -> str | None:
     return _continuum_coverage(scene, t0, t1)[1]
 
 
-def _slack(scene: Scene) -> tuple[str, str | None]:
+def slack_class(scene: Scene) -> tuple[str, str | None]:
     """(class, reason): 'variable' (a changing length); 'taut' (reason None); 'slack' where the line can go slack
     in a way the fits cover (a swing in uniform gravity, S4a; an under-stretched straight start dropping into its
     static stretch, S4b at zero strain); or 'uncalibrated' where it can go slack in a way no fit covers (an
@@ -205,7 +205,7 @@ def slack_reason(scene: Scene) -> str | None:
     its libration or swing above `TAUT_MARGIN` of the static one; or from a straight line at rest along the
     vertical whose axial oscillation about the static strain stays below (1 − `TAUT_MARGIN`) of its least
     static strain."""
-    return _slack(scene)[1]
+    return slack_class(scene)[1]
 
 
 def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: float, t0: float = 0.0) -> float:
@@ -222,7 +222,7 @@ def model_error_estimate(scene: Scene, model: AbstractTetherModel | str, t1: flo
     L, rho, M = float(scene.tether.length), float(scene.tether.density), float(scene.end_body.mass)
     lumping = model.lumping
     beads = lumping.segments if lumping is not None and lumping.kind in ("beads", "midpoint") else None
-    kind, reason = _slack(scene)
+    kind, reason = slack_class(scene)
     if lumping is not None and lumping.kind == "elements":
         if kind != "variable":
             raise ValueError(f"no error estimate for {model.spec} at a fixed length (its fit covers changing "
@@ -346,7 +346,7 @@ def default_model(scene: Scene, t1: float, accuracy: float = ACCURACY, t0: float
     check_real("t1", t1, low=float(t0), low_open=True)
     if rtol is not None:
         check_real("rtol", rtol, low=0.0, low_open=True)
-    kind, reason = _slack(scene)
+    kind, reason = slack_class(scene)
     if kind == "variable":
         why = continuum_reason(scene, t0, t1)
         if why is None:

@@ -6,6 +6,7 @@ import warnings
 import diffrax as dfx
 
 from ._choice import RK4_ESTIMATE_LIMIT, fallback_solver
+from ._default_model import slack_class
 from ._defaults import ACCURACY, MAX_STEPS, N_SAVES
 from ._models import AbstractTetherModel
 from ._prepare import prepare
@@ -73,7 +74,9 @@ def simulate(
       rtol and atol are fractions of L_max (their implicit stages' Newton iterations are held to atol at the
       initial length, so a short start is solved as asked). A run of changing length
       solved by 'auto' has no error estimate: where its saves show the line slack, it warns (a slack line's whips
-      amplify the local errors 10–1000×) and lists the spells in `settings['slack_spells']`.
+      amplify the local errors 10–1000×) and lists the spells in `settings['slack_spells']`; so does a fixed-length
+      run solved by 'auto' that is slack at some saves where `jt.slack_class` finds no measurement covering the
+      scene (a snap in free space ended 110–650× rtol off: its kinks are stepped over, not located).
     - `dt0`: first step (None: diffrax's automatic choice; (t1 − t0)·1e-4 for variable length); `max_steps`: step
       cap (for variable length, of each solve between saves and remeshes).
     - `throw`: raise `SimulationError` if the solve does not reach `t1` (else return what was saved, with the
@@ -124,8 +127,11 @@ def simulate(
         stats=stats, settings=settings,
         scene_toml=(scene_file.text if scene_file else dump_scene(scene)) if plan.concrete else "",
     )
-    if plan.concrete and (solver is None or solver == "auto") and (scene.variable_length or model.remeshes(scene)):
-        _warn_if_slack(traj)
+    if plan.concrete and (solver is None or solver == "auto"):
+        if scene.variable_length or model.remeshes(scene):
+            _warn_if_slack(traj)
+        else:
+            _warn_if_slack_uncalibrated(traj, scene)
     return traj
 
 
@@ -142,6 +148,28 @@ def _warn_if_slack(traj: Trajectory) -> None:
             f"{last:.6g} s: a slack line's whips amplify the solver's local errors 10–1000× (measured on "
             "deployments and retrievals), so the run may be further than rtol from the converged motion; compare "
             "with a run at a tighter rtol", stacklevel=3)
+
+
+def _warn_if_slack_uncalibrated(traj: Trajectory, scene: Scene) -> None:
+    """Warn where an automatically solved run of fixed length went slack at its saves and the scene is not of a
+    class whose slack spells were measured under the automatic solver (`slack_class`: the swings and drops on the
+    ground, S4a and S4b, met 10 × rtol). The steps cross the tension law's kink at zero strain without locating it;
+    a massless line snapping taut in free space ended 110–650 × rtol off (docs/benchmark.md, "Does auto meet its
+    tolerance?")."""
+    kind, reason = slack_class(scene)
+    if kind == "slack":
+        return
+    spells = slack(traj)["no_tension_spells"]
+    traj.settings["slack_spells"] = spells
+    if spells:
+        first, last = spells[0]
+        why = reason or "the rule predicted this line taut"
+        warnings.warn(
+            f"the line was slack at the saves in {len(spells)} spell(s), the first from t = {first:.6g} s to "
+            f"{last:.6g} s, on a scene whose slack spells no measurement covers ({why}): the solver steps across "
+            "the tension law's kink at zero strain rather than locating it (a line snapping taut in free space "
+            "ended 110–650 × rtol from the converged motion under the automatic solver); compare with a run at a "
+            "tighter rtol", stacklevel=3)
 
 
 def _run(plan, scene, throw):

@@ -126,6 +126,18 @@ def test_snap_matches_kelvin_voigt_impact_closed_form(snap):
     assert budget_drift(traj) < 1e-6 * 0.5 * p["M"] * p["v0"] ** 2
 
 
+def test_snap_under_the_automatic_solver_warns(snap):
+    # Issue 13 item 1: the automatic solver steps across the snap's kinks; on this scene it ended 110–650 × rtol
+    # off (experiments/auto_tolerance.py), and free space is a class no measurement covers, so the run says so
+    # and lists the slack spells. A named solver (the fixture's Tsit5) is the user's choice and does not warn.
+    scene, fixture = snap
+    assert "slack_spells" not in fixture.settings
+    with pytest.warns(UserWarning, match="no measurement covers .*free space.*110–650 × rtol"):
+        traj = jt.simulate(scene, "bead:1", t1=0.8, n_saves=81, rtol=1e-8, atol=1e-8)
+    first, last = traj.settings["slack_spells"][0]
+    assert first == 0.0 and last <= SNAP["gap"] / SNAP["v0"] + 1e-9  # slack until contact
+
+
 # ---------------------------------------------------------------------------------------------- deployment
 @pytest.fixture(scope="module")
 def short_deploy():
