@@ -22,7 +22,8 @@ infinite, so an adaptive controller rejects it and shrinks the step (Hairer & Wa
 
 Which J: the last one made, carried from step to step, while the step size stays within `REFRESH_RATIO` of the
 one it was made for and no stage needed more than `STALE_ITERATIONS` iterations on it; else one at the step's
-start (t0, y0). An iteration that contracts the update by less than `REFRESH_CONTRACTION` makes one
+start (t0, y0). An iteration that contracts the update by less than `REFRESH_CONTRACTION`, or whose contraction
+forecasts more than `PROJECTED_ITERATIONS` further iterations, makes one
 at the current stage value (a Newton step). (Why: `_stage`.)
 
 Gradients, forward mode: each stage's root is differentiated by the implicit function theorem
@@ -61,8 +62,10 @@ STAGE_TOLERANCE = 0.1
 # needs more than STALE_ITERATIONS iterations on it.
 REFRESH_RATIO = 1.25
 STALE_ITERATIONS = 3
-# Stage iterations whose update shrinks by less than this factor refactorise at the current stage value.
+# Stage iterations whose update shrinks by less than this factor, or that would need more than PROJECTED_ITERATIONS
+# further iterations at their contraction, refactorise at the current stage value.
 REFRESH_CONTRACTION = 0.5
+PROJECTED_ITERATIONS = 3
 
 
 REVERSE_MODE_REFUSAL = (
@@ -260,7 +263,13 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
         Newton step): the chord matrix of the step's start misses how a taut line's stiff axial direction turns
         over a long step (its rotation δθ mixes the axial stiffness EA/ℓ, 1/ε times the transverse T/ℓ, into
         the transverse rows). Measured on S1-stiff (bead:10, rtol 1e-6): without it, steps grew to ~20 s and
-        failed there, 1 168 steps (287 rejected) against 307 for a Newton solve of every stage."""
+        failed there, 1 168 steps (287 rejected) against 307 for a Newton solve of every stage. Iterations whose
+        contraction θ forecasts more than PROJECTED_ITERATIONS further ones do too (Hairer & Wanner's forecast,
+        θ^j·size/(1 − θ) below the tolerance): on S2-taut (hermite:4 from 100 m, rtol 1e-6) the chord contracted
+        by 0.45 from a start 240 times the tolerance, 7.5 iterations a stage, so stages failed and steps were
+        rejected (451 steps, 99 rejected, 6 942 factorisations, 20 423 iterations); with the forecast 172 steps,
+        23 rejected, 3 854 and 7 258. Elsewhere it costs a few per cent more factorisations (S3-taut +8 %, S4a's
+        bead:20 +14 %, S1-stiff +2 %) for 0.3–3.5 % fewer iterations."""
         max_steps = self.root_find_max_steps
         tolerances = self.root_finder
 
@@ -291,7 +300,12 @@ class AbstractChordESDIRK(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver
             delta = factors.solve(residual(k, z_fixed, fixed_increment))
             k = jax.tree_util.tree_map(jnp.subtract, k, delta)
             size = size_of(k, delta, z_fixed)
-            slow = (size > REFRESH_CONTRACTION * previous_size) & (size >= STAGE_TOLERANCE) & (size < jnp.inf)
+            # At this contraction θ the iterations still need log(STAGE_TOLERANCE (1 − θ)/size)/log θ more
+            # (Hairer & Wanner's forecast): too many, and a Newton step at the current value pays.
+            rate = size / previous_size
+            remaining = jnp.log(STAGE_TOLERANCE * (1.0 - rate) / size) / jnp.log(rate)
+            slow = (((rate > REFRESH_CONTRACTION) | (remaining > PROJECTED_ITERATIONS)) & (size >= STAGE_TOLERANCE)
+                    & (size < jnp.inf))
             return k, size, iterations + 1, factors, slow, any_slow | slow
 
         z_fixed = jax.lax.stop_gradient(z)
