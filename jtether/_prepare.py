@@ -57,8 +57,9 @@ def prepare(scene: Scene, model: AbstractTetherModel | str = "auto", *, t1, t0=0
         chosen = default_rtol(scene, model, t1, accuracy, t0) if automatic and automatic_solver else None
         rtol = RTOL if chosen is None else chosen
         if chosen is not None:
+            same = " = atol" if atol is None else ""
             atol = chosen if atol is None else atol
-            tolerance_rule = (f"model='auto': rtol = atol = {chosen:.3g}, the solver's share of the accuracy "
+            tolerance_rule = (f"model='auto': rtol{same} = {chosen:.3g}, the solver's share of the accuracy "
                               f"{float(accuracy):g} (jt.default_rtol)")
     atol = ATOL if atol is None else atol
     # A traced solver (a substep count under vmap or grad) runs under the caller's trace, as a traced scene does.
