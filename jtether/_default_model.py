@@ -13,7 +13,6 @@ from ._defaults import ACCURACY
 from ._fields import FreeSpace, HillFrame, UniformGravity
 from ._models import AbstractTetherModel, model_from_spec
 from ._models._base import scales
-from ._models._hermite import Hermite
 from ._scene import Equilibrium, Scene, StraightLine
 from ._tautness import RigidDeployment, rigid_deployment
 from ._validation import check_real, is_concrete
@@ -303,13 +302,14 @@ def _strain_in_place_of_beads(scene: Scene, beads: int, accuracy: float, t0: flo
 def default_rtol(scene: Scene, model: AbstractTetherModel, t1: float, accuracy: float = ACCURACY,
                  t0: float = 0.0) -> float | None:
     """The rtol (= atol) `simulate(scene, model="auto", accuracy=...)` runs its choice at when neither rtol nor
-    the solver is given: for hermite:n on a changing length the Hermite fit covers, what the accuracy leaves after
+    the solver is given: for hermite:n (a model lumped as elements) on a changing length the Hermite fit covers, what the accuracy leaves after
     the elements' estimate, (accuracy − `SAFETY`·estimate) / (`SAFETY`·c), c the automatic solver's end-body error
     per unit rtol measured on the calibration scenes (`HERMITE_SOLVER_DEPLOYMENT`, or `HERMITE_SOLVER_RETRIEVAL` for
     a run that reels in), with at least 1 − `HERMITE_MODEL_SHARE` of the accuracy left to the solver and rtol at
     most `HERMITE_LOOSEST_RTOL`; None for every other choice, whose runs take the default rtol (`RTOL`, 1e-8)."""
     check_real("accuracy", accuracy, low=0.0, low_open=True, high=1.0)
-    if not (isinstance(model, Hermite) and scene.variable_length):
+    lumping = model.lumping
+    if not (lumping is not None and lumping.kind == "elements" and scene.variable_length):
         return None
     rigid, why = _continuum_coverage(scene, t0, t1)
     if why is not None:

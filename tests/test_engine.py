@@ -183,12 +183,17 @@ def test_simulate_and_monte_carlo_share_their_defaults():
 
     sim = inspect.signature(jt.simulate).parameters
     runs = inspect.signature(jt.run_samples).parameters
-    for name, value in (("n_saves", _defaults.N_SAVES), ("rtol", _defaults.RTOL), ("atol", _defaults.ATOL),
+    # rtol and atol default to None: the engine resolves them (to RTOL and ATOL, or model='auto''s tolerance rule).
+    for name, value in (("n_saves", _defaults.N_SAVES), ("rtol", None), ("atol", None),
                         ("max_steps", _defaults.MAX_STEPS), ("accuracy", _defaults.ACCURACY)):
         assert sim[name].default == runs[name].default == value, name
     run = jt.RunSettings()
     assert (run.n_saves, run.rtol, run.atol, run.max_steps, run.accuracy) == (
-        _defaults.N_SAVES, _defaults.RTOL, _defaults.ATOL, _defaults.MAX_STEPS, _defaults.ACCURACY)
+        _defaults.N_SAVES, None, None, _defaults.MAX_STEPS, _defaults.ACCURACY)
+    from jtether._prepare import prepare
+
+    settings = prepare(_orbit_scene(), "bead:3", t1=10.0).settings
+    assert (settings["rtol"], settings["atol"]) == (_defaults.RTOL, _defaults.ATOL)
 
 
 def test_bad_integer_settings_are_refused_alike():
