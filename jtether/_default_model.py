@@ -302,11 +302,12 @@ def _strain_in_place_of_beads(scene: Scene, beads: int, accuracy: float, t0: flo
 def default_rtol(scene: Scene, model: AbstractTetherModel, t1: float, accuracy: float = ACCURACY,
                  t0: float = 0.0) -> float | None:
     """The rtol (= atol) `simulate(scene, model="auto", accuracy=...)` runs its choice at when neither rtol nor
-    the solver is given: for hermite:n (a model lumped as elements) on a changing length the Hermite fit covers, what the accuracy leaves after
-    the elements' estimate, (accuracy − `SAFETY`·estimate) / (`SAFETY`·c), c the automatic solver's end-body error
-    per unit rtol measured on the calibration scenes (`HERMITE_SOLVER_DEPLOYMENT`, or `HERMITE_SOLVER_RETRIEVAL` for
-    a run that reels in), with at least 1 − `HERMITE_MODEL_SHARE` of the accuracy left to the solver and rtol at
-    most `HERMITE_LOOSEST_RTOL`; None for every other choice, whose runs take the default rtol (`RTOL`, 1e-8)."""
+    the solver is given: for hermite:n (a model lumped as elements) on a changing length the Hermite fit covers,
+    what the accuracy leaves after the elements' estimate, (accuracy − `SAFETY`·estimate) / (`SAFETY`·c), c the
+    automatic solver's end-body error per unit rtol measured on the calibration scenes
+    (`HERMITE_SOLVER_DEPLOYMENT`, or `HERMITE_SOLVER_RETRIEVAL` for a run that reels in), with at least
+    1 − `HERMITE_MODEL_SHARE` of the accuracy left to the solver and rtol at most `HERMITE_LOOSEST_RTOL`; None for
+    every other choice, whose runs take the default rtol (`RTOL`, 1e-8)."""
     check_real("accuracy", accuracy, low=0.0, low_open=True, high=1.0)
     lumping = model.lumping
     if not (lumping is not None and lumping.kind == "elements" and scene.variable_length):
