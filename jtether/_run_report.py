@@ -93,8 +93,10 @@ def slack(traj) -> dict:
     - tension: a segment at zero or negative tension (a slack segment; compression under a dashpot law or a
       rigid dumbbell).
 
-    Returns the saves and spells (first, last saved time) of each, and the save of the largest excess."""
+    Only the saves the run reached count (a failed run's later saves hold inf times and NaN states). Returns the
+    saves and spells (first, last saved time) of each, and the save of the largest excess."""
     t = _a(traj.t)
+    reached = np.isfinite(t)
     active = np.asarray(traj.active)
     pos = _a(traj.positions)
     platform_row = np.sum(active, -1) - 1
@@ -102,12 +104,12 @@ def slack(traj) -> dict:
     distance = np.linalg.norm(pos[:, 0] - platform, axis=-1)
     length = _a(traj.length)
     excess = length - distance
-    geometric = excess > SLACK_FRACTION * length
+    geometric = reached & (excess > SLACK_FRACTION * length)
     segment = active[:, :-1] & active[:, 1:]
     tensions = _a(traj.tensions)
-    no_tension = segment & ~(tensions > 0)
+    no_tension = segment & ~(tensions > 0) & reached[:, None]
     n_no_tension = np.sum(no_tension, -1)
-    worst = int(np.argmax(excess))
+    worst = int(np.argmax(np.where(reached, excess, -np.inf)))
     return dict(
         geometric=geometric, geometric_spells=_spells(t, geometric),
         no_tension=n_no_tension > 0, no_tension_spells=_spells(t, n_no_tension > 0),

@@ -1,7 +1,6 @@
 """`simulate`: integrate a scene with a model, in the spirit of `diffrax.diffeqsolve`. A thin layer over the
 engine (`_prepare`, `_solve`): it accepts a parsed scene file too, and attaches the scene's text to the result."""
 
-import math
 import warnings
 
 import diffrax as dfx
@@ -136,16 +135,11 @@ def simulate(
     return traj
 
 
-def _slack_spells(traj: Trajectory) -> list:
-    """The slack spells among the saves the run reached (a failed run's unreached saves hold inf and NaN)."""
-    return [(first, last) for first, last in slack(traj)["no_tension_spells"] if math.isfinite(first)]
-
-
 def _warn_if_slack(traj: Trajectory) -> None:
     """Warn where an automatically solved run of changing length went slack at its saves: there is no error
     estimate over such a run, and every miss of the tolerance measured on deployments and retrievals came with a
     slack spell (docs/benchmark.md, "Does auto meet its tolerance?")."""
-    spells = _slack_spells(traj)
+    spells = slack(traj)["no_tension_spells"]
     traj.settings["slack_spells"] = spells
     if spells:
         first, last = spells[0]
@@ -165,7 +159,7 @@ def _warn_if_slack_uncalibrated(traj: Trajectory, scene: Scene) -> None:
     kind, reason = slack_class(scene)
     if kind == "slack":
         return
-    spells = _slack_spells(traj)
+    spells = slack(traj)["no_tension_spells"]
     traj.settings["slack_spells"] = spells
     if spells:
         first, last = spells[0]
