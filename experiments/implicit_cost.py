@@ -11,8 +11,13 @@ and where implicit solvers stand against explicit ones on the stiff scenes of is
    Kvaerno5 it replaced) against Tsit5, Dopri8 and the automatic choice, each scored by its end-body error over
    the run against Dopri8 at 1e-12.
 3. S1-stiff (examples/scenes/s1_stiff.toml, bead:10, one orbit) at 1e-6: the same, plus the leapfrog.
+4. `--hermite-newmark`: Newmark's per-step cost on Hermite elements, dense LU against the structured solve of
+   their mass form (`rates_residual`, two rows a node block): hermite:n for n in `--elements` on the first
+   `--hermite-t1` s of S2-taut (examples/scenes/s2_taut.toml, the deployment from 100 m) at rtol = atol = 1e-7,
+   median of `--repeats`, with the end-body difference of the two runs (the same steps: round-off apart).
 
-Run:  python experiments/implicit_cost.py [--quick]      Writes results/implicit_cost.json.
+Run:  python experiments/implicit_cost.py [--quick] [--newmark-only] [--hermite-newmark]
+Writes results/implicit_cost.json.
 """
 
 import argparse
@@ -82,6 +87,29 @@ def per_step(nodes, repeats, t1, stages_run=("newton", "chord", "newmark")):
     return rows
 
 
+def hermite_newmark(elements, repeats, t1):
+    scene_file = jt.load_scene(SCENES / "s2_taut.toml")
+    scene = scene_file.scene
+    rows = []
+    for n in elements:
+        model = jt.Hermite(n)
+        ends = {}
+        for name, min_blocks in (("dense LU", 10**9), ("structured", 1)):
+            solver = newmark_for(scene, model, min_blocks=min_blocks)
+            traj, seconds, all_seconds = timed(scene, model, solver, repeats, t1=t1, n_saves=5, rtol=1e-7,
+                                               atol=1e-7)
+            steps = int(traj.stats["num_steps"])
+            ends[name] = np.asarray(traj.end_position)
+            rows.append(dict(model=model.spec, elements=n, linear_solve=name, unknowns=3 * (2 * n + 1) + 2,
+                             steps=steps, rejected=int(traj.stats["num_rejected_steps"]), seconds=seconds,
+                             all_seconds=all_seconds, ms_per_step=1e3 * seconds / steps))
+            print(f"{model.spec:10s} newmark {name:10s} {steps:5d} steps  {seconds:7.3f} s  "
+                  f"{1e3 * seconds / steps:7.3f} ms/step", flush=True)
+        rows[-1]["end_body_difference_over_length"] = float(
+            np.max(np.abs(ends["dense LU"] - ends["structured"]))) / float(np.max(np.asarray(traj.length)))
+    return rows
+
+
 def scene_race(path, model_spec, t1, rtol, solvers, repeats):
     scene_file = jt.load_scene(path)
     scene = scene_file.scene
@@ -115,7 +143,21 @@ def main():
     parser.add_argument("--nodes", type=int, nargs="+", default=[5, 8, 10, 20, 50, 100, 200])
     parser.add_argument("--newmark-only", action="store_true",
                         help="part 1's Newmark rows only, replacing those of results/implicit_cost.json")
+    parser.add_argument("--hermite-newmark", action="store_true",
+                        help="part 4 only (Hermite elements under Newmark), replacing it in results/implicit_cost.json")
+    parser.add_argument("--elements", type=int, nargs="+", default=[2, 4, 5, 6, 8, 16, 32])
+    parser.add_argument("--hermite-t1", type=float, default=1000.0)
     args = parser.parse_args()
+    if args.hermite_newmark:
+        path = RESULTS / "implicit_cost.json"
+        out = json.loads(path.read_text())
+        out["hermite_newmark"] = dict(scene="s2_taut", t1=args.hermite_t1, rtol=1e-7, repeats=args.repeats,
+                                      measured=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+                                      machine=machine_info(),
+                                      rows=hermite_newmark(args.elements, args.repeats, args.hermite_t1))
+        write_json_atomic(path, out)
+        print("wrote", path)
+        return
     if args.newmark_only:
         path = RESULTS / "implicit_cost.json"
         out = json.loads(path.read_text())

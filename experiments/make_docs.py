@@ -713,6 +713,22 @@ def t_newmark_per_step(_=None):
                   "dense / structured"], rows)
 
 
+def t_newmark_hermite_per_step(_=None):
+    d = load("implicit_cost.json")["hermite_newmark"]
+    by = {}
+    for r in d["rows"]:
+        by.setdefault(r["elements"], {})[r["linear_solve"]] = r
+    rows = []
+    for n, runs in sorted(by.items()):
+        dense, structured = runs["dense LU"], runs["structured"]
+        cell = lambda r: f"{r['ms_per_step']:.3g} ({r['steps']})"  # noqa: E731
+        rows.append([f"hermite:{n}", dense["unknowns"], cell(dense), cell(structured),
+                     f"{dense['ms_per_step'] / structured['ms_per_step']:.2g}×",
+                     f"{structured['end_body_difference_over_length']:.1e}"])
+    return table(["model", "Newton unknowns", "Newmark, dense LU: ms/step (steps)", "Newmark, mass form structured",
+                  "dense / structured", "end-body difference / L"], rows)
+
+
 def t_implicit_scenes(_=None):
     d = load("implicit_cost.json")
     rows = []
@@ -899,6 +915,7 @@ TABLES = {
     "taut_beads": t_taut_beads,
     "implicit_per_step": t_implicit_per_step,
     "newmark_per_step": t_newmark_per_step,
+    "newmark_hermite_per_step": t_newmark_hermite_per_step,
     "auto_tolerance": t_auto_tolerance,
     "implicit_scenes": t_implicit_scenes,
     "hermite_solvers": t_hermite_solvers,

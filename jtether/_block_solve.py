@@ -44,10 +44,13 @@ class BlockLayout(eqx.Module):
       all with the same number of rows; a node's block is its row of each, in this order.
     - `border_rows`: node rows that couple beyond their neighbours (e.g. an end body whose force reads the
       platform); they join the border with every leaf not in `node_leaves`.
+    - `rows_per_block`: how many consecutive rows (after the border rows are taken out) make one node's block,
+      for a model whose node carries several rows (Hermite elements: a position and a slope); default 1.
     """
 
     node_leaves: tuple[int, ...] = eqx.field(static=True)
     border_rows: tuple[int, ...] = eqx.field(static=True, default=())
+    rows_per_block: int = eqx.field(static=True, default=1)
 
     def indices(self, structure: PyTree) -> tuple[np.ndarray, np.ndarray]:
         """(blocks, border): the flat indices (leaves concatenated in order, as lineax ravels them) of the node
@@ -67,7 +70,10 @@ class BlockLayout(eqx.Module):
             per_leaf.append(offsets[i] + np.arange(n_rows)[:, None] * width + np.arange(width)[None, :])
         all_blocks = np.concatenate(per_leaf, axis=1)
         kept = [r for r in range(n_rows) if r not in set(self.border_rows)]
-        blocks = all_blocks[kept]
+        if len(kept) % self.rows_per_block:
+            raise ValueError(f"the {len(kept)} rows outside the border do not split into blocks of "
+                             f"rows_per_block = {self.rows_per_block}")
+        blocks = all_blocks[kept].reshape(len(kept) // self.rows_per_block, -1)
         border = np.setdiff1d(np.arange(offsets[-1]), blocks.ravel())
         return blocks, border
 

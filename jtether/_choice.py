@@ -9,7 +9,7 @@ import jax
 import lineax as lx
 import numpy as np
 
-from ._block_solve import BlockLayout, BorderedBlockTridiagonal, StiffBlockTridiagonal
+from ._block_solve import BorderedBlockTridiagonal, StiffBlockTridiagonal
 from ._chord_esdirk import ChordKvaerno3, ChordKvaerno5
 from ._defaults import RTOL
 from ._models import AbstractTetherModel
@@ -93,7 +93,11 @@ STRUCTURED_MIN_BLOCKS = 10
 # The same for Newmark's Newton steps, whose unknowns are the velocities alone (3 a node, not 6): on that chain at
 # rtol 1e-8 (500 s, 139 steps) 0.14 ms a step dense against 0.30 structured at bead:12, 0.21 against 0.20 at
 # bead:20, 0.54 against 0.41 at bead:30 (experiments/implicit_cost.py, part 1's Newmark rows).
-NEWMARK_STRUCTURED_MIN_BLOCKS = 20
+# Hermite elements' Newmark steps take their mass form (`rates_residual`), a node block two rows (position and
+# slope: 6 unknowns): on the first 1000 s of S2-taut at rtol 1e-7, 1.01 ms a step dense against 1.70 structured at
+# hermite:5, 2.19 against 1.86 at hermite:6, 3.59 against 1.39 at hermite:8 (experiments/implicit_cost.py,
+# part 4). Keyed by the rows a node block holds.
+NEWMARK_STRUCTURED_MIN_BLOCKS = {1: 20, 2: 6}
 
 # Kværnø's tableaus with one factorisation a step (jtether/_chord_esdirk.py): on S4a for 20 s (bead:20, rtol 1e-8,
 # 7 453 steps) 2.3–2.9 s against 12.7–16 s for diffrax's Kvaerno5 with `StageNewton` (a Jacobian and its
@@ -130,22 +134,24 @@ def linear_solver_for(scene: Scene, model: AbstractTetherModel, min_blocks: int 
     return None
 
 
-def newmark_for(scene: Scene, model: AbstractTetherModel, min_blocks: int = NEWMARK_STRUCTURED_MIN_BLOCKS
-                ) -> Newmark:
-    """`Newmark` for this model, its Newton steps on the structured block-tridiagonal solve where the model
-    declares a `jacobian_layout` with at least `min_blocks` node blocks. Newmark's unknowns are the
-    rates of the state's rest (p, *accumulators), so the layout is the model's without its q leaves; the Newton
-    matrix I + hγ·C + h²β·K·D (damping C and stiffness K couple neighbours, the drift D is node by node) is then
-    block tridiagonal with the border the model declares."""
-    solver = linear_solver_for(scene, model, min_blocks)
-    if solver is None:
-        return Newmark(model.drift)
-    state = jax.eval_shape(model.initial_state, scene)
-    drift_leaves = len(jax.tree_util.tree_leaves(state[0]))
-    layout = solver.layout
-    rest = BlockLayout(tuple(i - drift_leaves for i in layout.node_leaves if i >= drift_leaves), layout.border_rows)
-    return Newmark(model.drift, root_finder=dfx.with_stepsize_controller_tols(StageNewton)(
-        linear_solver=BorderedBlockTridiagonal(rest)))
+def newmark_for(scene: Scene, model: AbstractTetherModel, min_blocks: int | None = None) -> Newmark:
+    """`Newmark` for this model, its Newton steps on the structured block-tridiagonal solve where the model's
+    `newmark_layout` has at least `min_blocks` node blocks (None: `NEWMARK_STRUCTURED_MIN_BLOCKS` for its rows a
+    block), with the model's `rates_residual`. Newmark's unknowns
+    are the rates of the state's rest (p, *accumulators); for a chain the layout is its `jacobian_layout` without
+    the q leaves (the Newton matrix I + hγ·C + h²β·K·D: damping C and stiffness K couple neighbours, the drift D is
+    node by node); for Hermite elements it is that of the mass form M + hγ·C + h²β·K·D, two rows (a node's position
+    and slope) a block."""
+    layout = model.newmark_layout(scene)
+    if layout is not None:
+        state = jax.eval_shape(model.initial_state, scene)
+        rest = (state[0] if model.remeshes(scene) else state)[1:]
+        least = NEWMARK_STRUCTURED_MIN_BLOCKS[layout.rows_per_block] if min_blocks is None else min_blocks
+        if layout.indices(rest)[0].shape[0] >= least:
+            return Newmark(model.drift, rates_residual=model.rates_residual,
+                           root_finder=dfx.with_stepsize_controller_tols(StageNewton)(
+                               linear_solver=BorderedBlockTridiagonal(layout)))
+    return Newmark(model.drift)
 
 
 def named_solver(name: str, scene: Scene, model: AbstractTetherModel, newton_stages: bool = False

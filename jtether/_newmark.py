@@ -19,6 +19,13 @@ velocities' error under γ = ½ is of the next order and not estimated (the rest
 the step-size controller holds the positions to its tolerances. Dense output is the cubic Hermite interpolant of
 the step's end values and rates.
 
+**Residual.** By default each Newton iteration evaluates the vector field: the residual is k − h·F_rest(t₁, y₁(k)),
+k = h·g₁. A model whose accelerations solve a mass matrix (the Galerkin models: q̈ = M⁻¹F) has a dense F_rest, and
+so a dense Newton matrix, though M and F couple only neighbouring elements. Given `rates_residual` E(t, y, g), zero
+where g = F_rest(t, y) (the mass form M·g − F and the rates that read g), the residual is h·E(t₁, y₁(k), k/h): the
+same root, and a Newton matrix M + hγ·C + h²β·K·D that keeps the elements' band (M, C, K the mass, damping and
+stiffness), so that the structured solve of jtether/_block_solve.py applies.
+
 The Newton solve is the implicit solvers' `StageNewton` (stopping on the size of its update at the step-size
 controller's tolerances); under `jax.grad` optimistix differentiates its root by the implicit function theorem."""
 
@@ -46,6 +53,8 @@ class Newmark(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver):
     - `drift`: (rest, args) → dq/dt, linear and homogeneous in the rest (the models' `drift` hook).
     - `gamma`, `beta`: Newmark's parameters, γ ≥ ½ and β ≥ ¼(γ + ½)² for unconditional stability of the linear
       undamped system (default ½ and ¼, average acceleration; static).
+    - `rates_residual`: (t, y, g, args) → E, zero where g are the rates of the rest (see the module docstring);
+      None (the default): g − F_rest(t, y), by the vector field.
     - `root_finder`: the Newton solve (default `StageNewton` at the step-size controller's tolerances).
     - `root_find_max_steps`: Newton iterations a step may take before it is rejected (default 10).
     """
@@ -53,6 +62,7 @@ class Newmark(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver):
     drift: Callable = eqx.field(static=True)
     gamma: float = eqx.field(static=True, default=0.5)
     beta: float = eqx.field(static=True, default=0.25)
+    rates_residual: Callable | None = eqx.field(static=True, default=None)
     root_finder: optx.AbstractRootFinder = dfx.with_stepsize_controller_tols(StageNewton)(
         linear_solver=lx.AutoLinearSolver(well_posed=None))
     root_find_max_steps: int = eqx.field(static=True, default=10)
@@ -64,6 +74,9 @@ class Newmark(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver):
     def __check_init__(self):
         if not callable(self.drift):
             raise ValueError(f"drift must be a function (rest, args) -> dq/dt; got {self.drift!r}")
+        if self.rates_residual is not None and not callable(self.rates_residual):
+            raise ValueError(f"rates_residual must be None or a function (t, y, g, args) -> residual; got "
+                             f"{self.rates_residual!r}")
         gamma, beta = float(self.gamma), float(self.beta)
         if gamma < 0.5:
             raise ValueError(f"Newmark: gamma must be ≥ 1/2 (below it the method amplifies every mode); got {gamma}")
@@ -98,7 +111,9 @@ class Newmark(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver):
         # the step-size controller's atol + rtol·|k|) reads as the implicit Runge–Kutta stages' does.
         def residual(k, _):
             g1 = jax.tree_util.tree_map(lambda x: x / h, k)
-            return jax.tree_util.tree_map(lambda x, f: x - h * f, k, terms.vf(t1, advance(g1), args)[1:])
+            if self.rates_residual is None:
+                return jax.tree_util.tree_map(lambda x, f: x - h * f, k, terms.vf(t1, advance(g1), args)[1:])
+            return jax.tree_util.tree_map(lambda e: h * e, self.rates_residual(t1, advance(g1), g1, args))
 
         solution = optx.root_find(residual, self.root_finder, jax.tree_util.tree_map(lambda g: h * g, g0), None,
                                   throw=False, max_steps=self.root_find_max_steps)
@@ -108,6 +123,12 @@ class Newmark(dfx.AbstractImplicitSolver, dfx.AbstractAdaptiveSolver):
         q_error = jax.tree_util.tree_map(lambda d: h**2 * (beta - 1 / 6) * d,
                                          self.drift(_tree_combine(1.0, g1, -1.0, g0), args))
         y_error = (q_error, *jax.tree_util.tree_map(jnp.zeros_like, y1[1:]))
+        # A Newton solve that did not converge fails the step: an infinite error estimate makes an adaptive
+        # controller reject it (diffrax then drops the step's failed result) and retry a smaller one, as diffrax's
+        # implicit Runge–Kutta solvers do; with the result alone the run ended there. Under constant steps the
+        # failure stands.
+        converged = solution.result == optx.RESULTS.successful
+        y_error = jax.tree_util.tree_map(lambda e: jnp.where(converged, e, jnp.inf), y_error)
         k0, k1 = (jax.tree_util.tree_map(lambda f: h * f, f) for f in (f0, f1))
         dense_info = dict(y0=y0, y1=y1, k0=k0, k1=k1)
         return y1, y_error, dense_info, f1, dfx.RESULTS.promote(solution.result)

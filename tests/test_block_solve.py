@@ -33,6 +33,7 @@ import jtether as jt
 from helpers import OMEGA
 from jtether._block_solve import BlockLayout, BorderedBlockTridiagonal, StiffBlockTridiagonal, StiffLayout
 from jtether._choice import NEWMARK_STRUCTURED_MIN_BLOCKS, STRUCTURED_MIN_BLOCKS, linear_solver_for, newmark_for
+
 from jtether._chord_esdirk import ChordKvaerno5
 
 
@@ -143,36 +144,66 @@ def test_linear_solver_choice():
     assert isinstance(linear_solver_for(scene, jt.Bead(STRUCTURED_MIN_BLOCKS)), BorderedBlockTridiagonal)
     assert linear_solver_for(scene, jt.Bead(STRUCTURED_MIN_BLOCKS - 1)) is None  # dense LU
     assert linear_solver_for(scene, jt.Ritz(4)) is None  # no layout: dense
-    structured = newmark_for(scene, jt.Bead(NEWMARK_STRUCTURED_MIN_BLOCKS)).root_finder.linear_solver
+    chain, elements = NEWMARK_STRUCTURED_MIN_BLOCKS[1], NEWMARK_STRUCTURED_MIN_BLOCKS[2]
+    structured = newmark_for(scene, jt.Bead(chain)).root_finder.linear_solver
     assert isinstance(structured, BorderedBlockTridiagonal) and structured.layout.node_leaves == (0,)
-    for model in (jt.Bead(NEWMARK_STRUCTURED_MIN_BLOCKS - 1), jt.Ritz(4)):
-        assert not isinstance(newmark_for(scene, model).root_finder.linear_solver, BorderedBlockTridiagonal)
+    hermite = newmark_for(scene, jt.Hermite(elements))
+    assert isinstance(hermite.root_finder.linear_solver, BorderedBlockTridiagonal)
+    assert hermite.rates_residual is not None and hermite.root_finder.linear_solver.layout.rows_per_block == 2
+    for model in (jt.Bead(chain - 1), jt.Hermite(elements - 1), jt.Ritz(4)):
+        solver = newmark_for(scene, model)
+        assert not isinstance(solver.root_finder.linear_solver, BorderedBlockTridiagonal)
+        assert solver.rates_residual is None  # the vector field itself
 
 
-@pytest.mark.parametrize("name", [name for name, (_, model) in _scenes().items() if not isinstance(model, int)])
+def _newmark_scenes():
+    """The chain scenes above that Newmark runs, and Hermite elements (in the mass form) on a damped deployment, a
+    free platform with a feedback force and a current, and a reel with a current (ℓ, ℓ̇ states)."""
+    cases = {name: case for name, case in _scenes().items() if not isinstance(case[1], int)}
+    hill = jt.HillFrame(OMEGA)
+    base = dict(field=hill, end_body=jt.EndBody(20.0), initial=jt.Equilibrium(theta=0.2, theta_rate=1e-4))
+    damped = jt.Tether(2000.0, 5e-3, 1e5, jt.KelvinVoigt(0.05))
+    conducting = jt.Tether(2000.0, 5e-3, 1e5, jt.KelvinVoigt(0.05), current=1.0)
+    thrust = jt.Saturated(jt.LinearFeedback(1e-4, 0.02), 0.05)
+    cases["hermite, deploying"] = (jt.Scene(tether=damped, deployer=jt.Exponential(3e-4, 8000.0), **base),
+                                   jt.Hermite(5))
+    cases["hermite, free platform, feedback force, current"] = (
+        jt.Scene(tether=conducting, magnetic_field=jt.MagneticDipole(), platform=jt.Platform(False, 500.0),
+                 **{**base, "end_body": jt.EndBody(20.0, thrust)}), jt.Hermite(4))
+    cases["hermite, reel, current"] = (
+        jt.Scene(tether=conducting, magnetic_field=jt.MagneticDipole(),
+                 deployer=jt.Reel(0.02, 0.1, 5000.0, jt.TensionLaw(4.0, 2.0, 1000.0), min_length=5.0), **base),
+        jt.Hermite(4))
+    return cases
+
+
+@pytest.mark.parametrize("name", list(_newmark_scenes()))
 def test_newmark_layout_covers_its_newton_matrix(name):
     # Newmark's unknown k is the step's increment of the rest (p, *accumulators); the positions follow it through
-    # the drift: q = q0 + c·drift(k). Its Newton matrix is ∂/∂k of F_rest at that state (up to the identity).
-    scene, model = _scenes()[name]
+    # the drift: q = q0 + c·drift(k). Its Newton matrix is ∂/∂k of the model's rates residual E(t, y(k), g0 + k)
+    # (for a chain g − F_rest, up to the identity; for Hermite elements the mass form M g − F).
+    scene, model = _newmark_scenes()[name]
     y0 = model.initial_state(scene)
     rng = np.random.default_rng(2)
-    y = _unflat(_flat(y0) * (1.0 + 1e-3 * rng.normal(size=_flat(y0).size)), y0)
+    y = _unflat(_flat(y0) * (1.0 + 1e-3 * rng.normal(size=_flat(y0).size)) + 1e-4 * rng.normal(size=_flat(y0).size),
+                y0)
     q, rest = y[0], y[1:]
+    rates0 = model.vector_field(10.0, y, scene)[1:]
 
-    def rates(flat):
+    def residual(flat):
         k = _unflat(flat, rest)
         moved = (jax.tree_util.tree_map(lambda a, b: a + 0.7 * b, q, model.drift(k, scene)),
                  *jax.tree_util.tree_map(jnp.add, rest, k))
-        return _flat(model.vector_field(10.0, moved, scene)[1:])
+        return _flat(model.rates_residual(10.0, moved, jax.tree_util.tree_map(jnp.add, rates0, k), scene))
 
     layout = newmark_for(scene, model, min_blocks=1).root_finder.linear_solver.layout
-    jacobian = np.asarray(jax.jit(jax.jacfwd(rates))(jnp.zeros(_flat(rest).size)))
+    jacobian = np.asarray(jax.jit(jax.jacfwd(residual))(jnp.zeros(_flat(rest).size)))
     allowed = _allowed(layout, rest)
     assert np.all(jacobian[~allowed] == 0.0), np.argwhere((jacobian != 0.0) & ~allowed)[:5]
-    matrix = np.eye(jacobian.shape[0]) - 0.3 * jacobian
-    rhs = _unflat(rng.normal(size=matrix.shape[0]), rest)
-    solution, _, _ = _structured_solves(BorderedBlockTridiagonal(layout), jnp.asarray(matrix), rhs)
-    np.testing.assert_allclose(_flat(solution), np.linalg.solve(matrix, _flat(rhs)), rtol=1e-10, atol=1e-12)
+    assert np.count_nonzero(jacobian[allowed]) > 0
+    rhs = _unflat(rng.normal(size=jacobian.shape[0]), rest)
+    solution, _, _ = _structured_solves(BorderedBlockTridiagonal(layout), jnp.asarray(jacobian), rhs)
+    np.testing.assert_allclose(_flat(solution), np.linalg.solve(jacobian, _flat(rhs)), rtol=1e-10, atol=1e-12)
 
 
 @pytest.mark.slow
@@ -188,16 +219,19 @@ def test_kvaerno5_structured_equals_dense():
 
 
 @pytest.mark.slow
-def test_newmark_structured_equals_dense():
-    # Slow (the compiles): as the Kvaerno5 test above, for Newmark's Newton steps.
-    scene, _ = _scenes()["damped"]
-    model = jt.Bead(NEWMARK_STRUCTURED_MIN_BLOCKS)
+@pytest.mark.parametrize("name", ["damped", "hermite, deploying"])
+def test_newmark_structured_equals_dense(name):
+    # Slow (the compiles): as the Kvaerno5 test above, for Newmark's Newton steps: a chain (the vector field's
+    # rows), and Hermite elements paying out 2 km → 8 km (the mass form's rows against the dense M⁻¹F).
+    scene, model = _newmark_scenes()[name]
+    model = (jt.Bead(NEWMARK_STRUCTURED_MIN_BLOCKS[1]) if name == "damped"
+             else jt.Hermite(NEWMARK_STRUCTURED_MIN_BLOCKS[2]))
     run = dict(t1=300.0, n_saves=2, rtol=1e-9, atol=1e-9)
     structured = jt.simulate(scene, model, solver=newmark_for(scene, model), **run)
     dense = jt.simulate(scene, model, solver=newmark_for(scene, model, min_blocks=10**9), **run)
-    # Newmark's global error is rtol^(2/3)-sized (docs/hermite.md §5): 1e-6 of L bounds both runs'.
+    # Newmark's global error is rtol^(2/3)-sized (docs/hermite.md §5): 1e-6 of the length bounds both runs'.
     difference = float(np.max(np.abs(np.asarray(structured.positions[-1] - dense.positions[-1]))))
-    assert difference < 1e-6 * 2000.0, difference
+    assert difference < 1e-6 * float(dense.length[-1]), difference
     assert abs(structured.stats["num_steps"] - dense.stats["num_steps"]) <= 0.02 * dense.stats["num_steps"]
 
 

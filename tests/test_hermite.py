@@ -313,6 +313,22 @@ def test_newmark_adapts_its_step(undamped_libration):
     assert drifts[1] < 1e-8 and drifts[0] < 1e-6, drifts
 
 
+def test_newmark_rejects_a_step_whose_newton_solve_fails():
+    # S2-taut's first 300 s (hermite:2 paying out from 100 m at L̇/L = 0.3ω) at rtol 1e-7: some of Newmark's
+    # Newton solves do not converge in their 10 iterations. Such a step is rejected and retried smaller (an
+    # infinite error estimate); passing the failure on ended the run at t = 102 s. Measured: 27 steps, 3 rejected,
+    # 1.6e-9 of L_max from Kvaerno5 at 1e-10; the energy budget closes to 2.6e-6 of max |E| (Newmark's energy
+    # error is rtol^(2/3)-sized, 2e-5), the end body at d/L − 1 ∈ [1.4e-7, 4.8e-7] (taut, the strain's size).
+    scene = jt.load_scene("examples/scenes/s2_taut.toml").scene
+    traj = jt.simulate(scene, HERMITE, solver="newmark", t1=300.0, n_saves=11, rtol=1e-7, atol=1e-7)
+    assert float(traj.t[-1]) == 300.0 and traj.stats["num_rejected_steps"] > 0
+    energy, work = np.asarray(traj.energy), np.asarray(traj.deployer_work)
+    budget = energy - energy[0] - (work - work[0]) + np.asarray(traj.dissipated)
+    assert np.max(np.abs(budget)) < 1e-5 * np.max(np.abs(energy)), budget
+    stretch = np.linalg.norm(np.asarray(traj.end_position), axis=-1) / np.asarray(traj.length) - 1.0
+    assert np.all((stretch > 0.0) & (stretch < 1e-5)), stretch
+
+
 def test_leapfrog_runs_the_elements_at_fixed_length(undamped_libration):
     # The drift split q̇ = p/T lets the fixed-step leapfrog (stability-bound step, second order) run the Galerkin
     # models. One orbit of the 5° soft-line libration against Kvaerno5 at rtol 1e-11: measured 1.33e-9 of L.

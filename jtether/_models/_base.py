@@ -5,6 +5,7 @@ import abc
 from typing import NamedTuple
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jaxtyping import PyTree
 
@@ -58,6 +59,8 @@ class AbstractTetherModel(eqx.Module):
     - `length_limits`, `length_limit_reason`: the deployed lengths a run may reach, and why it stopped at one;
     - `end_tensions`: the tension at the platform and at the end body, as the model itself has them;
     - `jacobian_layout`: where the nodes are in the state, for the implicit solvers' O(N) linear solve;
+    - `rates_residual`, `newmark_layout`: the rates of the rest in the form Newmark's Newton steps solve (for a
+      model whose vector field solves a mass matrix, M·g − F, which couples neighbours only) and its layout;
     - `has_stiff_part`: `stiff_part` is the stiff part of the vector field (its axial modes), the rest non-stiff,
       for the implicit–explicit solvers, with `stiff_layout` for their linear solve.
     """
@@ -156,6 +159,25 @@ class AbstractTetherModel(eqx.Module):
         implicit solver's Newton steps solve a block-tridiagonal system with a border in O(N); None (the
         default): the Jacobian is taken as dense."""
         return None
+
+    def rates_residual(self, t: Scalar, y: PyTree[Array], rates: PyTree[Array], scene: Scene) -> PyTree[Array]:
+        """For a model with `has_drift`: a residual E(t, y, g), shaped like the rest of the state, that is zero
+        where g are the rates of the rest, `vector_field(t, y)[1:]`, and whose Jacobian in (y, g) couples the
+        nodes as `newmark_layout` says. The default is g − `vector_field(t, y)[1:]`; a model whose accelerations
+        solve a mass matrix returns its rows before the solve."""
+        return jax.tree_util.tree_map(jnp.subtract, rates, self.vector_field(t, y, scene)[1:])
+
+    def newmark_layout(self, scene: Scene) -> BlockLayout | None:
+        """The layout (`BlockLayout`) of `rates_residual`'s Jacobian on the rest of the state, Newmark's unknowns
+        (for a model with `has_drift`); None: dense. By default `jacobian_layout` without the position leaves: the
+        drift is node by node, so ∂/∂g of F_rest(q(g), rest(g)) couples the nodes as the vector field does."""
+        layout = self.jacobian_layout(scene)
+        if layout is None:
+            return None
+        state = jax.eval_shape(self.initial_state, scene)
+        drift_leaves = len(jax.tree_util.tree_leaves((state[0] if self.remeshes(scene) else state)[0]))
+        return BlockLayout(tuple(i - drift_leaves for i in layout.node_leaves if i >= drift_leaves),
+                           layout.border_rows, layout.rows_per_block)
 
     @property
     def has_stiff_part(self) -> bool:

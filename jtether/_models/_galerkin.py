@@ -300,13 +300,18 @@ class AbstractGalerkin(AbstractTetherModel):
         length, time = self.scales(scene)
         return y[0] * length, y[1] * (length / time)
 
-    def _accelerations(self, t, q, qd, lengths, scene, external=None):
+    def _force(self, t, q, qd, lengths, scene, external=None):
+        """F [N] of M q̈ = F: the segment's, a free platform's own terms, and the external forces (if any)."""
         force = self.segment_force(t, q, qd, lengths, scene, scene.end_body.mass)
         if not scene.platform.fixed:
             force = force.at[-1].add(self.platform_force(t, q, qd, lengths, scene))
         if external is not None:
             force = force + external
-        return jnp.linalg.solve(self.mass_matrix(lengths[0], scene, q.shape[0]), force)
+        return force
+
+    def _accelerations(self, t, q, qd, lengths, scene, external=None):
+        return jnp.linalg.solve(self.mass_matrix(lengths[0], scene, q.shape[0]),
+                                self._force(t, q, qd, lengths, scene, external))
 
     def _platform(self, q, qd, scene):
         """The platform's position and velocity [m, m/s]: the last row when free, else the origin at rest."""
@@ -314,49 +319,88 @@ class AbstractGalerkin(AbstractTetherModel):
             return jnp.zeros(3), jnp.zeros(3)
         return q[-1], qd[-1]
 
+    def _loads(self, t, q, qd, lengths, scene):
+        """The external forces on the rows [N] (None without body forces and line loads), the power of the forces
+        and of a changing field [W] (a list: empty or one entry), and the line loads at the quadrature points (or
+        None)."""
+        if not has_external_work(scene):
+            return None, [], None
+        # The end body is the curve's end σ = 1, q_1 (φ_i(1) = δ_i1), moving at q̇_1 (the transport speed is zero
+        # there); the platform is the curve's start σ = 0, the origin or (free) the last row.
+        platform, platform_velocity = self._platform(q, qd, scene)
+        load_points = None
+        end_force, platform_force, force_power = body_forces(scene, t, q[0], qd[0], platform, platform_velocity)
+        external = jnp.zeros_like(q).at[0].set(end_force)
+        if not scene.platform.fixed:
+            external = external.at[-1].add(platform_force)
+        if has_tether_loads(scene):
+            current = tether_current(scene, t, q[0], qd[0], platform, platform_velocity)
+            along, along_power, load_points = self.line_loads(t, q, qd, lengths, scene, current)
+            external, force_power = external + along, force_power + along_power
+        if scene.field.time_dependent:
+            force_power = force_power + self.segment_field_power(t, q, qd, lengths, scene, scene.end_body.mass)
+            if not scene.platform.fixed:
+                force_power = force_power + self.platform_mass(lengths[0], scene) * scene.field.power(
+                    t, platform[None], platform_velocity[None])[0]
+        return external, [force_power], load_points
+
+    def _length_acceleration(self, t, q, qd, lengths, scene, external):
+        """ℓ̈ [m/s²] under length dynamics, α + β N(σ = 0): the exit tension and the end body's acceleration
+        relative to the platform at ℓ̈ = 0 (q̈ is affine in ℓ̈ through the transport term alone) are what the
+        deployer reads."""
+        platform, platform_velocity = self._platform(q, qd, scene)
+        exit = self.at(q, qd, lengths, scene, np.zeros(1))
+        accelerations = self._accelerations(t, q, qd, lengths, scene, external)
+        relative = accelerations[0] if scene.platform.fixed else accelerations[0] - accelerations[-1]
+        reading = DeployerReading(t, lengths[0], lengths[1], q[0] - platform, qd[0] - platform_velocity,
+                                  relative, exit["tension"][0], exit["strain"][0])
+        return length_state.acceleration(reading, scene)
+
+    def _work_rates(self, t, q, qd, qdd, lengths, scene, powers, load_points):
+        """The accumulators' rates [W]: dissipation, the deployer's power (it reads q̈, through the exit force),
+        then the forces' power if any."""
+        dissipation = self.segment_dissipation(q, qd, lengths, scene)
+        deployer = (self.exit_power(t, q, qd, qdd, lengths, scene, load_points,
+                                    None if scene.platform.fixed else self._platform(q, qd, scene)[1])
+                    if scene.variable_length else jnp.asarray(0.0))
+        return jnp.stack([dissipation, deployer, *powers])
+
     def vector_field(self, t, y, scene):
         length_scale, time = self.scales(scene)
         q, qd = self._unscale(y, scene)
         lengths = self._lengths(t, y, scene)
         dynamic = length_state.has_length_dynamics(scene)
-        # The end body is the curve's end σ = 1, q_1 (φ_i(1) = δ_i1), moving at q̇_1 (the transport speed is zero
-        # there); the platform is the curve's start σ = 0, the origin or (free) the last row.
-        platform, platform_velocity = self._platform(q, qd, scene)
-        external, powers, load_points = None, [], None
-        if has_external_work(scene):
-            end_force, platform_force, force_power = body_forces(scene, t, q[0], qd[0], platform, platform_velocity)
-            external = jnp.zeros_like(q).at[0].set(end_force)
-            if not scene.platform.fixed:
-                external = external.at[-1].add(platform_force)
-            if has_tether_loads(scene):
-                current = tether_current(scene, t, q[0], qd[0], platform, platform_velocity)
-                along, along_power, load_points = self.line_loads(t, q, qd, lengths, scene, current)
-                external, force_power = external + along, force_power + along_power
-            if scene.field.time_dependent:
-                force_power = force_power + self.segment_field_power(t, q, qd, lengths, scene, scene.end_body.mass)
-                if not scene.platform.fixed:
-                    force_power = force_power + self.platform_mass(lengths[0], scene) * scene.field.power(
-                        t, platform[None], platform_velocity[None])[0]
-            powers = [force_power]
+        external, powers, load_points = self._loads(t, q, qd, lengths, scene)
         if dynamic:
-            # ℓ̈ = α + β N(σ = 0): the exit tension and the end body's acceleration relative to the platform at
-            # ℓ̈ = 0 (q̈ is affine in ℓ̈ through the transport term alone) are what the deployer reads.
-            exit = self.at(q, qd, lengths, scene, np.zeros(1))
-            accelerations = self._accelerations(t, q, qd, lengths, scene, external)
-            relative = accelerations[0] if scene.platform.fixed else accelerations[0] - accelerations[-1]
-            reading = DeployerReading(t, lengths[0], lengths[1], q[0] - platform, qd[0] - platform_velocity,
-                                      relative, exit["tension"][0], exit["strain"][0])
-            lengths = (lengths[0], lengths[1], length_state.acceleration(reading, scene))
+            lengths = (lengths[0], lengths[1], self._length_acceleration(t, q, qd, lengths, scene, external))
         qdd = self._accelerations(t, q, qd, lengths, scene, external)
-        dissipation = self.segment_dissipation(q, qd, lengths, scene)
-        deployer = (self.exit_power(t, q, qd, qdd, lengths, scene, load_points,
-                                    None if scene.platform.fixed else platform_velocity)
-                    if scene.variable_length else jnp.asarray(0.0))
         dy = (y[1] / time, qdd * (time / length_scale),
-              jnp.stack([dissipation, deployer, *powers]) / self.energy_scale(scene))
+              self._work_rates(t, q, qd, qdd, lengths, scene, powers, load_points) / self.energy_scale(scene))
         if dynamic:
             dy = dy + length_state.derivative(lengths[1], lengths[2], length_scale, time)
         return dy
+
+    def rates_residual(self, t, y, rates, scene):
+        """The mass form of the rest's rates g = (g_p, g_w[, g_ℓ]) for Newmark's Newton steps: the rows of M q̈ = F
+        before the solve, (M g_p − F·T/L_s)/M_end with q̈ = g_p L_s/T, the accumulators' rates reading that q̈, and
+        under length dynamics the transport terms reading ℓ̈ from g_ℓ, while g_ℓ's own row holds the deployer's
+        ℓ̈. Zero exactly where g = `vector_field(t, y)[1:]`. M and F couple only the unknowns of one element, so
+        the Jacobian keeps the elements' band (`newmark_layout`); the deployer's row reads everything (a border
+        row)."""
+        length_scale, time = self.scales(scene)
+        q, qd = self._unscale(y, scene)
+        lengths = self._lengths(t, y, scene)
+        external, powers, load_points = self._loads(t, q, qd, lengths, scene)
+        qdd = rates[0] * (length_scale / time)
+        length_row = ()
+        if length_state.has_length_dynamics(scene):
+            deployer = self._length_acceleration(t, q, qd, lengths, scene, external)
+            length_row = (rates[-1] - length_state.derivative(lengths[1], deployer, length_scale, time)[0],)
+            lengths = (lengths[0], lengths[1], rates[-1][1] * (length_scale / time))
+        mass = self.mass_matrix(lengths[0], scene, q.shape[0]) / scene.end_body.mass
+        force = self._force(t, q, qd, lengths, scene, external) * (time / (length_scale * scene.end_body.mass))
+        work = self._work_rates(t, q, qd, qdd, lengths, scene, powers, load_points) / self.energy_scale(scene)
+        return (mass @ rates[0] - force, rates[1] - work, *length_row)
 
     def _sample_sigma(self):
         return 1.0 - np.arange(self.n_samples + 1) / self.n_samples

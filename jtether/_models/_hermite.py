@@ -12,7 +12,9 @@ import equinox as eqx
 import numpy as np
 from numpy.polynomial import legendre
 
+from .._block_solve import BlockLayout
 from ._base import Lumping
+from ._chain import end_rows
 from ._galerkin import AbstractGalerkin
 from ._registry import integer_argument, register
 
@@ -109,6 +111,21 @@ class Hermite(AbstractGalerkin):
         h, dh, ddh = hermite_cubics(np.where(inside, x, 1.0))
         n = self.elements
         return tuple(np.where(inside, table[:, 0] * n**order, 0.0) for order, table in enumerate((h, dh, ddh)))
+
+    def newmark_layout(self, scene):
+        """Newmark's unknowns (p, w[, ℓ]) in the mass form (`rates_residual`), an element coupling the two rows
+        (position, slope) of each of its nodes: a node's block is its two rows of p, the end body's first; the
+        deployer's slope h r'_0 is the last row, with a free platform's the last block, else a border row. The
+        end body's node and a free platform's block join the border where they couple beyond their element
+        (`end_rows`: a tether current, forces reading both ends), with the accumulators and ℓ."""
+        rows = self.rows(scene)
+        coupled = end_rows(scene, rows)
+        border = {2 * self.elements} if scene.platform.fixed else set()
+        if 0 in coupled:
+            border |= {0, 1}
+        if rows - 1 in coupled and not scene.platform.fixed:
+            border |= {rows - 2, rows - 1}
+        return BlockLayout((0,), tuple(sorted(border)), rows_per_block=2)
 
     def line_coefficients(self):
         n = self.elements
