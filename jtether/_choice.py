@@ -94,10 +94,10 @@ STRUCTURED_MIN_BLOCKS = 10
 # rtol 1e-8 (500 s, 139 steps) 0.14 ms a step dense against 0.30 structured at bead:12, 0.21 against 0.20 at
 # bead:20, 0.54 against 0.41 at bead:30 (experiments/implicit_cost.py, part 1's Newmark rows).
 # Hermite elements' Newmark steps take their mass form (`rates_residual`), a node block two rows (position and
-# slope: 6 unknowns): on the first 1000 s of S2-taut at rtol 1e-7, 1.01 ms a step dense against 1.70 structured at
-# hermite:5, 2.19 against 1.86 at hermite:6, 3.59 against 1.39 at hermite:8 (experiments/implicit_cost.py,
-# part 4). Keyed by the rows a node block holds.
-NEWMARK_STRUCTURED_MIN_BLOCKS = {1: 20, 2: 6}
+# slope: 6 unknowns): on the first 1000 s of S2-taut at rtol 1e-7, 1.30 ms a step dense against 1.41 structured at
+# hermite:5, 1.39 against 1.78 at hermite:6 (2.19 against 1.86 in another run), 3.42 against 2.15 at hermite:8,
+# 15.9 against 3.17 at hermite:16 (experiments/implicit_cost.py, part 4). Keyed by the rows a node block holds.
+NEWMARK_STRUCTURED_MIN_BLOCKS = {1: 20, 2: 8}
 
 # Kværnø's tableaus with one factorisation a step (jtether/_chord_esdirk.py): on S4a for 20 s (bead:20, rtol 1e-8,
 # 7 453 steps) 2.3–2.9 s against 12.7–16 s for diffrax's Kvaerno5 with `StageNewton` (a Jacobian and its
