@@ -1,13 +1,15 @@
 """Does `solver="auto"` meet the tolerance it is given? For each scene class (the example scenes S1-soft,
 S1-stiff, S4a, S4b at their own settings, the variants that break a fixed step: S4a run on to 20 s through
 its slack whip, S1-stiff without damping, and the fixed-length hard cases of tests/test_hard_cases.py), at rtol 1e-6, 1e-8 and 1e-10: the solver auto runs (and whether it fell
-back from rk4 on its error estimate), the end body's largest error over the saves relative to the tether length
-against a Dopri8 reference at rtol = atol = 1e-13 with the same model, and rk4's estimate. Variable length (rk4
+back from rk4 or the leapfrog on its error estimate), the end body's largest error over the saves relative to the
+tether length against a Dopri8 reference at rtol = atol = 1e-13 with the same model, and rk4's and the leapfrog's
+errors and estimates (the leapfrog where it runs the model: `leapfrog_refusal`), at 1e-5 too. Variable length (rk4
 does not run it): the taut S2-taut and S3-taut at their own model, their largest error over 31 saves relative to
 the deployed length against the same reference; the slack S2 and tumbling S3 at bead:4, the end body at t1
 against work_precision.json's references.
 
-Run:  python experiments/auto_tolerance.py [--quick | --variable-only]      Writes results/auto_tolerance.json.
+Run:  python experiments/auto_tolerance.py [--quick | --variable-only | --fixed-only]
+Writes results/auto_tolerance.json.
 """
 
 import argparse
@@ -95,13 +97,15 @@ def main():
     parser.add_argument("--quick", action="store_true", help="S4a only")
     parser.add_argument("--variable-only", action="store_true",
                         help="rerun only the variable-length rows, keeping the others of auto_tolerance.json")
+    parser.add_argument("--fixed-only", action="store_true",
+                        help="rerun only the fixed-length rows, keeping the others of auto_tolerance.json")
     args = parser.parse_args()
     rtols = (1e-6, 1e-8, 1e-10)
     rows = []
     variable = ("s2_taut", "s3_taut", "s2_deploy", "s3_retrieve")
-    if args.variable_only:
+    if args.variable_only or args.fixed_only:
         previous = json.loads((RESULTS / "auto_tolerance.json").read_text())
-        rows = [r for r in previous["rows"] if r["scene"] not in variable]
+        rows = [r for r in previous["rows"] if (r["scene"] in variable) == args.fixed_only]
     for name, (scene, model, t1, n_saves) in ({} if args.variable_only else cases(args.quick)).items():
         length = float(scene.tether.length)
         start = time.perf_counter()
@@ -116,20 +120,28 @@ def main():
             reference = jt.simulate(scene, model, t1=t1, n_saves=n_saves, solver="dopri8", rtol=1e-13, atol=1e-13,
                                     max_steps=10**7)
         print(f"{name}: reference {time.perf_counter() - start:.1f} s", flush=True)
-        for rtol in rtols:
+        leapfrog_runs = jt._choice.leapfrog_refusal(scene, jt.model_from_spec(model, scene)) is None
+        for rtol in (1e-5, *rtols):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 traj = jt.simulate(scene, model, t1=t1, n_saves=n_saves, rtol=rtol, atol=rtol, max_steps=10**7)
                 fixed = jt.simulate(scene, model, t1=t1, n_saves=n_saves, solver="rk4", rtol=rtol, atol=rtol)
+                leapfrog = (jt.simulate(scene, model, t1=t1, n_saves=n_saves, solver="leapfrog", rtol=rtol, atol=rtol)
+                            if leapfrog_runs else None)
             row = dict(scene=name, model=model, t1=t1, rtol=rtol, solver=traj.settings["solver"],
                        fallback=traj.settings.get("fallback"), error=end_error(traj, reference, length),
                        run_seconds=traj.stats["run_seconds"], rk4_error=end_error(fixed, reference, length),
-                       rk4_estimate=fixed.stats["error_estimate"], rk4_run_seconds=fixed.stats["run_seconds"])
+                       rk4_estimate=fixed.stats["error_estimate"], rk4_run_seconds=fixed.stats["run_seconds"],
+                       leapfrog_error=None if leapfrog is None else end_error(leapfrog, reference, length),
+                       leapfrog_estimate=None if leapfrog is None else leapfrog.stats["error_estimate"],
+                       leapfrog_run_seconds=None if leapfrog is None else leapfrog.stats["run_seconds"])
             rows.append(row)
+            lf = ("" if leapfrog is None else
+                  f"; leapfrog error {row['leapfrog_error']:.2g}, estimate {row['leapfrog_estimate']:.2g}")
             print(f"  rtol {rtol:g}: auto {row['solver']}{' (fallback)' if row['fallback'] else ''} error "
                   f"{row['error']:.2g} ({row['error'] / rtol:.2g} rtol), {row['run_seconds']:.3g} s; rk4 error "
-                  f"{row['rk4_error']:.2g}, estimate {row['rk4_estimate']:.2g}", flush=True)
-    if not args.quick:
+                  f"{row['rk4_error']:.2g}, estimate {row['rk4_estimate']:.2g}{lf}", flush=True)
+    if not (args.quick or args.fixed_only):
         for name, (scene, model, t1, n_saves) in taut_variable_length_cases().items():
             start = time.perf_counter()
             reference = jt.simulate(scene, model, t1=t1, n_saves=n_saves, solver="dopri8", rtol=1e-13, atol=1e-13,
@@ -143,7 +155,7 @@ def main():
                                  rk4_run_seconds=None))
                 print(f"  rtol {rtol:g}: auto {rows[-1]['solver']} error {rows[-1]['error']:.2g} "
                       f"({rows[-1]['error'] / rtol:.2g} rtol), {rows[-1]['run_seconds']:.3g} s", flush=True)
-    if not args.quick:
+    if not (args.quick or args.fixed_only):
         for name, (scene, model, t1, end, length) in variable_length_cases().items():
             for rtol in rtols[:2]:  # 1e-10 is below the S3 reference's own error
                 traj = jt.simulate(scene, model, t1=t1, n_saves=2, rtol=rtol, atol=rtol, max_steps=10**7)
@@ -158,7 +170,8 @@ def main():
     rows.sort(key=lambda r: r["scene"] in ("s2_deploy", "s3_retrieve"))
     out = dict(description=__doc__.split("\n\n")[0],
                reference="dopri8 rtol = atol = 1e-13, same model (the stiff light hard case: rk4 at 1/4 of its step)",
-               note="one run on a shared 2-core machine", limit=jt._choice.RK4_ESTIMATE_LIMIT, rows=rows)
+               note="one run on a shared 2-core machine", limit=jt._choice.RK4_ESTIMATE_LIMIT,
+               leapfrog_limit=jt._choice.LEAPFROG_ESTIMATE_LIMIT, rows=rows)
     name = "auto_tolerance_quick.json" if args.quick else "auto_tolerance.json"
     write_json_atomic(RESULTS / name, out)
     print("wrote", RESULTS / name)

@@ -670,12 +670,15 @@ def t_auto_tolerance(_=None):
     d = load("auto_tolerance.json")
     rows = []
     for r in d["rows"]:
-        solver = r["solver"] + (" (after rk4)" if r["fallback"] else "")
+        fixed_step = (r["fallback"] or "").split("'")[0] or "rk4"
+        solver = r["solver"] + (f" (after {fixed_step})" if r["fallback"] else "")
         rk4 = ["—", "—"] if r["rk4_error"] is None else [f"{r['rk4_error']:.2g}", f"{r['rk4_estimate']:.2g}"]
+        leapfrog = (["—", "—"] if r.get("leapfrog_error") is None
+                    else [f"{r['leapfrog_error']:.2g}", f"{r['leapfrog_estimate']:.2g}"])
         rows.append([r["scene"], r["model"], f"{r['rtol']:g}", solver, f"{r['error']:.2g}",
-                     f"{r['error'] / r['rtol']:.2g}", f"{r['run_seconds']:.3g}", *rk4])
+                     f"{r['error'] / r['rtol']:.2g}", f"{r['run_seconds']:.3g}", *rk4, *leapfrog])
     return table(["scene", "model", "rtol", "auto ran", "error / L", "error / rtol", "run [s]", "rk4 error / L",
-                  "rk4 estimate / L"], rows)
+                  "rk4 estimate / L", "leapfrog error / L", "leapfrog estimate / L"], rows)
 
 
 def t_implicit_per_step(_=None):

@@ -84,6 +84,21 @@ SLOW_FREQUENCY_FACTOR = 2.0
 # (2.5e-14–2.9e-12) stays below 0.05 of rtol down to 1e-10, and rk4's error there is the slow motion's, bounded a
 # priori.
 RK4_ESTIMATE_LIMIT = 0.05
+# The automatic choice takes the leapfrog (`SubsteppedLeapfrog`, one force evaluation a substep) in place of rk4
+# (four) where it runs the model (`leapfrog_refusal`) and needs fewer evaluations per second of simulated time at
+# this rtol, an evaluation of its costing this many of rk4's (its tree updates and carried rate: 0.82 against
+# 0.74 µs on S1-stiff's bead:10, docs/benchmark.md "The leapfrog"). Its step is the stability limit of the top
+# mode or its second-order slow-mode bound (`_leapfrog_substeps`), which shrinks as √rtol where rk4's goes as
+# rtol^¼: on S1-stiff over one orbit the leapfrog wins down to rtol ≈ 3e-10.
+LEAPFROG_EVALUATION_COST = 1.1
+# The leapfrog's local error estimate (`SubsteppedLeapfrog`: the largest |h²/6·drift(Δg)| of the positions, the
+# central-difference scheme's) is held to this fraction of rtol, as rk4's to RK4_ESTIMATE_LIMIT. It reads less of
+# the global error than rk4's (measured, /tmp-free: experiments/auto_tolerance.py's fixed-step rows): the end-body
+# error is 10–16× the estimate on S4a and S4b over 5 s, 80–900× through S4a's whip (20 s, where the estimate
+# exceeds the limit at every rtol and the choice falls back), and ~500× on S1-stiff and S1-soft, whose error is
+# the slow motion's, bounded a priori (7e-11 and 7e-9 of L at the stability step). 0.01 keeps the whip's 900×
+# within 9× rtol.
+LEAPFROG_ESTIMATE_LIMIT = 0.01
 
 
 # The fewest node blocks at which the implicit solvers' Newton steps use the structured solve of the model's
@@ -296,8 +311,10 @@ def default_solver(scene: Scene, model: AbstractTetherModel, ts=None, rtol: floa
     - **fixed length, heavily damped** (damping factor > `HEAVY_DAMPING_FIXED` = 1: the top mode overdamped,
       αΩ_max > 2): Kvaerno5 (Newton);
     - **fixed length, stability-bound, lightly damped**: 'rk4' (`SubsteppedRK4` at h_stable, one diffrax step per
-      save interval), when `ts` is given and runs strictly from t0 to t1 and `sweep` is False (a Monte Carlo
-      sweep never gets rk4: its step is sized from the nominal scene); otherwise Kvaerno5 if the stiffness ratio
+      save interval), or 'leapfrog' (`SubsteppedLeapfrog` at its own stability or slow-mode step) where it runs
+      the model and costs fewer force evaluations (`LEAPFROG_EVALUATION_COST`), when `ts` is given and runs
+      strictly from t0 to t1 and `sweep` is False (a Monte Carlo sweep never gets a fixed step: it is sized from
+      the nominal scene); otherwise Kvaerno5 if the stiffness ratio
       exceeds `STIFFNESS_RATIO_IMPLICIT` and rtol ≥ `IMPLICIT_MIN_RTOL`, else Dopri8 if rtol ≤ `DOPRI8_RTOL`,
       else Tsit5.
 
@@ -307,8 +324,8 @@ def default_solver(scene: Scene, model: AbstractTetherModel, ts=None, rtol: floa
 
     The thresholds and the measurements behind them are in the module constants and docs/benchmark.md."""
     name = _auto_name(scene, model, ts, rtol, sweep)
-    if name == "rk4":
-        return resolve_solver("rk4", scene, model, ts, rtol)
+    if name in ("rk4", "leapfrog"):
+        return resolve_solver(name, scene, model, ts, rtol)
     return name, named_solver(name, scene, model, newton_stages=sweep)
 
 
@@ -331,15 +348,31 @@ def _auto_name(scene, model, ts, rtol, sweep):
     if damping > HEAVY_DAMPING_FIXED * (1.0 + 1e-6):
         return "kvaerno5"
     if not sweep and times is not None:
-        return "rk4"
+        return _fixed_step_name(scene, model, times, rtol)
     if stiffness_ratio(scene, model) > STIFFNESS_RATIO_IMPLICIT and rtol >= IMPLICIT_MIN_RTOL:
         return "kvaerno5"
     return "dopri8" if rtol <= DOPRI8_RTOL else "tsit5"
 
 
+def _fixed_step_name(scene, model, ts, rtol):
+    """'leapfrog' where it runs this model on this scene at fewer force evaluations per second of simulated time
+    than rk4 (`LEAPFROG_EVALUATION_COST` an evaluation), else 'rk4'."""
+    if leapfrog_refusal(scene, model) is not None:
+        return "rk4"
+    rk4 = 4.0 / min(_rk4_substeps(scene, model, ts, rtol))
+    leapfrog = LEAPFROG_EVALUATION_COST / min(_leapfrog_substeps(scene, model, ts, rtol))
+    return "leapfrog" if leapfrog < rk4 else "rk4"
+
+
+def estimate_limit(solver: dfx.AbstractSolver) -> float:
+    """The fraction of rtol a fixed-step solver's local error estimate may reach (`RK4_ESTIMATE_LIMIT`,
+    `LEAPFROG_ESTIMATE_LIMIT`)."""
+    return LEAPFROG_ESTIMATE_LIMIT if isinstance(solver, SubsteppedLeapfrog) else RK4_ESTIMATE_LIMIT
+
+
 def fallback_solver(scene: Scene, model: AbstractTetherModel, rtol: float) -> str:
-    """The adaptive solver the automatic choice reruns with where rk4's error estimate exceeds
-    `RK4_ESTIMATE_LIMIT` × rtol: the choice
+    """The adaptive solver the automatic choice reruns with where rk4's or the leapfrog's error estimate exceeds
+    its limit (`estimate_limit`) × rtol: the choice
     without rk4 (`default_solver` without save times), Dopri8 in place of Tsit5. Those runs excite the fast modes
     (a slack line's whip), where Tsit5's global error measured 5–74× its rtol and Dopri8's 0.35–5.1× at the same
     cost (S4a over 20 s, rtol 1e-6…1e-11, bead:20; docs/benchmark.md "Does auto meet its tolerance?")."""

@@ -5,7 +5,7 @@ import warnings
 
 import diffrax as dfx
 
-from ._choice import RK4_ESTIMATE_LIMIT, fallback_solver
+from ._choice import estimate_limit, fallback_solver
 from ._default_model import slack_class
 from ._defaults import ACCURACY, MAX_STEPS, N_SAVES
 from ._models import AbstractTetherModel
@@ -53,15 +53,16 @@ def simulate(
     - `t1`, `t0`: end and start times [s]; `ts`: save times (default `n_saves` equally spaced).
     - `solver`: a diffrax solver, a name ('rk4', 'leapfrog', 'newmark', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3',
       'kvaerno5', 'kencarp3', 'kencarp4', 'kencarp5') or
-      None/'auto' for the automatic choice (`default_solver`: rk4, Tsit5, Dopri8, Kvaerno5 or, for a model with a
+      None/'auto' for the automatic choice (`default_solver`: rk4, the leapfrog, Tsit5, Dopri8, Kvaerno5 or, for a model with a
       stiff part, KenCarp4, from the scene, the save times and rtol). 'rk4' takes a fixed step: the stability limit of `max_rate`, or shorter where its
       phase error on the slow motion would exceed rtol; its local error estimate (`stats['error_estimate']`, in
       tether lengths) is checked after the run: past 0.05 × rtol (`RK4_ESTIMATE_LIMIT`) the automatic choice
       reruns with `jt.fallback_solver`
       (`settings['fallback']` says why, and its compile and run times are added), and an 'rk4' asked for by name
       warns. 'leapfrog' is sized likewise (`SubsteppedLeapfrog`: second order, one force evaluation per step,
-      stable to h·Ω ≈ 1.1–2 by damping; fixed-length chain models only; no error estimate); never chosen
-      automatically. 'newmark' (seed §2.5, for models with a drift split) is named only; 'kencarp3', 'kencarp4',
+      stable to h·Ω ≈ 1.1–2 by damping; fixed-length models with a drift split), its estimate held to 0.01 × rtol
+      (`LEAPFROG_ESTIMATE_LIMIT`); the automatic choice takes it in place of rk4 where it needs fewer force
+      evaluations. 'newmark' (seed §2.5, for models with a drift split) is named only; 'kencarp3', 'kencarp4',
       'kencarp5' (implicit–explicit: the model's `stiff_part` implicit, the rest explicit; for models that declare
       it, e.g. 'strain:N', docs/strain.md §7) are named, and 'auto' picks KenCarp4 for such a model on a stiff run.
     - `rtol`, `atol`: tolerances of the PID step-size controller, applied to the scaled state (positions in tether
@@ -100,10 +101,12 @@ def simulate(
     plan = prepare(scene, model, solver=solver, **options)
     out, stats = _run(plan, scene, throw)
     settings = plan.settings
-    if "error_estimate" in stats and stats["error_estimate"] > RK4_ESTIMATE_LIMIT * settings["rtol"]:
-        why = (f"rk4's largest local error estimate, {stats['error_estimate']:.3g} of the tether length, exceeds "
-               f"{RK4_ESTIMATE_LIMIT:g} × rtol = {RK4_ESTIMATE_LIMIT * settings['rtol']:.3g}: its fixed step does "
-               "not resolve the axial modes this run excites")
+    limit = estimate_limit(plan.solver)
+    if "error_estimate" in stats and stats["error_estimate"] > limit * settings["rtol"]:
+        fixed_step = settings["solver"]
+        why = (f"{fixed_step}'s largest local error estimate, {stats['error_estimate']:.3g} of the tether length, "
+               f"exceeds {limit:g} × rtol = {limit * settings['rtol']:.3g}: its fixed step does not resolve the "
+               "axial modes this run excites")
         if solver is None or solver == "auto":
             fallback = fallback_solver(scene, plan.model, settings["rtol"])
             first = stats
@@ -111,7 +114,7 @@ def simulate(
             out, stats = _run(plan, scene, throw)
             stats["compile_seconds"] += first["compile_seconds"]
             stats["run_seconds"] += first["run_seconds"]
-            stats["rk4_error_estimate"] = first["error_estimate"]
+            stats[f"{fixed_step}_error_estimate"] = first["error_estimate"]
             model_rule = {k: settings[k] for k in ("model_rule", "accuracy", "model_error_estimate") if k in settings}
             settings = dict(plan.settings, **model_rule, fallback=f"{why}; rerun with {fallback}")
         else:

@@ -33,7 +33,8 @@ def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress
             # Step exactly onto the kinks of the length profile rather than across them.
             controller = dfx.ClipStepSizeController(controller, jump_ts=kinks)
         controller = StopIfNotFinite(controller)
-    estimated = isinstance(solver, SubsteppedRK4)  # its solver state: the largest local error estimate
+    # The substepped solvers carry their largest local error estimate in the solver state.
+    estimated = isinstance(solver, (SubsteppedRK4, SubsteppedLeapfrog))
     saveat = dfx.SaveAt(subs=[dfx.SubSaveAt(ts=ts), dfx.SubSaveAt(t1=True)], solver_state=estimated)
     event = None
     if has_length_dynamics(scene):
@@ -52,7 +53,7 @@ def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress
     result = RESULTS.where(result == RESULTS.event_occurred, RESULTS.length_limit_reached, result)
     result = RESULTS.where(_finite(y0), result, RESULTS.initial_state_not_finite)
     if estimated:
-        out["error_estimate"] = sol.solver_state
+        out["error_estimate"] = solver.error_estimate(sol.solver_state)
     out.update(t_reached=sol.ts[1][0], result=_checked(result, out, throw), stats=sol.stats,
                remesh_energy=jnp.zeros_like(ts_saved), inserted=jnp.asarray(0), removed=jnp.asarray(0))
     return out

@@ -68,6 +68,12 @@ class _SubsteppedSolver(dfx.AbstractSolver):
         if self.loop not in ("checkpointed", "lax"):
             raise ValueError(f"loop must be 'checkpointed' or 'lax'; got {self.loop!r}")
 
+    @staticmethod
+    def error_estimate(solver_state):
+        """The largest local error estimate of the run's substeps so far (in units of the state's first leaf), from
+        the solver state at the run's end."""
+        return solver_state
+
     def for_adjoint(self, adjoint):
         """This solver with the substep loop that `adjoint` can differentiate: plain under `diffrax.ForwardMode`,
         checkpointed otherwise (reverse mode; not forward mode, so not `diffrax.DirectAdjoint`'s jvp)."""
@@ -160,7 +166,14 @@ class SubsteppedLeapfrog(_SubsteppedSolver):
     the new velocities, wrong by O(h²), so the method is second order for any ∂g/∂rest; λ = ½ (the plain staggered
     leapfrog) is first order in the velocity-dependent terms. Stability: h·ω < 2 undamped; a damped top mode
     (s² + cs + ω² = 0) lowers it, to h·ω < 1.11 at c/ω = 0.62 (λ = 1) — `leapfrog_substep` computes the bound.
-    The carried rate is recomputed at the start of a diffrax step after a jump."""
+    The carried rate is recomputed at the start of a diffrax step after a jump.
+
+    The solver state is (the carried rate, the largest local error estimate met so far): max |h²/6·drift(g' − g)|
+    over the positions, the local position error of the central-difference scheme (Newmark's β = 0, γ = ½) from
+    a linear variation of the acceleration over the substep (Zienkiewicz & Xie 1991; jt.Newmark's estimate at
+    β = 0), at no extra evaluation. As `SubsteppedRK4`'s, it reads the fast modes a stability-bound step cannot
+    resolve ((hΩ)³/6 of their amplitude) and leaves the slow motion's (hω)³ part negligible; `simulate` reports
+    it and the automatic choice falls back to an adaptive solver where it exceeds a fraction of the tolerance."""
 
     drift: Callable = eqx.field(static=True)
     substeps: Int[Array, ""] = eqx.field(converter=_substep_count, default=1)
@@ -185,28 +198,35 @@ class SubsteppedLeapfrog(_SubsteppedSolver):
 
     def init(self, terms, t0, t1, y0, args):
         self._split(y0)
-        return terms.vf(t0, y0, args)[1:]
+        return terms.vf(t0, y0, args)[1:], jnp.zeros((), jnp.result_type(_first_leaf(y0)))
+
+    @staticmethod
+    def error_estimate(solver_state):
+        return solver_state[1]
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         h = (t1 - t0) / self.substeps
-        g0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args)[1:], lambda: solver_state)
+        carried, worst = solver_state
+        g0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args)[1:], lambda: carried)
         lam = self.predictor
 
         def substep(i, carry):
-            (q, rest), g = carry
+            (q, rest), g, worst = carry
             t = t0 + i * h
             rest_half = _tree_axpy(h / 2, g, rest)
             q1 = _tree_axpy(h, self.drift(rest_half, args), q)
             rest_pred = _tree_axpy(lam * h, g, rest)
             g1 = terms.vf(t + h, (q1, *rest_pred), args)[1:]
-            return (q1, _tree_axpy(h / 2, g1, rest_half)), g1
+            change = self.drift(jax.tree_util.tree_map(jnp.subtract, g1, g), args)
+            estimate = jnp.max(jnp.abs(h**2 / 6 * _first_leaf(change)))
+            return (q1, _tree_axpy(h / 2, g1, rest_half)), g1, jnp.maximum(worst, estimate)
 
-        (q1, rest1), g1 = _substep_loop(substep, self.substeps, (self._split(y0), g0), self.loop)
+        (q1, rest1), g1, worst = _substep_loop(substep, self.substeps, (self._split(y0), g0, worst), self.loop)
         y1 = (q1, *rest1)
-        return y1, None, dict(y0=y0, y1=y1), g1, dfx.RESULTS.successful
+        return y1, None, dict(y0=y0, y1=y1), (g1, worst), dfx.RESULTS.successful
 
 
 def leapfrog_amplification(h_omega: float, damping: float = 0.0, predictor: float = 1.0) -> float:

@@ -241,9 +241,8 @@ def test_leapfrog_refusals():
     uncertainty = jt.Uncertainty({"tether.EA": jt.Uniform(5e4, 2e5)})
     with pytest.raises(ValueError, match="stiffest sample"):
         jt.monte_carlo(LINE, "bead:4", uncertainty, 4, jax.random.PRNGKey(0), t1=T1, solver="leapfrog")
-    # Never the automatic choice.
-    for scene in (LINE, KV_LINE, orbit):
-        assert jt.default_solver(scene, jt.Bead(4), np.linspace(0.0, 1.0, 11), 1e-6)[0] != "leapfrog"
+    # Nor the automatic choice where it refuses the model (the dumbbell: no drift split).
+    assert jt.default_solver(orbit, jt.RigidDumbbell(), np.linspace(0.0, 1.0, 11), 1e-6)[0] != "leapfrog"
 
 
 def test_monte_carlo_refuses_a_step_sized_for_the_nominal_scene():
@@ -268,17 +267,36 @@ def benchmark_scene(name):
     return sf.scene, sf.run.t1
 
 
-@pytest.mark.parametrize("name, model", [("s4a_swing", "bead:20"), ("s4b_hang", "bead:20"), ("s1_stiff", "bead:10"),
-                                         ("s1_soft", "bead:10")])
+@pytest.mark.parametrize("name, model", [("s4a_swing", "bead:20"), ("s4b_hang", "bead:20"), ("s1_soft", "bead:10")])
 def test_auto_picks_rk4_for_stability_bound_fixed_length(name, model):
-    # Lightly damped (αΩ_max ≤ 0.7) and stiff (ratio 1.3e3–5.6e4): rk4 at the stability step, as measured cheapest
-    # (fixed_step.json), with one diffrax step per save interval and the step of `stable_substep(max_rate)`.
+    # Lightly damped (αΩ_max ≤ 0.7) and stiff (ratio 1.3e3–5.6e3) at rtol 1e-8: rk4 at the stability step, as
+    # measured cheapest (fixed_step.json), with one diffrax step per save interval and the step of
+    # `stable_substep(max_rate)`; the leapfrog's slow-mode step (second order, √rtol) is shorter than a quarter of
+    # it here (S4 0.44 ms against 6.4 ms, S1-soft 61 ms against 402 ms).
     scene, t1 = benchmark_scene(name)
     m = jt.model_from_spec(model, scene)
     name_, solver = auto(scene, m, t1, rtol=1e-8)
     assert name_ == "rk4" and isinstance(solver, jt.SubsteppedRK4)
     assert jt.max_rate(scene, m) == m.max_frequency(scene)
     assert solver.substeps == math.ceil((t1 / 100) / jt.stable_substep(m.max_frequency(scene)))
+
+
+def test_auto_picks_the_leapfrog_where_it_needs_fewer_evaluations():
+    # The leapfrog (one force evaluation a substep, LEAPFROG_EVALUATION_COST = 1.1 of rk4's) against rk4 (four),
+    # each at its stability step or its slow-mode accuracy step (rtol^½ for the leapfrog, rtol^¼ for rk4). S1-stiff
+    # (bead:10, one orbit): stability-bound for both at 1e-8 (15.7 ms against 40.2 ms: 70 against 99.5 evaluations
+    # a second), so the leapfrog; at 1e-10 its accuracy step is 6.1 ms (180 a second), so rk4. S4a at 1e-6: the
+    # leapfrog (3.05 ms stable against rk4's 6.36 ms), at 1e-8 rk4.
+    stiff, t1 = benchmark_scene("s1_stiff")
+    names = [auto(stiff, "bead:10", t1, rtol=r)[0] for r in (1e-6, 1e-8, 1e-10)]
+    assert names == ["leapfrog", "leapfrog", "rk4"], names
+    name_, solver = auto(stiff, "bead:10", t1, rtol=1e-8)
+    assert isinstance(solver, jt.SubsteppedLeapfrog)
+    m = jt.model_from_spec("bead:10", stiff)
+    alpha_omega = float(stiff.tether.law.alpha) * m.max_frequency(stiff)
+    assert solver.substeps == math.ceil((t1 / 100) / jt.leapfrog_substep(m.max_frequency(stiff), alpha_omega))
+    s4a, t1_s4 = benchmark_scene("s4a_swing")
+    assert [auto(s4a, "bead:20", t1_s4, rtol=r)[0] for r in (1e-6, 1e-8)] == ["leapfrog", "rk4"]
 
 
 @pytest.mark.parametrize("name", ["s2_deploy", "s3_retrieve"])
@@ -307,14 +325,16 @@ def test_auto_picks_kvaerno5_for_a_stiff_model_in_one_solve_over_a_changing_leng
 def test_auto_picks_kencarp4_for_a_model_with_a_stiff_part():
     # strain:10 declares its axial part stiff (experiments/results/strain_auto.json, one run): on S1-stiff (ratio
     # 5.6e4) KenCarp4 at rtol 1e-6 and 1e-8 (0.12 s and 0.41 s against rk4's 0.98 s and 1.09 s), rk4 at 1e-10
-    # (1.0 s against 2.0 s); on S1-soft (5.6e3) rk4 at every rtol; on S2-taut (a deployment) KenCarp4 at any rtol
+    # (1.0 s against 2.0 s); on S1-soft (5.6e3) a fixed step at every rtol (the leapfrog at 1e-6: fewer force
+    # evaluations than rk4, test_auto_picks_the_leapfrog_where_it_needs_fewer_evaluations); on S2-taut (a
+    # deployment) KenCarp4 at any rtol
     # (0.11 s against Tsit5's 56 s at 1e-6). bead:10 on the same scenes is unchanged (it declares no stiff part).
     stiff, t1 = benchmark_scene("s1_stiff")
     assert [auto(stiff, "strain:10", t1, rtol=r)[0] for r in (1e-6, 1e-8, 1e-10)] == ["kencarp4", "kencarp4", "rk4"]
     assert auto(stiff, "strain:10", t1, rtol=1e-8, sweep=True)[0] == "kencarp4"
-    assert auto(stiff, "bead:10", t1, rtol=1e-6)[0] == "rk4"
+    assert auto(stiff, "bead:10", t1, rtol=1e-6)[0] == "leapfrog"  # a fixed step (the test above)
     soft, t1_soft = benchmark_scene("s1_soft")
-    assert [auto(soft, "strain:10", t1_soft, rtol=r)[0] for r in (1e-6, 1e-8)] == ["rk4", "rk4"]
+    assert [auto(soft, "strain:10", t1_soft, rtol=r)[0] for r in (1e-6, 1e-8)] == ["leapfrog", "rk4"]
     deploying, t1_deploying = benchmark_scene("s2_taut")
     model = jt.model_from_spec("strain:10", deploying).sized_for(deploying)
     assert [auto(deploying, model, t1_deploying, rtol=r)[0] for r in (1e-5, 1e-10)] == ["kencarp4", "kencarp4"]
@@ -330,11 +350,12 @@ def test_auto_picks_kvaerno5_for_heavy_damping():
     assert auto(scene, "bead:5", 6000.0)[0] == "kvaerno5"
     deploying = jt.Scene(scene.field, scene.tether, scene.end_body, deployer=jt.UniformRate(0.5, 1500.0))
     assert auto(deploying, "bead:5", 1000.0)[0] == "kvaerno5"
-    # Light damping on the same stiff line: rk4 at fixed length, Tsit5 for the deployment.
+    # Light damping on the same stiff line: a fixed step at fixed length (the leapfrog: stability-bound, fewer
+    # evaluations than rk4), Tsit5 for the deployment.
     light = jt.Scene(scene.field, jt.Tether(1000.0, 1e-4, 1e4, jt.KelvinVoigt(1e-3)), scene.end_body,
                      initial=scene.initial)
     assert jt.max_rate(light, jt.Bead(5)) == jt.Bead(5).max_frequency(light)
-    assert auto(light, "bead:5", 6000.0)[0] == "rk4"
+    assert auto(light, "bead:5", 6000.0)[0] == "leapfrog"
     light_deploying = jt.Scene(light.field, light.tether, light.end_body, deployer=jt.UniformRate(0.5, 1500.0))
     assert auto(light_deploying, "bead:5", 1000.0)[0] == "tsit5"
     # The Ritz model on the heavily damped line goes implicit too (tests/test_ritz.py's libration runs).
@@ -382,7 +403,7 @@ def test_auto_without_usable_save_times_or_in_a_sweep():
     # Save times that do not start at t0: simulate's 'auto' does not pick rk4 (which steps from save to save).
     from jtether._choice import resolve_solver as _resolve_solver
 
-    assert _resolve_solver("auto", LINE, jt.Bead(4), np.linspace(0.0, T1, 11), 1e-6, t0=0.0, t1=T1)[0] == "rk4"
+    assert _resolve_solver("auto", LINE, jt.Bead(4), np.linspace(0.0, T1, 11), 1e-6, t0=0.0, t1=T1)[0] == "leapfrog"
     assert _resolve_solver("auto", LINE, jt.Bead(4), np.array([0.5, T1]), 1e-6, t0=0.0, t1=T1)[0] == "tsit5"
 
 
@@ -397,12 +418,14 @@ def test_auto_in_monte_carlo_never_picks_rk4():
         assert settings["solver"] == expected, (name, settings["solver"])
 
 
-def test_auto_reruns_where_rk4_cannot_show_its_tolerance():
-    # S4a (a 100 m line released horizontal in gravity, bead:20, 5 s): its swing excites axial modes that rk4's
-    # stability step does not resolve. rk4's local error estimate (the embedded third-order difference h(k₄ − k₅)/6
-    # of the positions, in tether lengths) reads 2.9e-7, 16× its actual error (1.8e-8, against Dopri8 at 1e-12).
-    # At rtol 1e-5 (limit 0.05 × rtol) rk4 stands; at 1e-8 the automatic choice reruns with Dopri8 and its error
-    # is within 10× rtol; rk4 asked for by name at 1e-8 warns.
+def test_auto_reruns_where_a_fixed_step_cannot_show_its_tolerance():
+    # S4a (a 100 m line released horizontal in gravity, bead:20, 5 s): its swing excites axial modes that a
+    # stability-bound step does not resolve. rk4's local error estimate (the embedded third-order difference
+    # h(k₄ − k₅)/6 of the positions, in tether lengths) reads 2.9e-7, 16× its actual error (1.8e-8, against Dopri8
+    # at 1e-12); the leapfrog's (h²/6·Δa, the central-difference scheme's) 5.3e-8, 1/16 of its error (8.5e-7).
+    # At rtol 1e-5 the automatic choice takes the leapfrog (fewer evaluations), which stands (limit 0.01 × rtol)
+    # with its error within 0.1 rtol, and rk4 by name stands too (limit 0.05 × rtol); at 1e-8 the choice is rk4,
+    # which reruns with Dopri8, its error within 10× rtol; rk4 asked for by name at 1e-8 warns.
     f = jt.load_scene(SCENES / "s4a_swing.toml")
     run = lambda **kw: jt.simulate(f.scene, "bead:20", t1=5.0, n_saves=51, **kw)  # noqa: E731
     reference = run(solver="dopri8", rtol=1e-12, atol=1e-12)
@@ -412,8 +435,10 @@ def test_auto_reruns_where_rk4_cannot_show_its_tolerance():
                      / 100.0)
 
     loose = run(rtol=1e-5, atol=1e-5)
-    assert loose.settings["solver"] == "rk4" and "fallback" not in loose.settings
-    assert 1e-7 < loose.stats["error_estimate"] < 5e-7 and error(loose) < loose.stats["error_estimate"]
+    assert loose.settings["solver"] == "leapfrog" and "fallback" not in loose.settings
+    assert 2e-8 < loose.stats["error_estimate"] < 1e-7 and error(loose) < 0.1 * 1e-5, error(loose)
+    fixed = run(solver="rk4", rtol=1e-5, atol=1e-5)
+    assert 1e-7 < fixed.stats["error_estimate"] < 5e-7 and error(fixed) < fixed.stats["error_estimate"]
     tight = run(rtol=1e-8, atol=1e-8)
     assert tight.settings["solver"] == "dopri8" and "rk4's largest local error estimate" in tight.settings["fallback"]
     assert error(tight) < 10 * 1e-8, error(tight)
