@@ -215,6 +215,7 @@ def summarise(params, batch):
     out = dict(cost_mean=float(costs.mean()), cost_cvar90=float(worst.mean()), failures=int(np.sum(~ok)))
     peaks = np.asarray(info["max_theta_deg"])[ok]
     out["share_under_5_deg"] = float(np.mean(peaks < 5.0)) if peaks.size else 0.0
+    out["peaks_from_5_deg"] = sorted(float(p) for p in peaks if p >= 5.0)
     for key in ("max_theta_deg", "final_length", "min_tension", "propellant_g", "drag_work"):
         values = np.asarray(info[key])[ok]
         out[key] = {f"p{q}": float(np.percentile(values, q)) for q in (5, 50, 95)} if values.size else None
@@ -241,15 +242,19 @@ def main():
                         help="θ_max [deg] of the peak penalty, a margin below the 5° target (default 5)")
     parser.add_argument("--length-weight", type=float, default=LENGTH_WEIGHT,
                         help="weight of the final length's squared relative miss (default 1)")
+    parser.add_argument("--n-train", type=int, default=16,
+                        help="samples of the training batch (default 16; its CVaR₉₀ averages the worst tenth)")
     args = parser.parse_args()
     if not 0.0 < args.peak_limit <= 5.0:
         parser.error(f"--peak-limit must be in (0, 5] degrees; got {args.peak_limit}")
     if not args.length_weight >= 0.0:
         parser.error(f"--length-weight must be >= 0; got {args.length_weight}")
+    if args.n_train < 1:
+        parser.error(f"--n-train must be >= 1; got {args.n_train}")
     THRUST_LIMIT, PROPELLANT_WEIGHT, LAW = args.thrust_limit, args.propellant_weight, args.law
     PEAK_WEIGHT, PEAK_LIMIT, LENGTH_WEIGHT = args.peak_weight, np.radians(args.peak_limit), args.length_weight
     RUN = {**RUN, "t1": args.orbits * ORBIT, "n_saves": 40 * args.orbits + 1, "max_steps": 8192 * args.orbits}
-    n_train, n_test, iterations = (4, 8, 2) if args.quick else (16, 64, args.iterations)
+    n_train, n_test, iterations = (4, 8, 2) if args.quick else (args.n_train, 64, args.iterations)
     key_train, key_test, key_mlp = jax.random.split(jax.random.PRNGKey(2026), 3)
     train, test = sample_batch(key_train, n_train), sample_batch(key_test, n_test)
 
@@ -281,7 +286,8 @@ def main():
         "" if args.orbits == 4 else f"_{args.orbits}orbits") + ("" if LAW == "affine" else f"_{LAW}") + (
         "" if PEAK_WEIGHT == 20.0 else f"_peak{PEAK_WEIGHT:g}") + (
         "" if args.peak_limit == 5.0 else f"_limit{args.peak_limit:g}") + (
-        "" if LENGTH_WEIGHT == 1.0 else f"_length{LENGTH_WEIGHT:g}")
+        "" if LENGTH_WEIGHT == 1.0 else f"_length{LENGTH_WEIGHT:g}") + (
+        "" if args.n_train == 16 else f"_train{args.n_train}")
     path = RESULTS / (f"retrieval_under_drag{suffix}_quick.json" if args.quick else f"retrieval_under_drag{suffix}.json")
     with tempfile.NamedTemporaryFile("w", dir=RESULTS, delete=False, suffix=".tmp") as f:
         json.dump(result, f, indent=1, default=float)
