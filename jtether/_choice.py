@@ -91,14 +91,14 @@ RK4_ESTIMATE_LIMIT = 0.05
 # mode or its second-order slow-mode bound (`_leapfrog_substeps`), which shrinks as √rtol where rk4's goes as
 # rtol^¼: on S1-stiff over one orbit the leapfrog wins down to rtol ≈ 3e-10.
 LEAPFROG_EVALUATION_COST = 1.1
-# The leapfrog's local error estimate (`SubsteppedLeapfrog`: the largest |h²/6·drift(Δg)| of the positions, the
-# central-difference scheme's) is held to this fraction of rtol, as rk4's to RK4_ESTIMATE_LIMIT. It reads less of
-# the global error than rk4's (measured, /tmp-free: experiments/auto_tolerance.py's fixed-step rows): the end-body
-# error is 10–16× the estimate on S4a and S4b over 5 s, 80–900× through S4a's whip (20 s, where the estimate
-# exceeds the limit at every rtol and the choice falls back), and ~500× on S1-stiff and S1-soft, whose error is
-# the slow motion's, bounded a priori (7e-11 and 7e-9 of L at the stability step). 0.01 keeps the whip's 900×
-# within 9× rtol.
-LEAPFROG_ESTIMATE_LIMIT = 0.01
+# The leapfrog's error estimate (`SubsteppedLeapfrog`: the sum over the substeps of the largest |h²/6·drift(Δg)|
+# of the positions, the central-difference scheme's local errors, which add up coherently on an oscillation the
+# leapfrog does not damp) is a bound on the global error, held to this fraction of rtol (rk4's largest local
+# estimate is held to RK4_ESTIMATE_LIMIT). Measured (experiments/auto_tolerance.py's leapfrog columns), it exceeds
+# the end-body error everywhere: 2.6–2.8× on S1-stiff undamped (whose low axial modes ring all orbit: the largest
+# local term alone read 1/44 000 of the error), 6–7× on S1-soft and S1-stiff, 12–20× on S4a and S4b, 410× on an
+# undamped line started unstretched.
+LEAPFROG_ESTIMATE_LIMIT = 1.0
 
 
 # The fewest node blocks at which the implicit solvers' Newton steps use the structured solve of the model's

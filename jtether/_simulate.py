@@ -15,6 +15,7 @@ from ._run_report import slack
 from ._scene import Scene
 from ._scene_file import SceneFile, dump_scene
 from ._solve import compiled_call, failure_reason
+from ._solvers import SubsteppedLeapfrog
 from ._trajectory import Trajectory
 
 
@@ -60,9 +61,9 @@ def simulate(
       reruns with `jt.fallback_solver`
       (`settings['fallback']` says why, and its compile and run times are added), and an 'rk4' asked for by name
       warns. 'leapfrog' is sized likewise (`SubsteppedLeapfrog`: second order, one force evaluation per step,
-      stable to h·Ω ≈ 1.1–2 by damping; fixed-length models with a drift split), its estimate held to 0.01 × rtol
-      (`LEAPFROG_ESTIMATE_LIMIT`); the automatic choice takes it in place of rk4 where it needs fewer force
-      evaluations. 'newmark' (seed §2.5, for models with a drift split) is named only; 'kencarp3', 'kencarp4',
+      stable to h·Ω ≈ 1.1–2 by damping; fixed-length models with a drift split), its estimate (the sum of its local
+      errors, a bound on the global one) held to rtol (`LEAPFROG_ESTIMATE_LIMIT`); the automatic choice takes it in
+      place of rk4 where it needs fewer force evaluations. 'newmark' (seed §2.5, for models with a drift split) is named only; 'kencarp3', 'kencarp4',
       'kencarp5' (implicit–explicit: the model's `stiff_part` implicit, the rest explicit; for models that declare
       it, e.g. 'strain:N', docs/strain.md §7) are named, and 'auto' picks KenCarp4 for such a model on a stiff run.
     - `rtol`, `atol`: tolerances of the PID step-size controller, applied to the scaled state (positions in tether
@@ -104,7 +105,9 @@ def simulate(
     limit = estimate_limit(plan.solver)
     if "error_estimate" in stats and stats["error_estimate"] > limit * settings["rtol"]:
         fixed_step = settings["solver"]
-        why = (f"{fixed_step}'s largest local error estimate, {stats['error_estimate']:.3g} of the tether length, "
+        kind = ("error estimate (its local errors summed)" if isinstance(plan.solver, SubsteppedLeapfrog)
+                else "largest local error estimate")
+        why = (f"{fixed_step}'s {kind}, {stats['error_estimate']:.3g} of the tether length, "
                f"exceeds {limit:g} × rtol = {limit * settings['rtol']:.3g}: its fixed step does not resolve the "
                "axial modes this run excites")
         if solver is None or solver == "auto":
@@ -153,26 +156,38 @@ def _warn_if_slack(traj: Trajectory) -> None:
             "with a run at a tighter rtol", stacklevel=3)
 
 
+# The tightest rtol at which the measured slack classes (`slack_class` 'slack': S4a's swing and whip, S4b's drop)
+# met 10 × rtol under the automatic solver: S4a run for 20 s ended 0.23, 0.35 and 4 × rtol off at 1e-5, 1e-6 and
+# 1e-8, 15 × at 1e-10 (Dopri8 after rk4: across the kinks its error falls as rtol^0.55, not as rtol).
+SLACK_MEASURED_RTOL = 1e-8
+
+
 def _warn_if_slack_uncalibrated(traj: Trajectory, scene: Scene) -> None:
     """Warn where an automatically solved run of fixed length went slack at its saves and the scene is not of a
     class whose slack spells were measured under the automatic solver (`slack_class`: the swings and drops on the
-    ground, S4a and S4b, met 10 × rtol). The steps cross the tension law's kink at zero strain without locating it;
-    a massless line snapping taut in free space ended 110–650 × rtol off (docs/benchmark.md, "Does auto meet its
-    tolerance?")."""
+    ground, S4a and S4b, met 10 × rtol down to `SLACK_MEASURED_RTOL`), or is but asked a tighter rtol. The steps
+    cross the tension law's kink at zero strain without locating it; a massless line snapping taut in free space
+    ended 110–650 × rtol off (docs/benchmark.md, "Does auto meet its tolerance?")."""
     kind, reason = slack_class(scene)
-    if kind == "slack":
+    rtol = traj.settings["rtol"]
+    if kind == "slack" and rtol >= SLACK_MEASURED_RTOL * (1.0 - 1e-9):
         return
     spells = slack(traj)["no_tension_spells"]
     traj.settings["slack_spells"] = spells
     if spells:
         first, last = spells[0]
-        why = reason or "the rule predicted this line taut"
+        if kind == "slack":
+            why = (f"at rtol {rtol:g}, below the {SLACK_MEASURED_RTOL:g} down to which this class of slack spells "
+                   "was measured within 10 × rtol (S4a's whip ended 15 × rtol off at 1e-10: across the kinks the "
+                   "error falls slower than rtol)")
+        else:
+            why = (f"on a scene whose slack spells no measurement covers ({reason or 'the rule predicted this line taut'}"
+                   "; a line snapping taut in free space ended 110–650 × rtol from the converged motion under the "
+                   "automatic solver)")
         warnings.warn(
             f"the line was slack at the saves in {len(spells)} spell(s), the first from t = {first:.6g} s to "
-            f"{last:.6g} s, on a scene whose slack spells no measurement covers ({why}): the solver steps across "
-            "the tension law's kink at zero strain rather than locating it (a line snapping taut in free space "
-            "ended 110–650 × rtol from the converged motion under the automatic solver); compare with a run at a "
-            "tighter rtol", stacklevel=3)
+            f"{last:.6g} s, {why}: the solver steps across the tension law's kink at zero strain rather than "
+            "locating it; compare with a run at a tighter rtol", stacklevel=3)
 
 
 def _run(plan, scene, throw):

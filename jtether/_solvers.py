@@ -70,8 +70,8 @@ class _SubsteppedSolver(dfx.AbstractSolver):
 
     @staticmethod
     def error_estimate(solver_state):
-        """The largest local error estimate of the run's substeps so far (in units of the state's first leaf), from
-        the solver state at the run's end."""
+        """The run's error estimate so far (in units of the state's first leaf: rk4's largest local estimate, the
+        leapfrog's sum of them), from the solver state at the run's end."""
         return solver_state
 
     def for_adjoint(self, adjoint):
@@ -168,12 +168,15 @@ class SubsteppedLeapfrog(_SubsteppedSolver):
     (s² + cs + ω² = 0) lowers it, to h·ω < 1.11 at c/ω = 0.62 (λ = 1) — `leapfrog_substep` computes the bound.
     The carried rate is recomputed at the start of a diffrax step after a jump.
 
-    The solver state is (the carried rate, the largest local error estimate met so far): max |h²/6·drift(g' − g)|
-    over the positions, the local position error of the central-difference scheme (Newmark's β = 0, γ = ½) from
-    a linear variation of the acceleration over the substep (Zienkiewicz & Xie 1991; jt.Newmark's estimate at
-    β = 0), at no extra evaluation. As `SubsteppedRK4`'s, it reads the fast modes a stability-bound step cannot
-    resolve ((hΩ)³/6 of their amplitude) and leaves the slow motion's (hω)³ part negligible; `simulate` reports
-    it and the automatic choice falls back to an adaptive solver where it exceeds a fraction of the tolerance."""
+    The solver state is (the carried rate, the error estimate so far): the sum over the substeps of
+    max |h²/6·drift(g' − g)| over the positions, each term the local position error of the central-difference
+    scheme (Newmark's β = 0, γ = ½) from a linear variation of the acceleration over the substep (Zienkiewicz &
+    Xie 1991; jt.Newmark's estimate at β = 0), at no extra evaluation. The sum, not the largest term: the
+    leapfrog damps no mode, so the phase errors of an oscillation that rings through the run add up coherently
+    (an undamped line in orbit: its largest local term 8.4e-13 of L, its error 3.7e-8 over 354 000 substeps,
+    under their sum 3e-7). It reads the fast modes a stability-bound step cannot resolve, and the ringing of the
+    low axial modes; `simulate` reports it and the automatic choice falls back to an adaptive solver where it
+    exceeds the tolerance."""
 
     drift: Callable = eqx.field(static=True)
     substeps: Int[Array, ""] = eqx.field(converter=_substep_count, default=1)
@@ -209,12 +212,12 @@ class SubsteppedLeapfrog(_SubsteppedSolver):
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         h = (t1 - t0) / self.substeps
-        carried, worst = solver_state
+        carried, total = solver_state
         g0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args)[1:], lambda: carried)
         lam = self.predictor
 
         def substep(i, carry):
-            (q, rest), g, worst = carry
+            (q, rest), g, total = carry
             t = t0 + i * h
             rest_half = _tree_axpy(h / 2, g, rest)
             q1 = _tree_axpy(h, self.drift(rest_half, args), q)
@@ -222,11 +225,11 @@ class SubsteppedLeapfrog(_SubsteppedSolver):
             g1 = terms.vf(t + h, (q1, *rest_pred), args)[1:]
             change = self.drift(jax.tree_util.tree_map(jnp.subtract, g1, g), args)
             estimate = jnp.max(jnp.abs(h**2 / 6 * _first_leaf(change)))
-            return (q1, _tree_axpy(h / 2, g1, rest_half)), g1, jnp.maximum(worst, estimate)
+            return (q1, _tree_axpy(h / 2, g1, rest_half)), g1, total + estimate
 
-        (q1, rest1), g1, worst = _substep_loop(substep, self.substeps, (self._split(y0), g0, worst), self.loop)
+        (q1, rest1), g1, total = _substep_loop(substep, self.substeps, (self._split(y0), g0, total), self.loop)
         y1 = (q1, *rest1)
-        return y1, None, dict(y0=y0, y1=y1), (g1, worst), dfx.RESULTS.successful
+        return y1, None, dict(y0=y0, y1=y1), (g1, total), dfx.RESULTS.successful
 
 
 def leapfrog_amplification(h_omega: float, damping: float = 0.0, predictor: float = 1.0) -> float:

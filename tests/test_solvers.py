@@ -422,10 +422,10 @@ def test_auto_reruns_where_a_fixed_step_cannot_show_its_tolerance():
     # S4a (a 100 m line released horizontal in gravity, bead:20, 5 s): its swing excites axial modes that a
     # stability-bound step does not resolve. rk4's local error estimate (the embedded third-order difference
     # h(k₄ − k₅)/6 of the positions, in tether lengths) reads 2.9e-7, 16× its actual error (1.8e-8, against Dopri8
-    # at 1e-12); the leapfrog's (h²/6·Δa, the central-difference scheme's) 5.3e-8, 1/16 of its error (8.5e-7).
-    # At rtol 1e-5 the automatic choice takes the leapfrog (fewer evaluations), which stands (limit 0.01 × rtol)
-    # with its error within 0.1 rtol, and rk4 by name stands too (limit 0.05 × rtol); at 1e-8 the choice is rk4,
-    # which reruns with Dopri8, its error within 10× rtol; rk4 asked for by name at 1e-8 warns.
+    # at 1e-12); the leapfrog's (the sum of the central-difference scheme's local errors h²/6·Δa) 1.7e-5, 20× its
+    # error (8.5e-7). At rtol 1e-5 the automatic choice takes the leapfrog (fewer evaluations), whose estimate
+    # exceeds rtol (its limit): it reruns with Dopri8; rk4 by name stands (limit 0.05 × rtol); at 1e-8 the choice
+    # is rk4, which reruns with Dopri8, its error within 10× rtol; rk4 asked for by name at 1e-8 warns.
     f = jt.load_scene(SCENES / "s4a_swing.toml")
     run = lambda **kw: jt.simulate(f.scene, "bead:20", t1=5.0, n_saves=51, **kw)  # noqa: E731
     reference = run(solver="dopri8", rtol=1e-12, atol=1e-12)
@@ -435,8 +435,8 @@ def test_auto_reruns_where_a_fixed_step_cannot_show_its_tolerance():
                      / 100.0)
 
     loose = run(rtol=1e-5, atol=1e-5)
-    assert loose.settings["solver"] == "leapfrog" and "fallback" not in loose.settings
-    assert 2e-8 < loose.stats["error_estimate"] < 1e-7 and error(loose) < 0.1 * 1e-5, error(loose)
+    assert loose.settings["solver"] == "dopri8" and "leapfrog's error estimate" in loose.settings["fallback"]
+    assert 1e-5 < loose.stats["leapfrog_error_estimate"] < 3e-5 and error(loose) < 10 * 1e-5, error(loose)
     fixed = run(solver="rk4", rtol=1e-5, atol=1e-5)
     assert 1e-7 < fixed.stats["error_estimate"] < 5e-7 and error(fixed) < fixed.stats["error_estimate"]
     tight = run(rtol=1e-8, atol=1e-8)
@@ -444,3 +444,7 @@ def test_auto_reruns_where_a_fixed_step_cannot_show_its_tolerance():
     assert error(tight) < 10 * 1e-8, error(tight)
     with pytest.warns(UserWarning, match="exceeds 0.05 × rtol"):
         run(solver="rk4", rtol=1e-8, atol=1e-8)
+    # Below rtol 1e-8 the slack spells of this class were not measured within 10 × rtol (S4a run on to 20 s ended
+    # 15 × rtol off at 1e-10): the line starts slack, so the run says so.
+    with pytest.warns(UserWarning, match="below the 1e-08 down to which this class of slack spells"):
+        run(rtol=1e-10, atol=1e-10)
