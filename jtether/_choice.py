@@ -95,9 +95,11 @@ LEAPFROG_EVALUATION_COST = 1.1
 # of the positions, the central-difference scheme's local errors, which add up coherently on an oscillation the
 # leapfrog does not damp) is a bound on the global error, held to this fraction of rtol (rk4's largest local
 # estimate is held to RK4_ESTIMATE_LIMIT). Measured (experiments/auto_tolerance.py's leapfrog columns), it exceeds
-# the end-body error everywhere: 2.6–2.8× on S1-stiff undamped (whose low axial modes ring all orbit: the largest
-# local term alone read 1/44 000 of the error), 6–7× on S1-soft and S1-stiff, 12–20× on S4a and S4b, 410× on an
-# undamped line started unstretched.
+# the end-body error on every scene but the snap: 2.6–2.8× on S1-stiff undamped (whose low axial modes ring all
+# orbit: the largest local term alone read 1/44 000 of the error), 2.3–2.6× through S4a's whip (20 s), 6–7× on
+# S1-soft and S1-stiff, 12–20× on S4a and S4b over 5 s, 160× on the stiff light line, 410× on an undamped line
+# started unstretched. Across a snap (a massless line snapping taut in free space) it reads 1e-5–2e-3 of the
+# error, the kinks' (no local estimate sees them): the automatic choice takes no fixed step there, and warns.
 LEAPFROG_ESTIMATE_LIMIT = 1.0
 
 
