@@ -177,7 +177,11 @@ def _newmark_scenes():
     return cases
 
 
-@pytest.mark.parametrize("name", list(_newmark_scenes()))
+# Two of the Hermite cases `-m slow` (their compiles, ~9 s each); the reel with a current, which has every kind of
+# border (the length states, the end body's row through the current, the accumulators), stays in the default run.
+@pytest.mark.parametrize("name", [pytest.param(name, marks=pytest.mark.slow)
+                                  if name in ("hermite, deploying", "hermite, free platform, feedback force, current")
+                                  else name for name in _newmark_scenes()])
 def test_newmark_layout_covers_its_newton_matrix(name):
     # Newmark's unknown k is the step's increment of the rest (p, *accumulators); the positions follow it through
     # the drift: q = q0 + c·drift(k). Its Newton matrix is ∂/∂k of the model's rates residual E(t, y(k), g0 + k)
