@@ -54,8 +54,8 @@ def simulate(
     - `t1`, `t0`: end and start times [s]; `ts`: save times (default `n_saves` equally spaced).
     - `solver`: a diffrax solver, a name ('rk4', 'leapfrog', 'newmark', 'tsit5', 'dopri5', 'dopri8', 'kvaerno3',
       'kvaerno5', 'kencarp3', 'kencarp4', 'kencarp5') or
-      None/'auto' for the automatic choice (`default_solver`: rk4, the leapfrog, Tsit5, Dopri8, Kvaerno5 or, for a model with a
-      stiff part, KenCarp4, from the scene, the save times and rtol). 'rk4' takes a fixed step: the stability limit of `max_rate`, or shorter where its
+      None/'auto' for the automatic choice (`default_solver`: rk4, the leapfrog, Tsit5, Dopri8, Kvaerno5 or, for a
+      model with a stiff part, KenCarp4, from the scene, the save times and rtol). 'rk4' takes a fixed step: the stability limit of `max_rate`, or shorter where its
       phase error on the slow motion would exceed rtol; its local error estimate (`stats['error_estimate']`, in
       tether lengths) is checked after the run: past 0.05 × rtol (`RK4_ESTIMATE_LIMIT`) the automatic choice
       reruns with `jt.fallback_solver`
@@ -63,7 +63,8 @@ def simulate(
       warns. 'leapfrog' is sized likewise (`SubsteppedLeapfrog`: second order, one force evaluation per step,
       stable to h·Ω ≈ 1.1–2 by damping; fixed-length models with a drift split), its estimate (the sum of its local
       errors, a bound on the global one) held to rtol (`LEAPFROG_ESTIMATE_LIMIT`); the automatic choice takes it in
-      place of rk4 where it needs fewer force evaluations. 'newmark' (seed §2.5, for models with a drift split) is named only; 'kencarp3', 'kencarp4',
+      place of rk4 where it needs fewer force evaluations. 'newmark' (seed §2.5, for models with a drift split)
+      is named only; 'kencarp3', 'kencarp4',
       'kencarp5' (implicit–explicit: the model's `stiff_part` implicit, the rest explicit; for models that declare
       it, e.g. 'strain:N', docs/strain.md §7) are named, and 'auto' picks KenCarp4 for such a model on a stiff run.
     - `rtol`, `atol`: tolerances of the PID step-size controller, applied to the scaled state (positions in tether
@@ -181,9 +182,9 @@ def _warn_if_slack_uncalibrated(traj: Trajectory, scene: Scene) -> None:
                    "was measured within 10 × rtol (S4a's whip ended 15 × rtol off at 1e-10: across the kinks the "
                    "error falls slower than rtol)")
         else:
-            why = (f"on a scene whose slack spells no measurement covers ({reason or 'the rule predicted this line taut'}"
-                   "; a line snapping taut in free space ended 110–650 × rtol from the converged motion under the "
-                   "automatic solver)")
+            why = (f"on a scene whose slack spells no measurement covers "
+                   f"({reason or 'the rule predicted this line taut'}; a line snapping taut in free space ended "
+                   "110–650 × rtol from the converged motion under the automatic solver)")
         warnings.warn(
             f"the line was slack at the saves in {len(spells)} spell(s), the first from t = {first:.6g} s to "
             f"{last:.6g} s, {why}: the solver steps across the tension law's kink at zero strain rather than "

@@ -33,7 +33,7 @@ def solve(scene, model, solver, controller, t0, t1, ts, dt0, max_steps, progress
             # Step exactly onto the kinks of the length profile rather than across them.
             controller = dfx.ClipStepSizeController(controller, jump_ts=kinks)
         controller = StopIfNotFinite(controller)
-    # The substepped solvers carry their largest local error estimate in the solver state.
+    # The substepped solvers carry their error estimate in the solver state (`error_estimate` reads it).
     estimated = isinstance(solver, (SubsteppedRK4, SubsteppedLeapfrog))
     saveat = dfx.SaveAt(subs=[dfx.SubSaveAt(ts=ts), dfx.SubSaveAt(t1=True)], solver_state=estimated)
     event = None
