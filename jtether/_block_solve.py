@@ -52,6 +52,11 @@ class BlockLayout(eqx.Module):
     border_rows: tuple[int, ...] = eqx.field(static=True, default=())
     rows_per_block: int = eqx.field(static=True, default=1)
 
+    def __check_init__(self):
+        if not isinstance(self.rows_per_block, int) or isinstance(self.rows_per_block, bool) or self.rows_per_block < 1:
+            raise ValueError(f"rows_per_block must be an integer ≥ 1 (rows a node block holds); got "
+                             f"{self.rows_per_block!r}")
+
     def indices(self, structure: PyTree) -> tuple[np.ndarray, np.ndarray]:
         """(blocks, border): the flat indices (leaves concatenated in order, as lineax ravels them) of the node
         blocks, shape (n, b), and of the border, shape (m,)."""

@@ -137,6 +137,10 @@ def test_layout_refuses_rows_it_does_not_have():
         BlockLayout((0, 1), (4,)).indices(like)
     with pytest.raises(ValueError, match="node leaves must share"):
         BlockLayout((), ()).indices(like)
+    with pytest.raises(ValueError, match="rows_per_block must be an integer ≥ 1"):
+        BlockLayout((0, 1), (), rows_per_block=0)
+    with pytest.raises(ValueError, match="do not split into blocks of rows_per_block = 3"):
+        BlockLayout((0, 1), (), rows_per_block=3).indices(like)
 
 
 def test_linear_solver_choice():
